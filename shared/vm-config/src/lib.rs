@@ -1,0 +1,92 @@
+//! [internal] The project's configuration: one TOML file, read into `Raw`
+//! serde structs that reject unknown keys, then validated into the typed specs
+//! the other crates take ([`vm_world::ArmSpec`], [`vm_som::LearnParams`], …).
+//!
+//! Every number is range-checked so that NaN fails, and every error names the
+//! field, what was expected and what was found:
+//!
+//! ```
+//! let err = vm_config::Config::from_toml_str("[arm]\nbogus = 1\n", "inline").unwrap_err();
+//! assert!(err.to_string().contains("bogus"), "{err}");
+//! ```
+//!
+//! Does not own behaviour: it only turns text into validated values. The
+//! world crate is built from the `world` part, the learner from the `som`
+//! part; the learner never sees the `world` part.
+#![deny(missing_docs)]
+
+mod raw;
+mod validate;
+
+pub use validate::{Config, EvalConfig, SomConfig, TrainingConfig};
+
+/// Why a configuration could not be loaded.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config {path}: {message}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The operating system's reason.
+        message: String,
+    },
+    /// The text is not valid TOML for the schema (syntax, wrong type, unknown
+    /// or missing key).
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// What the TOML reader said, on one line.
+        message: String,
+    },
+    /// A value is out of range or inconsistent with another.
+    #[error("{path}: {field}: {message}")]
+    Invalid {
+        /// The file.
+        path: String,
+        /// Dotted path of the offending field, e.g. `arm.joints[1].limits_deg`.
+        field: String,
+        /// What was expected and what was found.
+        message: String,
+    },
+}
+
+impl Config {
+    /// Reads and validates a config file.
+    pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, ConfigError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates config text; `origin` names it in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let raw: raw::RawConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: origin.to_string(),
+            message: one_line(&e.to_string()),
+        })?;
+        validate::validate(raw).map_err(|(field, message)| ConfigError::Invalid {
+            path: origin.to_string(),
+            field,
+            message,
+        })
+    }
+}
+
+/// Folds the TOML reader's multi-line message (with its source excerpt) into
+/// one line.
+fn one_line(s: &str) -> String {
+    let mut parts: Vec<&str> = s
+        .lines()
+        .map(str::trim)
+        .filter(|l| {
+            !l.is_empty() && !l.starts_with('|') && !l.chars().all(|c| c == '^' || c == ' ')
+        })
+        .collect();
+    parts.dedup();
+    parts.join(": ")
+}

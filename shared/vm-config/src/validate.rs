@@ -1,0 +1,406 @@
+//! Raw → typed, with range checks. Errors are `(field, message)`.
+
+use crate::raw::*;
+use vm_cell::{MAX_JOINTS, NUM_CAMERAS};
+use vm_som::{
+    Anchor, LearnParams, Manipulability, MapInit, OutputParams, RankPolicy, Schedule, Schedules,
+};
+use vm_world::{ArmSpec, CameraSpec, JointSpec, ObstacleSpec, SamplerSpec, Vec3};
+
+type VResult<T> = Result<T, (String, String)>;
+
+/// A validated configuration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Config {
+    /// The arm (world side only).
+    pub arm: ArmSpec,
+    /// The three cameras, index 0 = camera 1 (world side only).
+    pub cameras: [CameraSpec; NUM_CAMERAS],
+    /// The obstacles (world side only).
+    pub obstacles: Vec<ObstacleSpec>,
+    /// Where targets are drawn (world side only).
+    pub workspace: SamplerSpec,
+    /// Everything the learner and controller take.
+    pub som: SomConfig,
+    /// Training run settings.
+    pub training: TrainingConfig,
+    /// Evaluation settings.
+    pub eval: EvalConfig,
+}
+
+/// The learner's and controller's part of the config. Holds nothing about
+/// the arm or the cameras beyond which camera indices each map reads.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SomConfig {
+    /// Neurons per map.
+    pub neurons: usize,
+    /// Camera indices (0-based) of map 1 and map 2.
+    pub map_cameras: [[usize; 2]; 2],
+    /// How fresh maps start.
+    pub init: MapInit,
+    /// Learning coefficients and variants.
+    pub learn: LearnParams,
+    /// Output after learning (Eq. 2–3).
+    pub output: OutputParams,
+}
+
+/// Training run settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainingConfig {
+    /// Learning targets (trials).
+    pub targets: usize,
+}
+
+/// Evaluation settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EvalConfig {
+    /// Default number of test targets.
+    pub targets: usize,
+}
+
+fn err<T>(field: impl Into<String>, msg: impl Into<String>) -> VResult<T> {
+    Err((field.into(), msg.into()))
+}
+
+/// `lo <= x <= hi`, NaN rejected.
+fn range(field: &str, x: f64, lo: f64, hi: f64) -> VResult<f64> {
+    if x >= lo && x <= hi {
+        Ok(x)
+    } else {
+        err(field, format!("must be in [{lo}, {hi}], got {x}"))
+    }
+}
+
+/// `x > 0` and finite.
+fn positive(field: &str, x: f64) -> VResult<f64> {
+    if x > 0.0 && x.is_finite() {
+        Ok(x)
+    } else {
+        err(field, format!("must be a positive finite number, got {x}"))
+    }
+}
+
+fn vec3(field: &str, v: [f64; 3]) -> VResult<Vec3> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(Vec3::new(v[0], v[1], v[2]))
+    } else {
+        err(field, format!("must be finite, got {v:?}"))
+    }
+}
+
+fn unit(field: &str, v: [f64; 3]) -> VResult<Vec3> {
+    let v = vec3(field, v)?;
+    let n = v.length();
+    if n < 1e-9 {
+        return err(field, format!("must be a non-zero direction, got {v:?}"));
+    }
+    Ok(v / n)
+}
+
+fn schedule(field: &str, s: [f64; 2], lo: f64, hi: f64) -> VResult<Schedule> {
+    range(&format!("{field}[0]"), s[0], lo, hi)?;
+    range(&format!("{field}[1]"), s[1], lo, hi)?;
+    Ok(Schedule {
+        start: s[0],
+        end: s[1],
+    })
+}
+
+pub(crate) fn validate(raw: RawConfig) -> VResult<Config> {
+    let arm = validate_arm(&raw.arm)?;
+    if raw.cameras.len() != NUM_CAMERAS {
+        return err(
+            "cameras",
+            format!(
+                "exactly {NUM_CAMERAS} cameras are needed (two front, one top), got {}",
+                raw.cameras.len()
+            ),
+        );
+    }
+    let mut cameras = Vec::with_capacity(NUM_CAMERAS);
+    for (i, c) in raw.cameras.iter().enumerate() {
+        cameras.push(validate_camera(&format!("cameras[{i}]"), c)?);
+    }
+    let cameras: [CameraSpec; NUM_CAMERAS] = cameras.try_into().expect("length checked");
+    let mut obstacles = Vec::new();
+    for (i, o) in raw.obstacles.iter().enumerate() {
+        let f = format!("obstacles[{i}]");
+        let size = vec3(&format!("{f}.size_m"), o.size_m)?;
+        if !(size.x > 0.0 && size.y > 0.0 && size.z > 0.0) {
+            return err(
+                format!("{f}.size_m"),
+                format!("every side must be positive, got {size:?}"),
+            );
+        }
+        obstacles.push(ObstacleSpec {
+            center_m: vec3(&format!("{f}.center_m"), o.center_m)?,
+            half_extents_m: size * 0.5,
+            yaw_rad: range(&format!("{f}.yaw_deg"), o.yaw_deg, -360.0, 360.0)?.to_radians(),
+        });
+    }
+    let w = &raw.workspace;
+    let min_m = vec3("workspace.min_m", w.min_m)?;
+    let max_m = vec3("workspace.max_m", w.max_m)?;
+    if !(min_m.x < max_m.x && min_m.y < max_m.y && min_m.z < max_m.z) {
+        return err(
+            "workspace.max_m",
+            format!("must exceed workspace.min_m on every axis, got min {min_m:?} max {max_m:?}"),
+        );
+    }
+    let workspace = SamplerSpec {
+        min_m,
+        max_m,
+        obstacle_margin_m: range(
+            "workspace.obstacle_margin_m",
+            w.obstacle_margin_m,
+            0.0,
+            10.0,
+        )?,
+        pose_clearance_m: range("workspace.pose_clearance_m", w.pose_clearance_m, 0.0, 10.0)?,
+        ik_seeds: range("workspace.ik_seeds", w.ik_seeds as f64, 1.0, 1000.0)? as usize,
+        max_draws_per_target: range(
+            "workspace.max_draws_per_target",
+            w.max_draws_per_target as f64,
+            1.0,
+            1e7,
+        )? as usize,
+    };
+    let som = validate_som(&raw.som, arm.joints.len())?;
+    let training = TrainingConfig {
+        targets: range("training.targets", raw.training.targets as f64, 1.0, 1e8)? as usize,
+    };
+    if training.targets < som.neurons {
+        return err(
+            "training.targets",
+            format!(
+                "must be at least som.neurons ({}), got {}",
+                som.neurons, training.targets
+            ),
+        );
+    }
+    let eval = EvalConfig {
+        targets: range("eval.targets", raw.eval.targets as f64, 1.0, 1e8)? as usize,
+    };
+    Ok(Config {
+        arm,
+        cameras,
+        obstacles,
+        workspace,
+        som,
+        training,
+        eval,
+    })
+}
+
+fn validate_arm(a: &RawArm) -> VResult<ArmSpec> {
+    if a.joints.is_empty() || a.joints.len() > MAX_JOINTS {
+        return err(
+            "arm.joints",
+            format!("needs 1 to {MAX_JOINTS} joints, got {}", a.joints.len()),
+        );
+    }
+    let mut joints = Vec::new();
+    for (i, j) in a.joints.iter().enumerate() {
+        let f = format!("arm.joints[{i}]");
+        let [lo, hi] = j.limits_deg;
+        range(&format!("{f}.limits_deg[0]"), lo, -360.0, 360.0)?;
+        range(&format!("{f}.limits_deg[1]"), hi, -360.0, 360.0)?;
+        if lo >= hi {
+            return err(
+                format!("{f}.limits_deg"),
+                format!(
+                    "min must be below max, got [{lo}, {hi}] (joint \"{}\")",
+                    j.name
+                ),
+            );
+        }
+        joints.push(JointSpec {
+            axis: unit(&format!("{f}.axis"), j.axis)?,
+            link_m: vec3(&format!("{f}.link_m"), j.link_m)?,
+            link_radius_m: range(&format!("{f}.link_radius_m"), j.link_radius_m, 0.0, 1.0)?,
+            limits_rad: [lo.to_radians(), hi.to_radians()],
+        });
+    }
+    Ok(ArmSpec {
+        base_m: vec3("arm.base_m", a.base_m)?,
+        joints,
+    })
+}
+
+fn validate_camera(f: &str, c: &RawCamera) -> VResult<CameraSpec> {
+    let position_m = vec3(&format!("{f}.position_m"), c.position_m)?;
+    let look_at_m = vec3(&format!("{f}.look_at_m"), c.look_at_m)?;
+    let forward = look_at_m - position_m;
+    if forward.length() < 1e-6 {
+        return err(format!("{f}.look_at_m"), "must differ from position_m");
+    }
+    let up = unit(&format!("{f}.up"), c.up)?;
+    if forward.normalize().cross(up).length() < 1e-3 {
+        return err(
+            format!("{f}.up"),
+            format!(
+                "must not be parallel to the viewing direction of camera \"{}\"",
+                c.name
+            ),
+        );
+    }
+    let [w, h] = c.resolution_px;
+    if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
+        return err(
+            format!("{f}.resolution_px"),
+            format!("each side must be in [16, 8192], got {w}×{h}"),
+        );
+    }
+    Ok(CameraSpec {
+        position_m,
+        look_at_m,
+        up,
+        focal_px: [
+            positive(&format!("{f}.focal_px[0]"), c.focal_px[0])?,
+            positive(&format!("{f}.focal_px[1]"), c.focal_px[1])?,
+        ],
+        principal_px: [
+            range(
+                &format!("{f}.principal_px[0]"),
+                c.principal_px[0],
+                0.0,
+                w as f64,
+            )?,
+            range(
+                &format!("{f}.principal_px[1]"),
+                c.principal_px[1],
+                0.0,
+                h as f64,
+            )?,
+        ],
+        resolution_px: [w, h],
+    })
+}
+
+fn validate_som(s: &RawSom, n_joints: usize) -> VResult<SomConfig> {
+    let neurons = range("som.neurons", s.neurons as f64, 2.0, 100_000.0)? as usize;
+    let mut map_cameras = [[0usize; 2]; 2];
+    for (m, (name, cams)) in [
+        ("som.map1_cameras", s.map1_cameras),
+        ("som.map2_cameras", s.map2_cameras),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        if cams[0] == cams[1] || cams.iter().any(|&c| c == 0 || c > NUM_CAMERAS) {
+            return err(
+                name,
+                format!("must be two different camera numbers in 1..={NUM_CAMERAS}, got {cams:?}"),
+            );
+        }
+        map_cameras[m] = [cams[0] - 1, cams[1] - 1];
+    }
+    let rank = RankPolicy {
+        max_rank: range("som.jacobian_rank", s.jacobian_rank as f64, 1.0, 4.0)? as usize,
+        relative_tolerance: range(
+            "som.pinv_relative_tolerance",
+            s.pinv_relative_tolerance,
+            0.0,
+            1.0,
+        )?,
+    };
+    if rank.max_rank > n_joints {
+        return err(
+            "som.jacobian_rank",
+            format!(
+                "cannot exceed the joint count {n_joints}, got {}",
+                rank.max_rank
+            ),
+        );
+    }
+    let manipulability = match s.manipulability.as_str() {
+        "paper" => Manipulability::Paper,
+        "log" => Manipulability::Log,
+        other => {
+            return err(
+                "som.manipulability",
+                format!("must be \"paper\" or \"log\", got \"{other}\""),
+            )
+        }
+    };
+    let anchor = match s.anchor.as_str() {
+        "paper" => Anchor::Paper,
+        "feedback" => Anchor::Feedback,
+        other => {
+            return err(
+                "som.anchor",
+                format!("must be \"paper\" or \"feedback\", got \"{other}\""),
+            )
+        }
+    };
+    let rule = match s.output_rule.as_str() {
+        "paper" => vm_som::OutputRule::Paper,
+        "trapezoid" => vm_som::OutputRule::Trapezoid,
+        other => {
+            return err(
+                "som.output_rule",
+                format!("must be \"paper\" or \"trapezoid\", got \"{other}\""),
+            )
+        }
+    };
+    let desire_rule = match s.desire_rule.as_str() {
+        "paper" => vm_som::OutputRule::Paper,
+        "trapezoid" => vm_som::OutputRule::Trapezoid,
+        other => {
+            return err(
+                "som.desire_rule",
+                format!("must be \"paper\" or \"trapezoid\", got \"{other}\""),
+            )
+        }
+    };
+    let weight_cutoff = range("som.weight_cutoff", s.weight_cutoff, 1e-12, 0.999)?;
+    let sc = &s.schedule;
+    let schedules = Schedules {
+        eps_w: schedule("som.schedule.eps_w", sc.eps_w, 0.0, 1.0)?,
+        eps_j: schedule("som.schedule.eps_j", sc.eps_j, 0.0, 1.0)?,
+        eps_theta: schedule("som.schedule.eps_theta", sc.eps_theta, 0.0, 1.0)?,
+        eps_xi_m: schedule("som.schedule.eps_xi_m", sc.eps_xi_m, 0.0, 1.0)?,
+        eps_xi_o: schedule("som.schedule.eps_xi_o", sc.eps_xi_o, 0.0, 1.0)?,
+        lambda: schedule("som.schedule.lambda", sc.lambda, 0.0, neurons as f64)?,
+        kp: schedule("som.schedule.kp", sc.kp, 0.0, 100.0)?,
+        explore_rad: schedule("som.schedule.explore_rad", sc.explore_rad, 0.0, 1.0)?,
+    };
+    Ok(SomConfig {
+        neurons,
+        map_cameras,
+        init: MapInit {
+            theta_spread_rad: range(
+                "som.init_theta_spread_rad",
+                s.init_theta_spread_rad,
+                0.0,
+                3.2,
+            )?,
+            jacobian_scale_px_per_rad: range(
+                "som.init_jacobian_px_per_rad",
+                s.init_jacobian_px_per_rad,
+                0.0,
+                1e6,
+            )?,
+            rank,
+        },
+        learn: LearnParams {
+            schedules,
+            weight_cutoff,
+            alpha_m: range("som.alpha_manipulability", s.alpha_manipulability, 0.0, 1e6)?,
+            alpha_o: range("som.alpha_obstacle", s.alpha_obstacle, 0.0, 1e6)?,
+            d0_m: positive("som.d0_m", s.d0_m)?,
+            manipulability,
+            anchor,
+            max_step_rad: positive("som.max_step_rad", s.max_step_rad)?,
+            babble_tries: range("som.babble_tries", s.babble_tries as f64, 0.0, 10_000.0)? as usize,
+            babble_rad: range("som.babble_rad", s.babble_rad, 0.0, 10.0)?,
+            desire_rule,
+            settle_from: range("som.settle_from", s.settle_from, 0.0, 1.0)?,
+        },
+        output: OutputParams {
+            lambda: range("som.output_lambda", s.output_lambda, 0.0, neurons as f64)?,
+            weight_cutoff,
+            rule,
+        },
+    })
+}

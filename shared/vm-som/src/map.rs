@@ -1,0 +1,641 @@
+//! One self-organizing map: neurons, ranking and the output of Eq. (2)–(3).
+
+use crate::linalg::{pseudo_inverse, RankPolicy};
+use crate::{InVec, Jacobian, JacobianPinv, JointVec, Real};
+use rand::Rng;
+use vm_cell::{MAX_JOINTS, NUM_CAMERAS};
+
+/// The learned parameters of one neuron (the paper's Section 2.1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Neuron {
+    /// W: position in the map's 4-D image space, pixels.
+    pub w: InVec,
+    /// J: image Jacobian, pixels per radian.
+    pub jac: Jacobian,
+    /// θ: joint angles that put the end effector at W, radians.
+    pub theta: JointVec,
+    /// ξ_M: learned gradient of the manipulability term H_M, per radian.
+    pub xi_m: JointVec,
+    /// ξ_O: learned gradient of the obstacle term H_O, per radian.
+    pub xi_o: JointVec,
+}
+
+/// What is derived from a neuron's J, cached because every output needs it.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Derived {
+    pub pinv: JacobianPinv,
+    /// Product of the kept singular values of J (see [`crate::linalg`]).
+    pub manipulability: Real,
+}
+
+/// How a fresh map is initialised before learning.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MapInit {
+    /// θ starts uniform in `±theta_spread_rad` around zero.
+    pub theta_spread_rad: Real,
+    /// J starts with independent entries uniform in `±jacobian_scale_px_per_rad`.
+    pub jacobian_scale_px_per_rad: Real,
+    /// Rank and tolerance of every pseudo-inverse.
+    pub rank: RankPolicy,
+}
+
+impl Default for MapInit {
+    fn default() -> Self {
+        Self {
+            theta_spread_rad: 0.2,
+            jacobian_scale_px_per_rad: 300.0,
+            rank: RankPolicy::default(),
+        }
+    }
+}
+
+/// How the neurons' local linear models are combined at output.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OutputRule {
+    /// Eq. (2): `Σ g (θ_i + J_i† (u − W_i)) / Σ g`. Each term errs by the
+    /// curvature of θ(u) over the distance to its neuron, `½ dᵀ H d`.
+    Paper,
+    /// The trapezoid rule: each neuron integrates with the mean of its own
+    /// J_i† and the slope Ĵ† estimated at the target,
+    /// `Σ g (θ_i + ½ (J_i† + Ĵ†(u)) (u − W_i)) / Σ g`. The second-order terms
+    /// of the two slopes cancel. Ĵ† comes from a local linear regression of
+    /// the neighbours' J† (see `Map::slope_at`); it uses nothing but the
+    /// learned neurons.
+    Trapezoid,
+}
+
+/// Parameters of a map's output, Eq. (2)–(3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OutputParams {
+    /// λ of Eq. (3): neurons of order n get weight `exp(-n / λ)`.
+    pub lambda: Real,
+    /// ε of Eq. (3): weights at or below it count as zero.
+    pub weight_cutoff: Real,
+    /// How the local models are combined.
+    pub rule: OutputRule,
+}
+
+impl Default for OutputParams {
+    fn default() -> Self {
+        Self {
+            lambda: 1.0,
+            weight_cutoff: 1e-3,
+            rule: OutputRule::Paper,
+        }
+    }
+}
+
+impl OutputParams {
+    /// How many neurons get a weight above the cutoff: orders `0..k`.
+    pub fn neighbours(&self, n_neurons: usize) -> usize {
+        neighbours(self.lambda, self.weight_cutoff, n_neurons)
+    }
+}
+
+/// Number of orders n with `exp(-n/λ) > cutoff`, at least 1 and at most `n`.
+pub(crate) fn neighbours(lambda: Real, cutoff: Real, n_neurons: usize) -> usize {
+    if !(lambda > 0.0) {
+        return 1;
+    }
+    // exp(-n/λ) > ε  ⇔  n < λ ln(1/ε)
+    let bound = lambda * (1.0 / cutoff).ln();
+    let k = if bound.is_finite() {
+        (bound.ceil() as usize).max(1)
+    } else {
+        n_neurons
+    };
+    k.min(n_neurons)
+}
+
+/// The result of one output, Eq. (2).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Output {
+    /// θ^out, radians.
+    pub theta_rad: JointVec,
+    /// Index of the nearest neuron (order 0).
+    pub nearest: usize,
+    /// Image distance from the target to the nearest neuron's W, pixels.
+    pub nearest_distance_px: Real,
+    /// How many neurons contributed.
+    pub neighbours: usize,
+}
+
+/// Reusable scratch space for ranking neurons; create once per map size so
+/// that outputs do not allocate.
+#[derive(Clone, Debug)]
+pub struct Ranking {
+    /// (squared distance, neuron index), best first after ranking.
+    order: Vec<(Real, u32)>,
+}
+
+impl Ranking {
+    /// Scratch for maps of up to `n_neurons` neurons.
+    pub fn with_capacity(n_neurons: usize) -> Self {
+        Self {
+            order: Vec::with_capacity(n_neurons),
+        }
+    }
+
+    /// The ranked neurons from the last call, nearest first:
+    /// `(squared distance px², index)`.
+    pub fn ranked(&self) -> &[(Real, u32)] {
+        &self.order
+    }
+}
+
+/// Why a map could not be built from parts.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum MapError {
+    /// No neurons.
+    #[error("a map needs at least 2 neurons, got {0}")]
+    TooFewNeurons(usize),
+    /// Joint count out of range.
+    #[error("joint count {0} is outside 1..={max}", max = MAX_JOINTS)]
+    BadJointCount(usize),
+    /// A camera index is not 0, 1 or 2, or both are the same.
+    #[error("map cameras {0:?} must be two different indices below {n}", n = NUM_CAMERAS)]
+    BadCameras([usize; 2]),
+    /// A parameter is NaN or infinite, or non-zero past the joint count.
+    #[error("neuron {neuron}: {field} is not finite or is non-zero past joint {n_joints}")]
+    BadValue {
+        /// Neuron index.
+        neuron: usize,
+        /// Field name (w, jac, theta, xi_m, xi_o).
+        field: &'static str,
+        /// The map's joint count.
+        n_joints: usize,
+    },
+}
+
+/// A self-organizing map from one pair of cameras' image space to joint space.
+#[derive(Clone, Debug)]
+pub struct Map {
+    cameras: [usize; 2],
+    n_joints: usize,
+    rank: RankPolicy,
+    neurons: Vec<Neuron>,
+    derived: Vec<Derived>,
+}
+
+impl Map {
+    /// A fresh map: W taken from `w_seeds` (cycled if shorter than the map;
+    /// neural-gas practice, image samples seen before learning), θ small
+    /// random around zero, J random. `w_seeds.len()` is the neuron count.
+    pub fn new_random<R: Rng>(
+        cameras: [usize; 2],
+        n_joints: usize,
+        w_seeds: &[InVec],
+        init: &MapInit,
+        rng: &mut R,
+    ) -> Result<Self, MapError> {
+        let mut neurons = Vec::with_capacity(w_seeds.len());
+        for w in w_seeds {
+            let mut theta = JointVec::zeros();
+            let mut jac = Jacobian::zeros();
+            for k in 0..n_joints.min(MAX_JOINTS) {
+                let s = init.theta_spread_rad;
+                theta[k] = if s > 0.0 {
+                    rng.random_range(-s..=s)
+                } else {
+                    0.0
+                };
+                for r in 0..4 {
+                    let s = init.jacobian_scale_px_per_rad;
+                    jac[(r, k)] = if s > 0.0 {
+                        rng.random_range(-s..=s)
+                    } else {
+                        0.0
+                    };
+                }
+            }
+            neurons.push(Neuron {
+                w: *w,
+                jac,
+                theta,
+                xi_m: JointVec::zeros(),
+                xi_o: JointVec::zeros(),
+            });
+        }
+        Self::from_parts(cameras, n_joints, init.rank, neurons)
+    }
+
+    /// Builds a map from stored neurons, checking every value.
+    pub fn from_parts(
+        cameras: [usize; 2],
+        n_joints: usize,
+        rank: RankPolicy,
+        neurons: Vec<Neuron>,
+    ) -> Result<Self, MapError> {
+        if neurons.len() < 2 {
+            return Err(MapError::TooFewNeurons(neurons.len()));
+        }
+        if n_joints == 0 || n_joints > MAX_JOINTS {
+            return Err(MapError::BadJointCount(n_joints));
+        }
+        if cameras[0] == cameras[1] || cameras.iter().any(|&c| c >= NUM_CAMERAS) {
+            return Err(MapError::BadCameras(cameras));
+        }
+        for (i, n) in neurons.iter().enumerate() {
+            let bad = |field| MapError::BadValue {
+                neuron: i,
+                field,
+                n_joints,
+            };
+            if !n.w.iter().all(|x| x.is_finite()) {
+                return Err(bad("w"));
+            }
+            let joint_ok = |v: &JointVec| {
+                v.iter().all(|x| x.is_finite()) && v.iter().skip(n_joints).all(|x| *x == 0.0)
+            };
+            if !joint_ok(&n.theta) {
+                return Err(bad("theta"));
+            }
+            if !joint_ok(&n.xi_m) {
+                return Err(bad("xi_m"));
+            }
+            if !joint_ok(&n.xi_o) {
+                return Err(bad("xi_o"));
+            }
+            let jac_ok = n.jac.iter().all(|x| x.is_finite())
+                && (n_joints..MAX_JOINTS).all(|c| n.jac.column(c).iter().all(|x| *x == 0.0));
+            if !jac_ok {
+                return Err(bad("jac"));
+            }
+        }
+        let derived = neurons.iter().map(|n| derive(&n.jac, rank)).collect();
+        Ok(Self {
+            cameras,
+            n_joints,
+            rank,
+            neurons,
+            derived,
+        })
+    }
+
+    /// The two camera indices whose images form this map's input, in order.
+    pub fn cameras(&self) -> [usize; 2] {
+        self.cameras
+    }
+
+    /// Number of joints.
+    pub fn n_joints(&self) -> usize {
+        self.n_joints
+    }
+
+    /// Rank policy of the pseudo-inverses.
+    pub fn rank_policy(&self) -> RankPolicy {
+        self.rank
+    }
+
+    /// Number of neurons.
+    pub fn len(&self) -> usize {
+        self.neurons.len()
+    }
+
+    /// Always false: a map has at least two neurons.
+    pub fn is_empty(&self) -> bool {
+        self.neurons.is_empty()
+    }
+
+    /// The neurons.
+    pub fn neurons(&self) -> &[Neuron] {
+        &self.neurons
+    }
+
+    /// Manipulability (product of the kept singular values) of neuron `i`'s J.
+    pub fn manipulability(&self, i: usize) -> Real {
+        self.derived[i].manipulability
+    }
+
+    /// Pseudo-inverse of neuron `i`'s J.
+    pub fn pinv(&self, i: usize) -> &JacobianPinv {
+        &self.derived[i].pinv
+    }
+
+    /// The map's input for a set of camera sightings, if both of its cameras
+    /// see the point.
+    pub fn input_from(&self, sightings: &[vm_cell::Sighting; NUM_CAMERAS]) -> Option<InVec> {
+        let a = sightings[self.cameras[0]]?;
+        let b = sightings[self.cameras[1]]?;
+        Some(InVec::new(a[0], a[1], b[0], b[1]))
+    }
+
+    /// Eq. (8): orders the `keep` neurons nearest to `u` into `ranking`
+    /// (nearest first). O(N) selection plus a sort of the kept ones.
+    pub fn rank_neurons(&self, u: &InVec, keep: usize, ranking: &mut Ranking) {
+        let order = &mut ranking.order;
+        order.clear();
+        order.extend(
+            self.neurons
+                .iter()
+                .enumerate()
+                .map(|(i, n)| ((u - n.w).norm_squared(), i as u32)),
+        );
+        let keep = keep.clamp(1, order.len());
+        let by_dist = |a: &(Real, u32), b: &(Real, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        if keep < order.len() {
+            order.select_nth_unstable_by(keep - 1, by_dist);
+            order.truncate(keep);
+        }
+        order.sort_unstable_by(by_dist);
+    }
+
+    /// Eq. (2)–(3): `θ^out = Σ g (θ_i + J_i† (u − W_i)) / Σ g` over the
+    /// neurons ranked by distance to `u`, with `g = exp(−order/λ)` above the
+    /// cutoff. Does not allocate once `ranking` has the map's capacity.
+    pub fn output(&self, u: &InVec, params: &OutputParams, ranking: &mut Ranking) -> Output {
+        let k = params.neighbours(self.len());
+        self.rank_neurons(u, k, ranking);
+        let theta = match params.rule {
+            OutputRule::Paper => self.blend(
+                ranking.ranked(),
+                params.lambda,
+                |i| u - self.neurons[i].w,
+                true,
+            ),
+            OutputRule::Trapezoid => self.blend_trapezoid(ranking.ranked(), params.lambda, u),
+        };
+        let (d2, nearest) = ranking.ranked()[0];
+        Output {
+            theta_rad: theta,
+            nearest: nearest as usize,
+            nearest_distance_px: d2.sqrt(),
+            neighbours: ranking.ranked().len(),
+        }
+    }
+
+    /// `Σ g (base_i + J_i† e_i) / Σ g` over `ranked`, with `base_i = θ_i` if
+    /// `with_theta`, else zero; `e_i` from `error_of(i)`. Shared by Eq. (2),
+    /// (9) and (10).
+    pub(crate) fn blend(
+        &self,
+        ranked: &[(Real, u32)],
+        lambda: Real,
+        error_of: impl Fn(usize) -> InVec,
+        with_theta: bool,
+    ) -> JointVec {
+        let mut sum = JointVec::zeros();
+        let mut gsum = 0.0;
+        for (order, &(_, idx)) in ranked.iter().enumerate() {
+            let i = idx as usize;
+            let g = order_weight(order, lambda);
+            let mut term = self.derived[i].pinv * error_of(i);
+            if with_theta {
+                term += self.neurons[i].theta;
+            }
+            sum += term * g;
+            gsum += g;
+        }
+        sum / gsum
+    }
+
+    /// [`OutputRule::Trapezoid`] over `ranked`:
+    /// `Σg (θ_i + ½ (J_i† + Ĵ†)(u − W_i)) / Σg`, where `Ĵ†` is the slope at
+    /// `u` from [`Map::slope_at`].
+    pub(crate) fn blend_trapezoid(
+        &self,
+        ranked: &[(Real, u32)],
+        lambda: Real,
+        u: &InVec,
+    ) -> JointVec {
+        let slope = self.slope_at(ranked, lambda, u);
+        let mut sum = JointVec::zeros();
+        let mut gsum = 0.0;
+        for (order, &(_, idx)) in ranked.iter().enumerate() {
+            let i = idx as usize;
+            let g = order_weight(order, lambda);
+            let n = &self.neurons[i];
+            let p = &self.derived[i].pinv;
+            sum += (n.theta + (p + slope) * (u - n.w) * 0.5) * g;
+            gsum += g;
+        }
+        sum / gsum
+    }
+
+    /// Estimates J† at `u` from the ranked neurons' J_k† by weighted local
+    /// *linear* regression: `Ĵ† = Σ β_k J_k†`, where the weights β reproduce
+    /// any field that is linear in W (so the estimate is not biased towards
+    /// the nearest neuron, as a plain weighted mean is). The neurons lie on a
+    /// 3-D manifold of the 4-D input, so the slope terms get a small ridge;
+    /// with fewer than 6 neighbours, or a singular fit, it falls back to the
+    /// weighted mean.
+    pub(crate) fn slope_at(&self, ranked: &[(Real, u32)], lambda: Real, u: &InVec) -> JacobianPinv {
+        let weights = |order| order_weight(order, lambda.max(1.0));
+        let mean = || {
+            let (mut acc, mut gs) = (JacobianPinv::zeros(), 0.0);
+            for (order, &(_, idx)) in ranked.iter().enumerate() {
+                let g = weights(order);
+                acc += self.derived[idx as usize].pinv * g;
+                gs += g;
+            }
+            acc / gs
+        };
+        if ranked.len() < 6 {
+            return mean();
+        }
+        // Scale offsets to O(1) for conditioning.
+        let scale = ranked[ranked.len() - 1].0.sqrt().max(1e-9);
+        let mut m = nalgebra::Matrix5::<Real>::zeros();
+        let row = |idx: u32| {
+            let x = (self.neurons[idx as usize].w - u) / scale;
+            nalgebra::Vector5::new(1.0, x[0], x[1], x[2], x[3])
+        };
+        for (order, &(_, idx)) in ranked.iter().enumerate() {
+            let a = row(idx);
+            m += a * a.transpose() * weights(order);
+        }
+        let ridge = 1e-3 * m.trace() / 5.0;
+        for k in 1..5 {
+            m[(k, k)] += ridge;
+        }
+        let Some(minv) = m.try_inverse() else {
+            return mean();
+        };
+        let e0 = minv.row(0).transpose();
+        let mut acc = JacobianPinv::zeros();
+        for (order, &(_, idx)) in ranked.iter().enumerate() {
+            let beta = weights(order) * e0.dot(&row(idx));
+            acc += self.derived[idx as usize].pinv * beta;
+        }
+        acc
+    }
+
+    /// Mutable access for the learner; it must call [`Map::refresh`] for
+    /// every neuron whose J it changed.
+    pub(crate) fn neurons_mut(&mut self) -> &mut [Neuron] {
+        &mut self.neurons
+    }
+
+    /// Recomputes neuron `i`'s cached pseudo-inverse and manipulability.
+    pub(crate) fn refresh(&mut self, i: usize) {
+        self.derived[i] = derive(&self.neurons[i].jac, self.rank);
+    }
+}
+
+/// Eq. (3) without the cutoff (the caller ranks only neurons above it).
+#[inline]
+pub(crate) fn order_weight(order: usize, lambda: Real) -> Real {
+    if lambda > 0.0 {
+        (-(order as Real) / lambda).exp()
+    } else if order == 0 {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+fn derive(jac: &Jacobian, rank: RankPolicy) -> Derived {
+    let (pinv, manipulability) = pseudo_inverse(jac, rank);
+    Derived {
+        pinv,
+        manipulability,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn line_map() -> Map {
+        // Three neurons on a line in image space; J maps joint 0 to u_a.
+        let mk = |x: f64, t: f64| {
+            let mut jac = Jacobian::zeros();
+            jac[(0, 0)] = 100.0;
+            jac[(2, 1)] = 50.0;
+            let mut theta = JointVec::zeros();
+            theta[0] = t;
+            Neuron {
+                w: InVec::new(x, 0.0, 0.0, 0.0),
+                jac,
+                theta,
+                xi_m: JointVec::zeros(),
+                xi_o: JointVec::zeros(),
+            }
+        };
+        let rank = RankPolicy {
+            max_rank: 2,
+            relative_tolerance: 1e-9,
+        };
+        Map::from_parts(
+            [0, 2],
+            2,
+            rank,
+            vec![mk(0.0, 0.0), mk(100.0, 1.0), mk(300.0, 3.0)],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn single_neuron_output_is_eq_1() {
+        let map = line_map();
+        let mut r = Ranking::with_capacity(3);
+        let p = OutputParams {
+            lambda: 0.0,
+            weight_cutoff: 1e-3,
+            rule: OutputRule::Paper,
+        };
+        // Nearest is neuron 1 at u=100: θ = 1 + (130 - 100) / 100.
+        let out = map.output(&InVec::new(130.0, 0.0, 0.0, 0.0), &p, &mut r);
+        assert_eq!(out.nearest, 1);
+        assert!((out.theta_rad[0] - 1.3).abs() < 1e-12);
+        assert_eq!(out.neighbours, 1);
+    }
+
+    #[test]
+    fn consistent_linear_neurons_blend_to_the_exact_answer() {
+        // All three neurons encode the same linear map, so any weighting of
+        // their outputs gives the same θ.
+        let map = line_map();
+        let mut r = Ranking::with_capacity(3);
+        for rule in [OutputRule::Paper, OutputRule::Trapezoid] {
+            let p = OutputParams {
+                lambda: 2.0,
+                weight_cutoff: 1e-6,
+                rule,
+            };
+            let out = map.output(&InVec::new(170.0, 0.0, 20.0, 0.0), &p, &mut r);
+            assert_eq!(out.neighbours, 3);
+            assert!((out.theta_rad[0] - 1.7).abs() < 1e-12, "{rule:?}");
+            assert!((out.theta_rad[1] - 0.4).abs() < 1e-12, "{rule:?}");
+        }
+    }
+
+    #[test]
+    fn trapezoid_is_exact_for_a_quadratic_where_eq_2_is_not() {
+        // θ(u) = u²/2 on one axis: neurons carry θ_i = W_i²/2 and the exact
+        // slope J_i† = W_i, i.e. J_i = 1/W_i. With the target midway between
+        // two neurons the two slopes average to the slope at the target.
+        let mk = |x: f64| {
+            let mut jac = Jacobian::zeros();
+            jac[(0, 0)] = 1.0 / x;
+            let mut theta = JointVec::zeros();
+            theta[0] = x * x / 2.0;
+            Neuron {
+                w: InVec::new(x, 0.0, 0.0, 0.0),
+                jac,
+                theta,
+                xi_m: JointVec::zeros(),
+                xi_o: JointVec::zeros(),
+            }
+        };
+        let rank = RankPolicy {
+            max_rank: 1,
+            relative_tolerance: 1e-9,
+        };
+        let map = Map::from_parts([0, 2], 1, rank, vec![mk(1.0), mk(3.0)]).unwrap();
+        let mut r = Ranking::with_capacity(2);
+        let u = InVec::new(2.0, 0.0, 0.0, 0.0);
+        let mut p = OutputParams {
+            lambda: 1e9,
+            weight_cutoff: 1e-6,
+            rule: OutputRule::Trapezoid,
+        };
+        let exact = 2.0;
+        let trap = map.output(&u, &p, &mut r).theta_rad[0];
+        p.rule = OutputRule::Paper;
+        let paper = map.output(&u, &p, &mut r).theta_rad[0];
+        assert!((trap - exact).abs() < 1e-6, "trapezoid {trap}");
+        assert!(
+            (paper - exact).abs() > 0.4,
+            "Eq. (2) {paper} should carry the ½ d² error"
+        );
+    }
+
+    #[test]
+    fn neighbour_count_follows_the_cutoff() {
+        // exp(-n/2) > 0.1 for n = 0..4 (n < 4.6).
+        assert_eq!(neighbours(2.0, 0.1, 240), 5);
+        assert_eq!(neighbours(0.0, 0.1, 240), 1);
+        assert_eq!(neighbours(1e9, 0.1, 240), 240);
+    }
+
+    #[test]
+    fn bad_parts_are_rejected() {
+        let map = line_map();
+        let mut ns = map.neurons().to_vec();
+        ns[1].theta[0] = f64::NAN;
+        let e = Map::from_parts([0, 2], 2, map.rank_policy(), ns).unwrap_err();
+        assert_eq!(
+            e,
+            MapError::BadValue {
+                neuron: 1,
+                field: "theta",
+                n_joints: 2
+            }
+        );
+        let e = Map::from_parts([1, 1], 2, map.rank_policy(), map.neurons().to_vec()).unwrap_err();
+        assert_eq!(e, MapError::BadCameras([1, 1]));
+    }
+
+    #[test]
+    fn random_map_has_zeros_past_the_joint_count() {
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(1);
+        let seeds = vec![InVec::zeros(); 4];
+        let m = Map::new_random([0, 2], 3, &seeds, &MapInit::default(), &mut rng).unwrap();
+        for n in m.neurons() {
+            assert!(n.theta.iter().skip(3).all(|x| *x == 0.0));
+            assert!(n.jac.column(5).iter().all(|x| *x == 0.0));
+        }
+    }
+}

@@ -1,0 +1,131 @@
+use crate::{Arm, Camera, Scene, Vec3};
+use std::convert::Infallible;
+use vm_cell::{Cell, Measurement, Sighting, TargetView, MAX_JOINTS, NUM_CAMERAS};
+
+/// The simulated cell: an arm, three cameras and the obstacles, answering
+/// the learner's [`Cell`] calls with ground truth.
+///
+/// The arm settles instantly at the commanded pose, clamped to its joint
+/// limits. A marker is seen by a camera when it projects inside the image and
+/// the line of sight to it misses every obstacle. The arm's own links do not
+/// hide the end-effector marker (it sits at the tip, facing the cameras).
+#[derive(Clone)]
+pub struct SimCell {
+    arm: Arm,
+    cameras: [Camera; NUM_CAMERAS],
+    scene: Scene,
+    moves: u64,
+    clamped_moves: u64,
+}
+
+impl SimCell {
+    /// Assembles the cell.
+    pub fn new(arm: Arm, cameras: [Camera; NUM_CAMERAS], scene: Scene) -> Self {
+        Self {
+            arm,
+            cameras,
+            scene,
+            moves: 0,
+            clamped_moves: 0,
+        }
+    }
+
+    /// The arm.
+    pub fn arm(&self) -> &Arm {
+        &self.arm
+    }
+
+    /// The cameras, index 0 = camera 1.
+    pub fn cameras(&self) -> &[Camera; NUM_CAMERAS] {
+        &self.cameras
+    }
+
+    /// The obstacles.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// Moves commanded so far, and how many of them were clamped.
+    pub fn move_counts(&self) -> (u64, u64) {
+        (self.moves, self.clamped_moves)
+    }
+
+    /// Where each camera sees a world point, with occlusion by obstacles.
+    pub fn see_point(&self, p: Vec3) -> [Sighting; NUM_CAMERAS] {
+        std::array::from_fn(|c| {
+            let cam = &self.cameras[c];
+            let uv = cam.project_point(p)?;
+            (!self.scene.segment_blocked(cam.position_m(), p)).then_some(uv)
+        })
+    }
+
+    /// True projection of a point in every camera, ignoring occlusion and the
+    /// image border (only points behind a camera give `None`). For metrics.
+    pub fn true_projection(&self, p: Vec3) -> [Sighting; NUM_CAMERAS] {
+        std::array::from_fn(|c| self.cameras[c].project_point_unbounded(p))
+    }
+
+    /// The target as the cameras see it.
+    pub fn target_view(&self, p: Vec3) -> TargetView {
+        TargetView {
+            image: self.see_point(p),
+        }
+    }
+
+    /// Per-link clearance to the obstacles for a pose (already within limits),
+    /// metres. Returns the chain's points too.
+    pub fn link_clearances(
+        &self,
+        theta_rad: &[f64],
+        clearance_m: &mut [f64; MAX_JOINTS],
+    ) -> [Vec3; MAX_JOINTS + 1] {
+        let mut pts = [Vec3::ZERO; MAX_JOINTS + 1];
+        self.arm.forward_kinematics(theta_rad, &mut pts);
+        for (i, j) in self.arm.spec().joints.iter().enumerate() {
+            clearance_m[i] = self
+                .scene
+                .capsule_clearance_m(pts[i], pts[i + 1], j.link_radius_m);
+        }
+        pts
+    }
+
+    /// Smallest link clearance of a pose, metres (0 = collision).
+    pub fn min_clearance_m(&self, theta_rad: &[f64]) -> f64 {
+        let mut c = [f64::INFINITY; MAX_JOINTS];
+        self.link_clearances(theta_rad, &mut c);
+        c[..self.arm.n_joints()]
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Measures the cell at a pose after clamping it to the joint limits,
+    /// without counting it as a move.
+    pub fn measure(&self, theta_rad: &[f64]) -> Measurement {
+        let n = self.arm.n_joints();
+        let mut m = Measurement::nothing_seen(n);
+        m.joint_rad[..n].copy_from_slice(&theta_rad[..n]);
+        self.arm.clamp_to_limits(&mut m.joint_rad[..n]);
+        let pts = self.link_clearances(&m.joint_rad[..n], &mut m.clearance_m);
+        m.end_effector = self.see_point(pts[n]);
+        m
+    }
+}
+
+impl Cell for SimCell {
+    type Error = Infallible;
+
+    fn n_joints(&self) -> usize {
+        self.arm.n_joints()
+    }
+
+    fn move_to(&mut self, theta_rad: &[f64]) -> Result<Measurement, Infallible> {
+        let m = self.measure(theta_rad);
+        self.moves += 1;
+        let n = self.arm.n_joints();
+        if m.joint_rad[..n] != theta_rad[..n] {
+            self.clamped_moves += 1;
+        }
+        Ok(m)
+    }
+}

@@ -1,0 +1,1 @@
+//! Figures like the paper's Fig. 3 and 4 (filled in below).
