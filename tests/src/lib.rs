@@ -1,1 +1,1 @@
-
+//! [internal] Integration tests live in `integration/`; this crate has no library code.

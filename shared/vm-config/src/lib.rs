@@ -90,3 +90,83 @@ fn one_line(s: &str) -> String {
     parts.dedup();
     parts.join(": ")
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DEFAULT: &str = include_str!("../../../config/default.toml");
+
+    fn with(old: &str, new: &str) -> String {
+        assert!(DEFAULT.contains(old), "default config lacks {old:?}");
+        DEFAULT.replacen(old, new, 1)
+    }
+
+    fn invalid_field(text: &str) -> String {
+        match Config::from_toml_str(text, "t.toml").unwrap_err() {
+            ConfigError::Invalid { field, .. } => field,
+            other => panic!("expected a validation error, got {other}"),
+        }
+    }
+
+    #[test]
+    fn default_config_loads() {
+        let c = Config::from_toml_str(DEFAULT, "default.toml").unwrap();
+        assert_eq!(c.arm.joints.len(), 4);
+        assert_eq!(c.som.neurons, 240);
+        assert_eq!(c.som.map_cameras, [[0, 2], [1, 2]]);
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let e = Config::from_toml_str(&with("[training]", "[training]\nbogus_key = 3"), "t.toml")
+            .unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("bogus_key") && !msg.contains('\n'), "{msg}");
+    }
+
+    #[test]
+    fn nan_and_out_of_range_values_name_their_field() {
+        assert_eq!(
+            invalid_field(&with("d0_m = 0.05", "d0_m = nan")),
+            "som.d0_m"
+        );
+        assert_eq!(
+            invalid_field(&with("neurons = 240", "neurons = 1")),
+            "som.neurons"
+        );
+        assert_eq!(
+            invalid_field(&with(
+                "limits_deg = [-30.0, 135.0]",
+                "limits_deg = [40.0, 10.0]"
+            )),
+            "arm.joints[1].limits_deg"
+        );
+        assert_eq!(
+            invalid_field(&with("map1_cameras = [1, 3]", "map1_cameras = [3, 3]")),
+            "som.map1_cameras"
+        );
+        assert_eq!(
+            invalid_field(&with(
+                "output_rule = \"trapezoid\"",
+                "output_rule = \"cubic\""
+            )),
+            "som.output_rule"
+        );
+    }
+
+    #[test]
+    fn wrong_type_is_a_parse_error() {
+        let e = Config::from_toml_str(&with("neurons = 240", "neurons = \"many\""), "t.toml")
+            .unwrap_err();
+        assert!(matches!(e, ConfigError::Parse { .. }), "{e}");
+    }
+
+    #[test]
+    fn missing_file_is_an_io_error() {
+        assert!(matches!(
+            Config::load("/nonexistent/x.toml").unwrap_err(),
+            ConfigError::Io { .. }
+        ));
+    }
+}

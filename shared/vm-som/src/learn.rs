@@ -214,6 +214,21 @@ pub fn image_error_px(a: &InVec, b: &InVec) -> Real {
     0.5 * ((d[0] * d[0] + d[1] * d[1]).sqrt() + (d[2] * d[2] + d[3] * d[3]).sqrt())
 }
 
+/// Eq. (14): the Widrow–Hoff correction `ΔJ = (v01 − J θ01) θ01ᵀ / |θ01|²`
+/// of a Jacobian from one executed step `θ01` and its observed image motion
+/// `v01`. Zero for a vanishing step.
+pub fn widrow_hoff_delta(
+    jac: &crate::Jacobian,
+    theta01: &JointVec,
+    v01: &InVec,
+) -> crate::Jacobian {
+    let t2 = theta01.norm_squared();
+    if t2 <= 1e-16 {
+        return crate::Jacobian::zeros();
+    }
+    (v01 - jac * theta01) * theta01.transpose() / t2
+}
+
 fn limit_norm(v: JointVec, max: Real) -> JointVec {
     let n = v.norm();
     if n > max && n > 0.0 {
@@ -492,8 +507,7 @@ impl CoupledLearner {
             nm.w += (t.u - n.w) * (eps_w * g);
             if t01_sq > TINY_SQ {
                 // Eq. (12)–(14): Widrow–Hoff on the executed step.
-                let resid = v01 - n.jac * theta01;
-                nm.jac += resid * theta01.transpose() * (eps_j * g / t01_sq);
+                nm.jac += widrow_hoff_delta(&n.jac, &theta01, &v01) * (eps_j * g);
                 // Eq. (18)–(20).
                 let r = t.h_o01 - n.xi_o.dot(&theta01);
                 nm.xi_o += theta01 * (eps_xo * g * r / t01_sq);

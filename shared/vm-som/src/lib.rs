@@ -25,8 +25,8 @@ mod linalg;
 mod map;
 
 pub use learn::{
-    Anchor, CoupledLearner, LearnParams, LearnStats, Manipulability, Schedule, Schedules,
-    StepOutcome,
+    image_error_px, obstacle_term, widrow_hoff_delta, Anchor, CoupledLearner, LearnParams,
+    LearnStats, Manipulability, Schedule, Schedules, StepOutcome,
 };
 pub use linalg::{pseudo_inverse, RankPolicy};
 pub use map::{Map, MapError, MapInit, Neuron, Output, OutputParams, OutputRule, Ranking};

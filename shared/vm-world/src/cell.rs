@@ -129,3 +129,68 @@ impl Cell for SimCell {
         Ok(m)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{ArmSpec, CameraSpec, JointSpec, ObstacleSpec};
+
+    fn cell_with_wall() -> SimCell {
+        let arm = Arm::new(ArmSpec {
+            base_m: Vec3::ZERO,
+            joints: vec![JointSpec {
+                axis: Vec3::Z,
+                link_m: Vec3::new(0.0, 0.0, 0.1),
+                link_radius_m: 0.01,
+                limits_rad: [-1.0, 1.0],
+            }],
+        });
+        // Camera 1 on +x looking at the origin, a box between; cameras 2 and
+        // 3 see everything.
+        let cam = |pos: Vec3, up: Vec3| {
+            Camera::new(CameraSpec {
+                position_m: pos,
+                look_at_m: Vec3::ZERO,
+                up,
+                focal_px: [500.0, 500.0],
+                principal_px: [256.0, 256.0],
+                resolution_px: [512, 512],
+            })
+        };
+        let scene = Scene::new(vec![ObstacleSpec {
+            center_m: Vec3::new(1.0, 0.0, 0.0),
+            half_extents_m: Vec3::new(0.05, 0.1, 0.1),
+            yaw_rad: 0.0,
+        }]);
+        SimCell::new(
+            arm,
+            [
+                cam(Vec3::new(2.0, 0.0, 0.0), Vec3::Z),
+                cam(Vec3::new(0.0, 2.0, 0.0), Vec3::Z),
+                cam(Vec3::new(0.0, 0.0, 2.0), Vec3::X),
+            ],
+            scene,
+        )
+    }
+
+    #[test]
+    fn obstacle_hides_points_behind_it_from_one_camera_only() {
+        let cell = cell_with_wall();
+        let behind = cell.see_point(Vec3::ZERO);
+        assert_eq!(behind[0], None, "camera 1 looks through the box");
+        assert!(behind[1].is_some() && behind[2].is_some());
+        // Beside the box's shadow camera 1 sees the point again.
+        let beside = cell.see_point(Vec3::new(0.0, 0.3, 0.0));
+        assert!(beside[0].is_some());
+    }
+
+    #[test]
+    fn measure_clamps_to_limits_and_reports_the_reached_pose() {
+        let mut cell = cell_with_wall();
+        let m = cell.move_to(&[2.0]).unwrap();
+        assert_eq!(m.joint_rad[0], 1.0);
+        assert_eq!(cell.move_counts(), (1, 1));
+        assert_eq!(m.n_links, 1);
+        assert!(m.clearance_m[0] > 0.5);
+    }
+}

@@ -1,1 +1,154 @@
-//! Benchmarks (filled in below).
+//! `visuomotor bench`: training time and map-lookup time, each beside a
+//! baseline measured in the same run, reported as medians and percentiles.
+
+use crate::setup::build_cell;
+use crate::streams;
+use crate::train::{learn, sample_targets};
+use serde::Serialize;
+use std::hint::black_box;
+use std::time::Instant;
+use vm_config::Config;
+use vm_som::{InVec, OutputParams, OutputRule, Ranking};
+
+/// Summary statistics of repeated timings.
+#[derive(Clone, Debug, Serialize)]
+pub struct Stats {
+    /// Samples.
+    pub n: usize,
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl Stats {
+    fn of(mut v: Vec<f64>) -> Self {
+        v.sort_by(f64::total_cmp);
+        let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+        Self {
+            n: v.len(),
+            p50: q(0.5),
+            p90: q(0.9),
+            p99: q(0.99),
+            max: *v.last().expect("non-empty"),
+        }
+    }
+}
+
+/// The JSON report.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchReport {
+    /// Learning targets per training run.
+    pub training_targets: usize,
+    /// Neurons per map.
+    pub neurons: usize,
+    /// Wall time of target sampling (ground-truth rejection sampling), s.
+    pub sampling_s: Stats,
+    /// Wall time of learning, s.
+    pub learning_s: Stats,
+    /// Sampling plus learning, s.
+    pub training_total_s: Stats,
+    /// Baseline: the cell moves and measurements the learning needs (three
+    /// per target), without any learning, s.
+    pub baseline_cell_only_s: Stats,
+    /// Median learning time over median baseline.
+    pub learning_over_cell_only: f64,
+    /// One Eq. (2) lookup with the paper's rule, µs per call (batches of 100).
+    pub lookup_paper_us: Stats,
+    /// One lookup with the trapezoid rule, µs per call.
+    pub lookup_trapezoid_us: Stats,
+    /// Baseline: a nearest-neuron scan (distances only), µs per call.
+    pub baseline_nearest_scan_us: Stats,
+    /// Median trapezoid lookup over median nearest scan.
+    pub lookup_trapezoid_over_scan: f64,
+    /// λ used for the lookups.
+    pub output_lambda: f64,
+}
+
+/// Runs the benchmark.
+pub fn run(cfg: &Config, train_runs: usize, seed: u64) -> anyhow::Result<BenchReport> {
+    let n = cfg.training.targets;
+    let (mut sampling, mut learning, mut total, mut baseline) = (vec![], vec![], vec![], vec![]);
+    let mut last = None;
+    for r in 0..train_runs {
+        let s = seed + r as u64;
+        let t0 = Instant::now();
+        let (targets, _) = sample_targets(cfg, streams::derive(s, streams::TRAIN_TARGETS), n)?;
+        let ts = t0.elapsed().as_secs_f64();
+        let (file, _, _, tl) = learn(cfg, &targets, s, 1, |_| {})?;
+        sampling.push(ts);
+        learning.push(tl);
+        total.push(ts + tl);
+        // Baseline: what the cell costs for the same trials, no learning.
+        let cell = build_cell(cfg);
+        let nj = cfg.arm.joints.len();
+        let t0 = Instant::now();
+        for t in &targets {
+            for k in 0..3 {
+                let mut th = t.witness_rad;
+                th[0] += 0.001 * k as f64;
+                black_box(cell.measure(&th[..nj]));
+            }
+        }
+        baseline.push(t0.elapsed().as_secs_f64());
+        last = Some((file, targets));
+    }
+    let (file, targets) = last.expect("at least one run");
+    let map = &file.maps[0];
+    let inputs: Vec<InVec> = targets
+        .iter()
+        .filter_map(|t| map.input_from(&t.view.image))
+        .collect();
+    let mut ranking = Ranking::with_capacity(map.len());
+    const BATCH: usize = 100;
+    let time_batches = |f: &mut dyn FnMut(&InVec)| -> Vec<f64> {
+        let mut out = Vec::new();
+        for chunk in inputs.chunks(BATCH).cycle().take(2000) {
+            let t0 = Instant::now();
+            for u in chunk {
+                f(u);
+            }
+            out.push(t0.elapsed().as_secs_f64() * 1e6 / chunk.len() as f64);
+        }
+        out
+    };
+    let mut paper = OutputParams {
+        rule: OutputRule::Paper,
+        ..cfg.som.output
+    };
+    let lp = Stats::of(time_batches(&mut |u| {
+        black_box(map.output(black_box(u), &paper, &mut ranking));
+    }));
+    paper.rule = OutputRule::Trapezoid;
+    let lt = Stats::of(time_batches(&mut |u| {
+        black_box(map.output(black_box(u), &paper, &mut ranking));
+    }));
+    let scan = Stats::of(time_batches(&mut |u| {
+        let best = map
+            .neurons()
+            .iter()
+            .map(|nr| (u - nr.w).norm_squared())
+            .fold(f64::INFINITY, f64::min);
+        black_box(best);
+    }));
+    let ls = Stats::of(learning);
+    let bs = Stats::of(baseline);
+    Ok(BenchReport {
+        training_targets: n,
+        neurons: cfg.som.neurons,
+        sampling_s: Stats::of(sampling),
+        learning_over_cell_only: ls.p50 / bs.p50,
+        learning_s: ls,
+        training_total_s: Stats::of(total),
+        baseline_cell_only_s: bs,
+        lookup_trapezoid_over_scan: lt.p50 / scan.p50,
+        lookup_paper_us: lp,
+        lookup_trapezoid_us: lt,
+        baseline_nearest_scan_us: scan,
+        output_lambda: cfg.som.output.lambda,
+    })
+}

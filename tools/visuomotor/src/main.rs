@@ -20,6 +20,22 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// The main job: train the maps if the map file does not exist yet,
+    /// evaluate them on the config's test targets and write the figures.
+    Run {
+        /// Config file.
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// Map file, trained first if missing.
+        #[arg(long, default_value = "out/maps.vmmap")]
+        maps: PathBuf,
+        /// Seed of training and of the test targets.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output directory for the report and figures.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
     /// Train both maps on sampled targets and write a map file.
     Train {
         /// Config file.
@@ -66,6 +82,39 @@ enum Cmd {
         #[arg(long, hide = true)]
         oracle: Option<String>,
     },
+    /// Draw figures like the paper's Fig. 3 and 4 (one PNG per camera): arm
+    /// poses, targets (rings; grey where that camera cannot see them) and
+    /// reached end-effector positions (crosses).
+    Figure {
+        /// Config file.
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// Map file from `visuomotor train`.
+        #[arg(long, default_value = "out/maps.vmmap")]
+        maps: PathBuf,
+        /// Test targets drawn per figure.
+        #[arg(long, default_value_t = 12)]
+        targets: usize,
+        /// Seed of the test targets.
+        #[arg(long, default_value_t = 2)]
+        seed: u64,
+        /// Output directory.
+        #[arg(long, default_value = "out/figures")]
+        out: PathBuf,
+    },
+    /// Benchmark training and one map lookup; prints JSON with medians,
+    /// percentiles and ratios against baselines measured in the same run.
+    Bench {
+        /// Config file.
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// Training repetitions.
+        #[arg(long, default_value_t = 5)]
+        train_runs: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
 }
 
 fn main() -> ExitCode {
@@ -81,6 +130,73 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.cmd {
+        Cmd::Run {
+            config,
+            maps,
+            seed,
+            out,
+        } => {
+            let cfg = Config::load(&config)?;
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            if !maps.exists() {
+                eprintln!(
+                    "no map file at {}: training {} targets (seed {seed})",
+                    maps.display(),
+                    cfg.training.targets
+                );
+                let bar = progress_bar(cfg.training.targets as u64, false);
+                let (file, report) =
+                    visuomotor::train::train(&cfg, seed, cfg.training.targets, 30, |d| {
+                        bar.set_position(d as u64)
+                    })?;
+                bar.finish_and_clear();
+                if let Some(dir) = maps.parent().filter(|p| !p.as_os_str().is_empty()) {
+                    std::fs::create_dir_all(dir)
+                        .with_context(|| format!("creating {}", dir.display()))?;
+                }
+                file.save(&maps)
+                    .with_context(|| format!("writing {}", maps.display()))?;
+                let train_path = out.join("train.json");
+                std::fs::write(&train_path, serde_json::to_string_pretty(&report)?)
+                    .with_context(|| format!("writing {}", train_path.display()))?;
+                println!(
+                    "trained in {:.2} s (learning {:.2} s, sampling {:.2} s) -> {}",
+                    report.learning_s + report.sampling_s,
+                    report.learning_s,
+                    report.sampling_s,
+                    maps.display()
+                );
+            }
+            let file = MapFile::load(&maps)?;
+            check_maps_match(&cfg, &file)?;
+            let (report, results) =
+                visuomotor::eval::evaluate(&cfg, &file, cfg.eval.targets, seed.wrapping_add(1))?;
+            let eval_path = out.join("eval.json");
+            std::fs::write(&eval_path, serde_json::to_string_pretty(&report)?)
+                .with_context(|| format!("writing {}", eval_path.display()))?;
+            let cell = visuomotor::setup::build_cell(&cfg);
+            let figs =
+                visuomotor::figure::draw_fig3_fig4(&cell, &results, &out.join("figures"), 12)?;
+            println!(
+                "eval on {} targets: mean error {:.3} px (median {:.3}, p95 {:.3}), after one feedback step {:.4} px; \
+                 {} colliding poses, min clearance {:.1} mm; maps agree to {:.2} deg (median); workspace spans {:.0} px",
+                report.targets,
+                report.mean_error_px,
+                report.median_error_px,
+                report.p95_error_px,
+                report.mean_error_px_feedback,
+                report.colliding_poses,
+                report.min_clearance_m * 1e3,
+                report.map_agreement_median_deg,
+                report.workspace_extent_px
+            );
+            println!(
+                "wrote {} and {} figures in {}",
+                eval_path.display(),
+                figs.len(),
+                out.join("figures").display()
+            );
+        }
         Cmd::Train {
             config,
             seed,
@@ -160,6 +276,40 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             } else {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             }
+        }
+        Cmd::Figure {
+            config,
+            maps,
+            targets,
+            seed,
+            out,
+        } => {
+            let cfg = Config::load(&config)?;
+            let file = MapFile::load(&maps)?;
+            check_maps_match(&cfg, &file)?;
+            anyhow::ensure!(
+                (1..=1000).contains(&targets),
+                "--targets must be in 1..=1000, got {targets}"
+            );
+            // Draw enough test targets that both kinds are present.
+            let (_, results) = visuomotor::eval::evaluate(&cfg, &file, targets * 20, seed)?;
+            let cell = visuomotor::setup::build_cell(&cfg);
+            for p in visuomotor::figure::draw_fig3_fig4(&cell, &results, &out, targets)? {
+                println!("{}", p.display());
+            }
+        }
+        Cmd::Bench {
+            config,
+            train_runs,
+            seed,
+        } => {
+            let cfg = Config::load(&config)?;
+            anyhow::ensure!(
+                (1..=100).contains(&train_runs),
+                "--train-runs must be in 1..=100, got {train_runs}"
+            );
+            let report = visuomotor::bench::run(&cfg, train_runs, seed)?;
+            println!("{}", serde_json::to_string_pretty(&report)?);
         }
     }
     Ok(())

@@ -1,0 +1,3 @@
+//! Integration tests: the learner against the real simulated cell.
+
+mod learning;
