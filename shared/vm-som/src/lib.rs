@@ -29,7 +29,9 @@ pub use learn::{
     LearnStats, Manipulability, Schedule, Schedules, StepOutcome,
 };
 pub use linalg::{pseudo_inverse, RankPolicy};
-pub use map::{Map, MapError, MapInit, Neuron, Output, OutputParams, OutputRule, Ranking};
+pub use map::{
+    input_from, Map, MapError, MapInit, Neuron, Output, OutputParams, OutputRule, Ranking,
+};
 
 /// The scalar type.
 pub type Real = f64;

@@ -315,9 +315,7 @@ impl Map {
     /// The map's input for a set of camera sightings, if both of its cameras
     /// see the point.
     pub fn input_from(&self, sightings: &[vm_cell::Sighting; NUM_CAMERAS]) -> Option<InVec> {
-        let a = sightings[self.cameras[0]]?;
-        let b = sightings[self.cameras[1]]?;
-        Some(InVec::new(a[0], a[1], b[0], b[1]))
+        input_from(self.cameras, sightings)
     }
 
     /// Eq. (8): orders the `keep` neurons nearest to `u` into `ranking`
@@ -362,6 +360,21 @@ impl Map {
             nearest_distance_px: d2.sqrt(),
             neighbours: ranking.ranked().len(),
         }
+    }
+
+    /// One visual-feedback correction, Eq. (10): from the reached pose
+    /// `theta0` and the observed end effector `v0`, returns
+    /// `θ0 + Σ g J_i† (u − v0) / Σ g` over the neurons ranked for `u`.
+    pub fn feedback_step(
+        &self,
+        u: &InVec,
+        theta0: &JointVec,
+        v0: &InVec,
+        params: &OutputParams,
+        ranking: &mut Ranking,
+    ) -> JointVec {
+        self.rank_neurons(u, params.neighbours(self.len()), ranking);
+        theta0 + self.blend(ranking.ranked(), params.lambda, |_| u - v0, false)
     }
 
     /// `Σ g (base_i + J_i† e_i) / Σ g` over `ranked`, with `base_i = θ_i` if
@@ -470,6 +483,16 @@ impl Map {
     pub(crate) fn refresh(&mut self, i: usize) {
         self.derived[i] = derive(&self.neurons[i].jac, self.rank);
     }
+}
+
+/// The 4-D input of a map reading `cameras`, if both of them see the point.
+pub fn input_from(
+    cameras: [usize; 2],
+    sightings: &[vm_cell::Sighting; NUM_CAMERAS],
+) -> Option<InVec> {
+    let a = sightings[cameras[0]]?;
+    let b = sightings[cameras[1]]?;
+    Some(InVec::new(a[0], a[1], b[0], b[1]))
 }
 
 /// Eq. (3) without the cutoff (the caller ranks only neurons above it).

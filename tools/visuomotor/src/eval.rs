@@ -7,7 +7,7 @@ use serde::Serialize;
 use vm_cell::{TargetView, NUM_CAMERAS};
 use vm_config::Config;
 use vm_mapfile::MapFile;
-use vm_som::{InVec, JointVec, Map, OutputParams, Ranking};
+use vm_som::{InVec, JointVec, Map, Ranking};
 use vm_world::{SampledTarget, SimCell, Vec3};
 
 /// The JSON summary of `visuomotor eval`.
@@ -126,32 +126,6 @@ pub fn choose_map(maps: &[Map; 2], view: &TargetView) -> Option<(usize, InVec)> 
     (0..2).find_map(|m| maps[m].input_from(&view.image).map(|u| (m, u)))
 }
 
-/// One feedback correction (Eq. 10) from the observed end effector.
-pub fn feedback_step(
-    map: &Map,
-    u: &InVec,
-    theta0: &JointVec,
-    v0: &InVec,
-    params: &OutputParams,
-    ranking: &mut Ranking,
-) -> JointVec {
-    let _ = map.output(u, params, ranking);
-    let mut step = JointVec::zeros();
-    let mut gsum = 0.0;
-    for (order, &(_, idx)) in ranking.ranked().iter().enumerate() {
-        let g = if params.lambda > 0.0 {
-            (-(order as f64) / params.lambda).exp()
-        } else if order == 0 {
-            1.0
-        } else {
-            0.0
-        };
-        step += map.pinv(idx as usize) * (u - v0) * g;
-        gsum += g;
-    }
-    theta0 + step / gsum
-}
-
 /// Evaluates `file` on `n` fresh targets drawn with `seed`.
 pub fn evaluate(
     cfg: &Config,
@@ -193,7 +167,7 @@ pub fn evaluate(
         let theta_fb = match maps[m].input_from(&seen.end_effector) {
             Some(v0) => {
                 let t0 = JointVec::from_column_slice(&seen.joint_rad);
-                feedback_step(&maps[m], &u, &t0, &v0, &params, &mut ranking)
+                maps[m].feedback_step(&u, &t0, &v0, &params, &mut ranking)
             }
             None => theta,
         };

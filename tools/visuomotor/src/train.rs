@@ -113,11 +113,7 @@ pub fn fresh_maps(
     for (m, cams) in cfg.som.map_cameras.iter().enumerate() {
         let seen: Vec<InVec> = views
             .iter()
-            .filter_map(|v| {
-                let a = v.image[cams[0]]?;
-                let b = v.image[cams[1]]?;
-                Some(InVec::new(a[0], a[1], b[0], b[1]))
-            })
+            .filter_map(|v| vm_som::input_from(*cams, &v.image))
             .take(cfg.som.neurons)
             .collect();
         if seen.is_empty() {
