@@ -61,8 +61,9 @@ pub struct Measurement {
     pub joint_rad: [f64; MAX_JOINTS],
     /// Per camera, where the end-effector marker appears, if it is seen.
     pub end_effector: [Sighting; NUM_CAMERAS],
-    /// Shortest distance from each link to any obstacle, in metres
-    /// (0 when touching or penetrating). Entries `n_links..` are unused.
+    /// Shortest distance from each link to any obstacle, in metres; negative
+    /// when the link penetrates an obstacle (minus the depth; a simulated arm
+    /// can, a real one would have stopped). Entries `n_links..` are unused.
     /// This is the `d` of the paper's Eq. (5); a real cell measures it with
     /// proximity sensing, the simulator with parry.
     pub clearance_m: [f64; MAX_JOINTS],

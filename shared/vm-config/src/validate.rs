@@ -277,6 +277,17 @@ fn validate_camera(f: &str, c: &RawCamera) -> VResult<CameraSpec> {
     })
 }
 
+fn output_rule(field: &str, v: &str) -> VResult<vm_som::OutputRule> {
+    match v {
+        "paper" => Ok(vm_som::OutputRule::Paper),
+        "trapezoid" => Ok(vm_som::OutputRule::Trapezoid),
+        other => err(
+            field,
+            format!("must be \"paper\" or \"trapezoid\", got \"{other}\""),
+        ),
+    }
+}
+
 fn validate_som(s: &RawSom, n_joints: usize) -> VResult<SomConfig> {
     let neurons = range("som.neurons", s.neurons as f64, 2.0, 100_000.0)? as usize;
     let mut map_cameras = [[0usize; 2]; 2];
@@ -333,26 +344,8 @@ fn validate_som(s: &RawSom, n_joints: usize) -> VResult<SomConfig> {
             )
         }
     };
-    let rule = match s.output_rule.as_str() {
-        "paper" => vm_som::OutputRule::Paper,
-        "trapezoid" => vm_som::OutputRule::Trapezoid,
-        other => {
-            return err(
-                "som.output_rule",
-                format!("must be \"paper\" or \"trapezoid\", got \"{other}\""),
-            )
-        }
-    };
-    let desire_rule = match s.desire_rule.as_str() {
-        "paper" => vm_som::OutputRule::Paper,
-        "trapezoid" => vm_som::OutputRule::Trapezoid,
-        other => {
-            return err(
-                "som.desire_rule",
-                format!("must be \"paper\" or \"trapezoid\", got \"{other}\""),
-            )
-        }
-    };
+    let rule = output_rule("som.output_rule", &s.output_rule)?;
+    let desire_rule = output_rule("som.desire_rule", &s.desire_rule)?;
     let weight_cutoff = range("som.weight_cutoff", s.weight_cutoff, 1e-12, 0.999)?;
     let sc = &s.schedule;
     let schedules = Schedules {
@@ -395,12 +388,13 @@ fn validate_som(s: &RawSom, n_joints: usize) -> VResult<SomConfig> {
             babble_tries: range("som.babble_tries", s.babble_tries as f64, 0.0, 10_000.0)? as usize,
             babble_rad: range("som.babble_rad", s.babble_rad, 0.0, 10.0)?,
             desire_rule,
-            settle_from: range("som.settle_from", s.settle_from, 0.0, 1.0)?,
+            carry_theta: s.carry_theta,
         },
         output: OutputParams {
             lambda: range("som.output_lambda", s.output_lambda, 0.0, neurons as f64)?,
             weight_cutoff,
             rule,
+            robust: s.output_robust,
         },
     })
 }

@@ -145,13 +145,12 @@ pub struct LearnParams {
     /// biased θ_i. [`OutputRule::Trapezoid`]: `½ (J_i† + Ĵ†) (W_i − v)` with
     /// `Ĵ†` blended over the ranked neurons, which cancels that term.
     pub desire_rule: OutputRule,
-    /// Training progress in `[0, 1]` from which the *settle* phase runs: the
-    /// k_p term is dropped and each Δθ is projected onto its neuron's row
-    /// space (`J_i† J_i Δθ`). Position keeps being corrected while the
-    /// redundancy already learned (the obstacle-free pose) is kept. This
-    /// removes the steady-state bias `k_p J (I − Ĵ†Ĵ) ξ` that an imperfect
-    /// learned null space leaves in Eq. (24). `1.0` never settles: the paper.
-    pub settle_from: Real,
+    /// When W_i moves by ΔW (Eq. 11), also move θ_i by `J_i† ΔW`, so that
+    /// θ_i keeps reaching W_i instead of lagging behind it at rate ε_θ. W
+    /// keeps jittering by about `sqrt(ε_W / 2)` times the spread of its
+    /// inputs; without the carry that jitter becomes θ error. `false` is the
+    /// paper.
+    pub carry_theta: bool,
 }
 
 /// Why a trial did not update the maps, or how it did.
@@ -194,15 +193,20 @@ pub struct LearnStats {
     pub babbled: u64,
 }
 
-/// H_O of Eq. (5): `Σ_l (1 − D0 / (d_l + D0))`; grows with clearance.
+/// H_O of Eq. (5): `Σ_l (1 − D0 / (d_l + D0))`; grows with clearance. For a
+/// penetrating link (d < 0) Eq. (5) is continued linearly, `d / D0`, with the
+/// same value and slope at contact, so a pose inside an obstacle still has a
+/// gradient out of it (Eq. 5 itself would be flat at a clearance of 0).
 pub fn obstacle_term(clearances_m: &[Real], d0_m: Real) -> Real {
     clearances_m
         .iter()
         .map(|&d| {
-            if d.is_finite() {
-                1.0 - d0_m / (d.max(0.0) + d0_m)
-            } else {
+            if d == Real::INFINITY {
                 1.0
+            } else if d >= 0.0 {
+                1.0 - d0_m / (d + d0_m)
+            } else {
+                d / d0_m
             }
         })
         .sum()
@@ -494,17 +498,15 @@ impl CoupledLearner {
             };
             let task = limit_norm(slope * (n.w - v_a), p.max_step_rad);
             let null = xi - pinv * (n.jac * xi);
-            let settling = t.progress >= p.settle_from;
-            let d_theta = if settling {
-                let d = theta_a - n.theta + task;
-                pinv * (n.jac * d)
-            } else {
-                theta_a - n.theta + task + null * kp
-            };
+            let d_theta = theta_a - n.theta + task + null * kp;
 
             let nm = &mut map.neurons_mut()[i];
             // Eq. (11).
-            nm.w += (t.u - n.w) * (eps_w * g);
+            let dw = (t.u - n.w) * (eps_w * g);
+            nm.w += dw;
+            if p.carry_theta {
+                nm.theta += pinv * dw;
+            }
             if t01_sq > TINY_SQ {
                 // Eq. (12)–(14): Widrow–Hoff on the executed step.
                 nm.jac += widrow_hoff_delta(&n.jac, &theta01, &v01) * (eps_j * g);
@@ -569,5 +571,7 @@ mod tests {
         // d = D0 gives 1/2 per link; infinitely far gives 1; touching gives 0.
         let h = obstacle_term(&[0.1, f64::INFINITY, 0.0], 0.1);
         assert!((h - 1.5).abs() < 1e-12);
+        // Inside an obstacle it keeps falling, continuously.
+        assert!((obstacle_term(&[-0.05], 0.1) + 0.5).abs() < 1e-12);
     }
 }

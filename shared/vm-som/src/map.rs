@@ -73,6 +73,9 @@ pub struct OutputParams {
     pub weight_cutoff: Real,
     /// How the local models are combined.
     pub rule: OutputRule,
+    /// Down-weight neurons whose prediction disagrees with the others (see
+    /// [`Map::output`]). `false` is the paper.
+    pub robust: bool,
 }
 
 impl Default for OutputParams {
@@ -81,6 +84,7 @@ impl Default for OutputParams {
             lambda: 1.0,
             weight_cutoff: 1e-3,
             rule: OutputRule::Paper,
+            robust: false,
         }
     }
 }
@@ -341,18 +345,17 @@ impl Map {
     /// Eq. (2)–(3): `θ^out = Σ g (θ_i + J_i† (u − W_i)) / Σ g` over the
     /// neurons ranked by distance to `u`, with `g = exp(−order/λ)` above the
     /// cutoff. Does not allocate once `ranking` has the map's capacity.
+    ///
+    /// With `params.robust`, the weighted mean is refined once by iteratively
+    /// reweighted least squares. Every neuron's term is a prediction of the
+    /// same θ(u), so their image-space disagreement `|J̄ (p_i − θ̄)|` (pixels,
+    /// through the blended J̄) is measured, and terms beyond twice its weighted
+    /// mean lose weight in proportion (Huber). A neuron whose θ went stale
+    /// then cannot pull the output off by pixels.
     pub fn output(&self, u: &InVec, params: &OutputParams, ranking: &mut Ranking) -> Output {
         let k = params.neighbours(self.len());
         self.rank_neurons(u, k, ranking);
-        let theta = match params.rule {
-            OutputRule::Paper => self.blend(
-                ranking.ranked(),
-                params.lambda,
-                |i| u - self.neurons[i].w,
-                true,
-            ),
-            OutputRule::Trapezoid => self.blend_trapezoid(ranking.ranked(), params.lambda, u),
-        };
+        let theta = self.combine(ranking.ranked(), params, u);
         let (d2, nearest) = ranking.ranked()[0];
         Output {
             theta_rad: theta,
@@ -402,27 +405,73 @@ impl Map {
         sum / gsum
     }
 
-    /// [`OutputRule::Trapezoid`] over `ranked`:
-    /// `Σg (θ_i + ½ (J_i† + Ĵ†)(u − W_i)) / Σg`, where `Ĵ†` is the slope at
-    /// `u` from [`Map::slope_at`].
-    pub(crate) fn blend_trapezoid(
-        &self,
-        ranked: &[(Real, u32)],
-        lambda: Real,
-        u: &InVec,
-    ) -> JointVec {
-        let slope = self.slope_at(ranked, lambda, u);
-        let mut sum = JointVec::zeros();
-        let mut gsum = 0.0;
-        for (order, &(_, idx)) in ranked.iter().enumerate() {
-            let i = idx as usize;
-            let g = order_weight(order, lambda);
+    /// The output rule and the robust refinement over `ranked`.
+    fn combine(&self, ranked: &[(Real, u32)], params: &OutputParams, u: &InVec) -> JointVec {
+        let slope = match params.rule {
+            OutputRule::Paper => None,
+            OutputRule::Trapezoid => Some(self.slope_at(ranked, params.lambda, u)),
+        };
+        let predict = |i: usize| -> JointVec {
             let n = &self.neurons[i];
             let p = &self.derived[i].pinv;
-            sum += (n.theta + (p + slope) * (u - n.w) * 0.5) * g;
+            match &slope {
+                None => n.theta + p * (u - n.w),
+                Some(s) => n.theta + (p + s) * (u - n.w) * 0.5,
+            }
+        };
+        let (mut sum, mut gsum) = (JointVec::zeros(), 0.0);
+        let mut jbar = crate::Jacobian::zeros();
+        for (order, &(_, idx)) in ranked.iter().enumerate() {
+            let g = order_weight(order, params.lambda);
+            sum += predict(idx as usize) * g;
             gsum += g;
+            if params.robust {
+                jbar += self.neurons[idx as usize].jac * g;
+            }
         }
-        sum / gsum
+        let mut mean = sum / gsum;
+        if !params.robust || ranked.len() < 3 {
+            return mean;
+        }
+        let jbar = jbar / gsum;
+        // Two passes of iteratively reweighted least squares with a Huber
+        // weight; the scale is the weighted median of the deviations, which
+        // the outliers themselves cannot inflate. At most 64 neighbours are
+        // reweighted (fixed scratch; the cycle path must not allocate).
+        const MAX_ROBUST: usize = 64;
+        let k = ranked.len().min(MAX_ROBUST);
+        let mut dev = [(0.0, 0.0); MAX_ROBUST];
+        for _ in 0..2 {
+            for (order, &(_, idx)) in ranked.iter().take(k).enumerate() {
+                let d = (jbar * (predict(idx as usize) - mean)).norm();
+                dev[order] = (d, order_weight(order, params.lambda));
+            }
+            let mut sorted = dev;
+            sorted[..k].sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+            let half: Real = sorted[..k].iter().map(|x| x.1).sum::<Real>() / 2.0;
+            let mut acc = 0.0;
+            let mut median = sorted[k - 1].0;
+            for &(d, w) in &sorted[..k] {
+                acc += w;
+                if acc >= half {
+                    median = d;
+                    break;
+                }
+            }
+            let limit = 2.0 * median;
+            if !(limit > 0.0) {
+                return mean;
+            }
+            let (mut s2, mut w2) = (JointVec::zeros(), 0.0);
+            for (order, &(_, idx)) in ranked.iter().take(k).enumerate() {
+                let (d, g) = dev[order];
+                let w = g * if d > limit { limit / d } else { 1.0 };
+                s2 += predict(idx as usize) * w;
+                w2 += w;
+            }
+            mean = s2 / w2;
+        }
+        mean
     }
 
     /// Estimates J† at `u` from the ranked neurons' J_k† by weighted local
@@ -557,6 +606,7 @@ mod tests {
             lambda: 0.0,
             weight_cutoff: 1e-3,
             rule: OutputRule::Paper,
+            robust: false,
         };
         // Nearest is neuron 1 at u=100: θ = 1 + (130 - 100) / 100.
         let out = map.output(&InVec::new(130.0, 0.0, 0.0, 0.0), &p, &mut r);
@@ -576,6 +626,7 @@ mod tests {
                 lambda: 2.0,
                 weight_cutoff: 1e-6,
                 rule,
+                robust: false,
             };
             let out = map.output(&InVec::new(170.0, 0.0, 20.0, 0.0), &p, &mut r);
             assert_eq!(out.neighbours, 3);
@@ -613,6 +664,7 @@ mod tests {
             lambda: 1e9,
             weight_cutoff: 1e-6,
             rule: OutputRule::Trapezoid,
+            robust: false,
         };
         let exact = 2.0;
         let trap = map.output(&u, &p, &mut r).theta_rad[0];
@@ -622,6 +674,55 @@ mod tests {
         assert!(
             (paper - exact).abs() > 0.4,
             "Eq. (2) {paper} should carry the ½ d² error"
+        );
+    }
+
+    #[test]
+    fn robust_output_discounts_a_stale_neuron() {
+        // Five neurons encode θ0 = u_a / 100 exactly; one has a stale θ that
+        // is off by 0.2 rad (20 px through its J).
+        let mk = |x: f64, stale: bool| {
+            let mut jac = Jacobian::zeros();
+            jac[(0, 0)] = 100.0;
+            jac[(2, 1)] = 50.0;
+            let mut theta = JointVec::zeros();
+            theta[0] = x / 100.0 + if stale { 0.2 } else { 0.0 };
+            Neuron {
+                w: InVec::new(x, 0.0, 0.0, 0.0),
+                jac,
+                theta,
+                xi_m: JointVec::zeros(),
+                xi_o: JointVec::zeros(),
+            }
+        };
+        let rank = RankPolicy {
+            max_rank: 2,
+            relative_tolerance: 1e-9,
+        };
+        let ns = vec![
+            mk(90.0, false),
+            mk(110.0, true),
+            mk(80.0, false),
+            mk(120.0, false),
+            mk(70.0, false),
+        ];
+        let map = Map::from_parts([0, 2], 2, rank, ns).unwrap();
+        let mut r = Ranking::with_capacity(5);
+        let u = InVec::new(100.0, 0.0, 0.0, 0.0);
+        let mut p = OutputParams {
+            lambda: 2.0,
+            weight_cutoff: 1e-6,
+            rule: OutputRule::Paper,
+            robust: false,
+        };
+        let plain = (map.output(&u, &p, &mut r).theta_rad[0] - 1.0).abs();
+        p.robust = true;
+        let robust = (map.output(&u, &p, &mut r).theta_rad[0] - 1.0).abs();
+        // A Huber weight keeps `limit / deviation` of a gross outlier's weight,
+        // so the pull shrinks by about that factor (here ~0.6), not to zero.
+        assert!(
+            robust < 0.65 * plain,
+            "robust error {robust} vs plain {plain}"
         );
     }
 

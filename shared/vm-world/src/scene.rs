@@ -60,18 +60,27 @@ impl Scene {
         out
     }
 
-    /// Shortest distance from a capsule (segment `a`–`b`, radius `r`) to any
-    /// obstacle, metres; 0 when touching or penetrating, infinity when the
-    /// scene is empty.
+    /// Signed clearance of a capsule (segment `a`–`b`, radius `r`) to the
+    /// nearest obstacle, metres: the gap when apart, minus the penetration
+    /// depth when overlapping (so a pose inside an obstacle still has a
+    /// direction out of it), infinity when the scene is empty.
     pub fn capsule_clearance_m(&self, a: Vec3, b: Vec3, radius_m: Real) -> Real {
         let capsule = Capsule::new(a, b, radius_m);
         let id = Pose::identity();
         self.shapes
             .iter()
             .map(|(pose, cuboid)| {
-                query::distance(&id, &capsule, pose, cuboid)
+                let d = query::distance(&id, &capsule, pose, cuboid)
                     .map(|d| d.distance)
-                    .unwrap_or(0.0)
+                    .unwrap_or(0.0);
+                if d > 0.0 {
+                    return d;
+                }
+                // Penetrating (or touching): the contact query's depth.
+                query::contact(&id, &capsule, pose, cuboid, 0.0)
+                    .ok()
+                    .flatten()
+                    .map_or(0.0, |c| c.dist.min(0.0))
             })
             .fold(Real::INFINITY, Real::min)
     }
@@ -123,8 +132,9 @@ mod tests {
         let s = unit_box_at_origin();
         let d = s.capsule_clearance_m(Vec3::new(1.5, -1.0, 0.0), Vec3::new(1.5, 1.0, 0.0), 0.25);
         assert!((d - 0.75).abs() < 1e-6, "{d}"); // GJK converges to ~1 nm
+                                                 // Overlapping by 0.1 m: the clearance is minus the penetration depth.
         let d = s.capsule_clearance_m(Vec3::new(0.6, 0.0, 0.0), Vec3::new(2.0, 0.0, 0.0), 0.2);
-        assert_eq!(d, 0.0);
+        assert!((d + 0.1).abs() < 1e-6, "{d}");
     }
 
     #[test]

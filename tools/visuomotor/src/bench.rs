@@ -50,7 +50,8 @@ pub struct BenchReport {
     pub sampling_s: Stats,
     /// Wall time of learning, s.
     pub learning_s: Stats,
-    /// Sampling plus learning, s.
+    /// `visuomotor train` as a whole: sampling and learning overlapped on
+    /// two threads, wall time, s.
     pub training_total_s: Stats,
     /// Baseline: the cell moves and measurements the learning needs (three
     /// per target), without any learning, s.
@@ -82,7 +83,9 @@ pub fn run(cfg: &Config, train_runs: usize, seed: u64) -> anyhow::Result<BenchRe
         let (file, _, _, tl) = learn(cfg, &targets, s, 1, |_| {})?;
         sampling.push(ts);
         learning.push(tl);
-        total.push(ts + tl);
+        let t0 = Instant::now();
+        black_box(crate::train::train(cfg, s, n, 1, |_| {})?);
+        total.push(t0.elapsed().as_secs_f64());
         // Baseline: what the cell costs for the same trials, no learning.
         let cell = build_cell(cfg);
         let nj = cfg.arm.joints.len();

@@ -77,10 +77,16 @@ enum Cmd {
         /// Override the output rule: paper (Eq. 2) or trapezoid [default: som.output_rule].
         #[arg(long)]
         output_rule: Option<String>,
+        /// Override robust reweighting of the output: true or false [default: som.output_robust].
+        #[arg(long)]
+        output_robust: Option<bool>,
         /// Diagnostic: replace each neuron's θ and J by ground truth (keeps W
         /// and the redundancy choice), to see the representation limit.
         #[arg(long, hide = true)]
         oracle: Option<String>,
+        /// Diagnostic: write per-target results as CSV (x, y, z, map, error_px).
+        #[arg(long, hide = true)]
+        dump: Option<PathBuf>,
     },
     /// Draw figures like the paper's Fig. 3 and 4 (one PNG per camera): arm
     /// poses, targets (rings; grey where that camera cannot see them) and
@@ -160,8 +166,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 std::fs::write(&train_path, serde_json::to_string_pretty(&report)?)
                     .with_context(|| format!("writing {}", train_path.display()))?;
                 println!(
-                    "trained in {:.2} s (learning {:.2} s, sampling {:.2} s) -> {}",
-                    report.learning_s + report.sampling_s,
+                    "trained in {:.2} s wall (learning {:.2} s, sampling {:.2} s on a second thread) -> {}",
+                    report.wall_s,
                     report.learning_s,
                     report.sampling_s,
                     maps.display()
@@ -222,9 +228,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             } else {
                 let last = report.curve.last();
                 println!(
-                    "trained {} targets ({} neurons per map) in {:.2} s learning + {:.2} s sampling; last-window error {:.3} px -> {}",
+                    "trained {} targets ({} neurons per map) in {:.2} s wall (learning {:.2} s, sampling {:.2} s overlapped); last-window error {:.3} px -> {}",
                     report.targets,
                     report.neurons,
+                    report.wall_s,
                     report.learning_s,
                     report.sampling_s,
                     last.map_or(f64::NAN, |c| c.mean_error_px),
@@ -241,6 +248,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             output_lambda,
             output_rule,
             oracle,
+            dump,
+            output_robust,
         } => {
             let mut cfg = Config::load(&config)?;
             if let Some(l) = output_lambda {
@@ -249,6 +258,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     "--output-lambda must be a finite number >= 0, got {l}"
                 );
                 cfg.som.output.lambda = l;
+            }
+            if let Some(r) = output_robust {
+                cfg.som.output.robust = r;
             }
             match output_rule.as_deref() {
                 None => {}
@@ -270,7 +282,69 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             let n = targets.unwrap_or(cfg.eval.targets);
             anyhow::ensure!(n >= 1, "--targets must be at least 1");
-            let (report, _) = visuomotor::eval::evaluate(&cfg, &file, n, seed)?;
+            let (report, results) = visuomotor::eval::evaluate(&cfg, &file, n, seed)?;
+            if let Some(path) = dump {
+                let mut csv = String::from("x_m,y_m,z_m,map,both,error_px,clamped,theta_deg\n");
+                let cell = visuomotor::setup::build_cell(&cfg);
+                for r in &results {
+                    let p = r.target.position_m;
+                    let nj = cfg.arm.joints.len();
+                    let mut t = r.theta.as_slice()[..nj].to_vec();
+                    let clamped = cell.arm().clamp_to_limits(&mut t);
+                    let deg: Vec<String> = r.theta.as_slice()[..nj]
+                        .iter()
+                        .map(|x| format!("{:.1}", x.to_degrees()))
+                        .collect();
+                    csv += &format!(
+                        "{},{},{},{},{},{},{},{}\n",
+                        p.x,
+                        p.y,
+                        p.z,
+                        r.map + 1,
+                        r.both,
+                        r.error_px,
+                        clamped,
+                        deg.join(" ")
+                    );
+                }
+                std::fs::write(&path, csv)
+                    .with_context(|| format!("writing {}", path.display()))?;
+                let mut ncsv = String::from(
+                    "map,w0,w1,w2,w3,self_error_px,manipulability,xi_norm,clearance_m,theta_deg\n",
+                );
+                for (m, map) in file.maps.iter().enumerate() {
+                    let [a, b] = map.cameras();
+                    for (i, nr) in map.neurons().iter().enumerate() {
+                        let nj = cfg.arm.joints.len();
+                        let t = &nr.theta.as_slice()[..nj];
+                        let pr = cell.true_projection(cell.arm().end_effector(t));
+                        let err = match (pr[a], pr[b]) {
+                            (Some(pa), Some(pb)) => visuomotor_err(pa, pb, &nr.w),
+                            _ => f64::INFINITY,
+                        };
+                        let deg: Vec<String> =
+                            t.iter().map(|x| format!("{:.1}", x.to_degrees())).collect();
+                        let xi = nr.xi_m * cfg.som.learn.alpha_m + nr.xi_o * cfg.som.learn.alpha_o;
+                        ncsv += &format!(
+                            "{},{},{},{},{},{},{},{},{},{}
+",
+                            m + 1,
+                            nr.w[0],
+                            nr.w[1],
+                            nr.w[2],
+                            nr.w[3],
+                            err,
+                            map.manipulability(i),
+                            xi.norm(),
+                            cell.min_clearance_m(t),
+                            deg.join(" ")
+                        );
+                    }
+                }
+                let npath = path.with_extension("neurons.csv");
+                std::fs::write(&npath, ncsv)
+                    .with_context(|| format!("writing {}", npath.display()))?;
+            }
             if json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {
@@ -313,6 +387,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+fn visuomotor_err(pa: [f64; 2], pb: [f64; 2], w: &vm_som::InVec) -> f64 {
+    0.5 * (((pa[0] - w[0]).powi(2) + (pa[1] - w[1]).powi(2)).sqrt()
+        + ((pb[0] - w[2]).powi(2) + (pb[1] - w[3]).powi(2)).sqrt())
 }
 
 /// The map file must fit the config: same joint count and camera pairs.

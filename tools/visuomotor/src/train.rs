@@ -35,9 +35,13 @@ pub struct TrainReport {
     pub targets: usize,
     /// Neurons per map.
     pub neurons: usize,
-    /// Wall time to sample the targets (ground-truth rejection sampling), s.
+    /// Wall time of the whole training (sampling and learning overlap on
+    /// two threads), s.
+    pub wall_s: f64,
+    /// Time the sampler thread spent sampling (ground-truth rejection
+    /// sampling), s.
     pub sampling_s: f64,
-    /// Wall time of the learning itself, s.
+    /// Wall time of the learning (including any wait for targets), s.
     pub learning_s: f64,
     /// Learner counters.
     pub trials_map1_updated: u64,
@@ -47,6 +51,7 @@ pub struct TrainReport {
     pub trials_end_effector_unseen: u64,
     /// Trials learned from a babbling pose (bootstrap).
     pub trials_babbled: u64,
+
     /// The learning curve.
     pub curve: Vec<CurvePoint>,
     /// Why drawn targets were rejected.
@@ -141,19 +146,65 @@ pub fn learn(
     targets: &[SampledTarget],
     seed: u64,
     curve_points: usize,
+    on_progress: impl FnMut(usize),
+) -> anyhow::Result<(MapFile, LearnStats, Vec<CurvePoint>, f64)> {
+    learn_stream(
+        cfg,
+        targets.iter().map(|t| t.view),
+        targets.len(),
+        seed,
+        curve_points,
+        on_progress,
+    )
+}
+
+/// Learns `total` targets as they arrive from `targets`, in order (so the
+/// result does not depend on how fast they arrive). The first ones seed W;
+/// the stream is read ahead only as far as that needs.
+pub fn learn_stream(
+    cfg: &Config,
+    targets: impl Iterator<Item = TargetView>,
+    total: usize,
+    seed: u64,
+    curve_points: usize,
     mut on_progress: impl FnMut(usize),
 ) -> anyhow::Result<(MapFile, LearnStats, Vec<CurvePoint>, f64)> {
     let mut cell = build_cell(cfg);
     let mut rng = Pcg64Mcg::seed_from_u64(streams::derive(seed, streams::LEARNER));
-    let views: Vec<TargetView> = targets.iter().map(|t| t.view).collect();
     let started = Instant::now();
+    let mut targets = targets.take(total);
+    // Read ahead until each map has a neuron's worth of W seeds.
+    let mut views: Vec<TargetView> = Vec::with_capacity(total);
+    let seen_by =
+        |v: &TargetView, m: usize| vm_som::input_from(cfg.som.map_cameras[m], &v.image).is_some();
+    let mut counts = [0usize; 2];
+    while counts.iter().any(|&c| c < cfg.som.neurons) {
+        let Some(v) = targets.next() else { break };
+        for (m, c) in counts.iter_mut().enumerate() {
+            *c += usize::from(seen_by(&v, m));
+        }
+        views.push(v);
+    }
     let maps = fresh_maps(cfg, &views, &mut rng)?;
     let mut learner = CoupledLearner::new(maps, cfg.som.learn);
-    let total = views.len();
+    let buffered = views.len();
     let window = (total / curve_points.max(1)).max(1);
     let mut curve = Vec::new();
     let (mut sum0, mut sum1, mut count) = (0.0, 0.0, 0usize);
-    for (i, view) in views.iter().enumerate() {
+    let mut rest = targets;
+    for i in 0..total {
+        let view = if i < buffered {
+            views[i]
+        } else {
+            match rest.next() {
+                Some(v) => {
+                    views.push(v);
+                    v
+                }
+                None => break,
+            }
+        };
+        let view = &view;
         let progress = if total > 1 {
             i as f64 / (total - 1) as f64
         } else {
@@ -193,7 +244,7 @@ pub fn learn(
     let stats = learner.stats();
     let file = MapFile {
         seed,
-        training_targets: total as u64,
+        training_targets: views.len() as u64,
         maps: learner.into_maps(),
         database: views,
     };
@@ -208,18 +259,52 @@ pub fn train(
     curve_points: usize,
     on_progress: impl FnMut(usize),
 ) -> anyhow::Result<(MapFile, TrainReport)> {
+    // Sampling (ground-truth rejection sampling) runs on its own thread and
+    // hands targets to the learner in order through a bounded channel, so the
+    // two cores overlap the two jobs. The result is the same as sampling
+    // first: the learner sees the same sequence.
+    let (tx, rx) = crossbeam_channel::bounded::<SampledTarget>(1024);
     let t0 = Instant::now();
-    let (targets, counts) = sample_targets(
-        cfg,
-        streams::derive(seed, streams::TRAIN_TARGETS),
-        n_targets,
-    )?;
-    let sampling_s = t0.elapsed().as_secs_f64();
-    let (file, stats, curve, learning_s) = learn(cfg, &targets, seed, curve_points, on_progress)?;
+    let (learned, sampled) = std::thread::scope(|scope| {
+        let sampler = scope.spawn(move || -> anyhow::Result<(SampleCounts, f64)> {
+            let cell = build_cell(cfg);
+            let mut sampler = build_sampler(cfg, streams::derive(seed, streams::TRAIN_TARGETS));
+            let mut busy = 0.0;
+            for i in 0..n_targets {
+                let t = Instant::now();
+                let target = sampler
+                    .sample(&cell)
+                    .with_context(|| format!("sampling target {} of {n_targets}", i + 1))?;
+                busy += t.elapsed().as_secs_f64();
+                if tx.send(target).is_err() {
+                    break; // the learner stopped early
+                }
+            }
+            Ok((sampler.counts(), busy))
+        });
+        let learned = learn_stream(
+            cfg,
+            rx.iter().map(|t| t.view),
+            n_targets,
+            seed,
+            curve_points,
+            on_progress,
+        );
+        (learned, sampler.join().expect("sampler thread panicked"))
+    });
+    let wall_s = t0.elapsed().as_secs_f64();
+    let (counts, sampling_s) = sampled?;
+    let (file, stats, curve, learning_s) = learned?;
+    anyhow::ensure!(
+        file.training_targets as usize == n_targets,
+        "the sampler stopped after {} of {n_targets} targets",
+        file.training_targets
+    );
     let report = TrainReport {
         seed,
         targets: n_targets,
         neurons: cfg.som.neurons,
+        wall_s,
         sampling_s,
         learning_s,
         trials_map1_updated: stats.updates[0],
