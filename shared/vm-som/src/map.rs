@@ -419,36 +419,43 @@ impl Map {
                 Some(s) => n.theta + (p + s) * (u - n.w) * 0.5,
             }
         };
-        let (mut sum, mut gsum) = (JointVec::zeros(), 0.0);
-        let mut jbar = crate::Jacobian::zeros();
-        for (order, &(_, idx)) in ranked.iter().enumerate() {
-            let g = order_weight(order, params.lambda);
-            sum += predict(idx as usize) * g;
-            gsum += g;
-            if params.robust {
-                jbar += self.neurons[idx as usize].jac * g;
-            }
-        }
-        let mut mean = sum / gsum;
         if !params.robust || ranked.len() < 3 {
-            return mean;
+            let (mut sum, mut gsum) = (JointVec::zeros(), 0.0);
+            for (order, &(_, idx)) in ranked.iter().enumerate() {
+                let g = order_weight(order, params.lambda);
+                sum += predict(idx as usize) * g;
+                gsum += g;
+            }
+            return sum / gsum;
         }
-        let jbar = jbar / gsum;
         // Two passes of iteratively reweighted least squares with a Huber
         // weight; the scale is the weighted median of the deviations, which
-        // the outliers themselves cannot inflate. At most 64 neighbours are
-        // reweighted (fixed scratch; the cycle path must not allocate).
+        // the outliers themselves cannot inflate. At most 64 neighbours take
+        // part (fixed scratch on the stack: the cycle path must not allocate).
         const MAX_ROBUST: usize = 64;
         let k = ranked.len().min(MAX_ROBUST);
+        let mut pred = [JointVec::zeros(); MAX_ROBUST];
+        let mut weight = [0.0; MAX_ROBUST];
+        let (mut sum, mut gsum) = (JointVec::zeros(), 0.0);
+        let mut jbar = crate::Jacobian::zeros();
+        for (order, &(_, idx)) in ranked.iter().take(k).enumerate() {
+            let g = order_weight(order, params.lambda);
+            pred[order] = predict(idx as usize);
+            weight[order] = g;
+            sum += pred[order] * g;
+            gsum += g;
+            jbar += self.neurons[idx as usize].jac * g;
+        }
+        let jbar = jbar / gsum;
+        let mut mean = sum / gsum;
         let mut dev = [(0.0, 0.0); MAX_ROBUST];
         for _ in 0..2 {
-            for (order, &(_, idx)) in ranked.iter().take(k).enumerate() {
-                let d = (jbar * (predict(idx as usize) - mean)).norm();
-                dev[order] = (d, order_weight(order, params.lambda));
+            for o in 0..k {
+                dev[o] = ((jbar * (pred[o] - mean)).norm(), weight[o]);
             }
             let mut sorted = dev;
             sorted[..k].sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-            let half: Real = sorted[..k].iter().map(|x| x.1).sum::<Real>() / 2.0;
+            let half: Real = gsum / 2.0;
             let mut acc = 0.0;
             let mut median = sorted[k - 1].0;
             for &(d, w) in &sorted[..k] {
@@ -463,10 +470,10 @@ impl Map {
                 return mean;
             }
             let (mut s2, mut w2) = (JointVec::zeros(), 0.0);
-            for (order, &(_, idx)) in ranked.iter().take(k).enumerate() {
-                let (d, g) = dev[order];
-                let w = g * if d > limit { limit / d } else { 1.0 };
-                s2 += predict(idx as usize) * w;
+            for o in 0..k {
+                let d = dev[o].0;
+                let w = weight[o] * if d > limit { limit / d } else { 1.0 };
+                s2 += pred[o] * w;
                 w2 += w;
             }
             mean = s2 / w2;

@@ -60,12 +60,14 @@ pub struct BenchReport {
     pub learning_over_cell_only: f64,
     /// One Eq. (2) lookup with the paper's rule, µs per call (batches of 100).
     pub lookup_paper_us: Stats,
-    /// One lookup with the trapezoid rule, µs per call.
+    /// One lookup with the trapezoid rule, not robust, µs per call.
     pub lookup_trapezoid_us: Stats,
+    /// One lookup as configured (the default: trapezoid and robust), µs per call.
+    pub lookup_configured_us: Stats,
     /// Baseline: a nearest-neuron scan (distances only), µs per call.
     pub baseline_nearest_scan_us: Stats,
-    /// Median trapezoid lookup over median nearest scan.
-    pub lookup_trapezoid_over_scan: f64,
+    /// Median configured lookup over median nearest scan.
+    pub lookup_configured_over_scan: f64,
     /// λ used for the lookups.
     pub output_lambda: f64,
 }
@@ -119,17 +121,22 @@ pub fn run(cfg: &Config, train_runs: usize, seed: u64) -> anyhow::Result<BenchRe
         }
         out
     };
-    let mut paper = OutputParams {
-        rule: OutputRule::Paper,
-        ..cfg.som.output
+    let mut lookup = |params: OutputParams| {
+        Stats::of(time_batches(&mut |u| {
+            black_box(map.output(black_box(u), &params, &mut ranking));
+        }))
     };
-    let lp = Stats::of(time_batches(&mut |u| {
-        black_box(map.output(black_box(u), &paper, &mut ranking));
-    }));
-    paper.rule = OutputRule::Trapezoid;
-    let lt = Stats::of(time_batches(&mut |u| {
-        black_box(map.output(black_box(u), &paper, &mut ranking));
-    }));
+    let lp = lookup(OutputParams {
+        rule: OutputRule::Paper,
+        robust: false,
+        ..cfg.som.output
+    });
+    let lt = lookup(OutputParams {
+        rule: OutputRule::Trapezoid,
+        robust: false,
+        ..cfg.som.output
+    });
+    let lc = lookup(cfg.som.output);
     let scan = Stats::of(time_batches(&mut |u| {
         let best = map
             .neurons()
@@ -148,9 +155,10 @@ pub fn run(cfg: &Config, train_runs: usize, seed: u64) -> anyhow::Result<BenchRe
         learning_s: ls,
         training_total_s: Stats::of(total),
         baseline_cell_only_s: bs,
-        lookup_trapezoid_over_scan: lt.p50 / scan.p50,
+        lookup_configured_over_scan: lc.p50 / scan.p50,
         lookup_paper_us: lp,
         lookup_trapezoid_us: lt,
+        lookup_configured_us: lc,
         baseline_nearest_scan_us: scan,
         output_lambda: cfg.som.output.lambda,
     })
