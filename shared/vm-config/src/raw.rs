@@ -87,6 +87,7 @@ pub struct RawSom {
     pub max_step_rad: f64,
     pub babble_tries: usize,
     pub babble_rad: f64,
+    pub babble_until: f64,
     pub desire_rule: String,
     pub carry_theta: bool,
     pub init_theta_spread_rad: f64,
@@ -105,6 +106,7 @@ pub struct RawSchedules {
     pub lambda: [f64; 2],
     pub kp: [f64; 2],
     pub explore_rad: [f64; 2],
+    pub explore_null_rad: [f64; 2],
 }
 
 #[derive(Deserialize, Debug)]

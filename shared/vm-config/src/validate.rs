@@ -357,6 +357,12 @@ fn validate_som(s: &RawSom, n_joints: usize) -> VResult<SomConfig> {
         lambda: schedule("som.schedule.lambda", sc.lambda, 0.0, neurons as f64)?,
         kp: schedule("som.schedule.kp", sc.kp, 0.0, 100.0)?,
         explore_rad: schedule("som.schedule.explore_rad", sc.explore_rad, 0.0, 1.0)?,
+        explore_null_rad: schedule(
+            "som.schedule.explore_null_rad",
+            sc.explore_null_rad,
+            0.0,
+            1.0,
+        )?,
     };
     Ok(SomConfig {
         neurons,
@@ -387,6 +393,7 @@ fn validate_som(s: &RawSom, n_joints: usize) -> VResult<SomConfig> {
             max_step_rad: positive("som.max_step_rad", s.max_step_rad)?,
             babble_tries: range("som.babble_tries", s.babble_tries as f64, 0.0, 10_000.0)? as usize,
             babble_rad: range("som.babble_rad", s.babble_rad, 0.0, 10.0)?,
+            babble_until: range("som.babble_until", s.babble_until, 0.0, 1.0)?,
             desire_rule,
             carry_theta: s.carry_theta,
         },

@@ -91,6 +91,9 @@ pub struct Schedules {
     pub kp: Schedule,
     /// Standard deviation of the exploration added to θ1, radians.
     pub explore_rad: Schedule,
+    /// Standard deviation of exploration added to θ1 *in the null space*
+    /// of the commander's blended J, radians.
+    pub explore_null_rad: Schedule,
 }
 
 /// Which manipulability the ξ_M gradient is learned for.
@@ -139,6 +142,11 @@ pub struct LearnParams {
     pub babble_tries: usize,
     /// Standard deviation of a babbling move, radians per joint.
     pub babble_rad: Real,
+    /// Training progress (0..1) after which the learner no longer babbles:
+    /// a babbling pose has a random redundancy choice, and pulling trained
+    /// neurons towards it late in training costs them pixels of accuracy.
+    /// Later trials whose end effector no map sees are skipped.
+    pub babble_until: Real,
     /// How θ_desire's task term of Eq. (23) extrapolates from the executed
     /// pose to W_i. [`OutputRule::Paper`]: `J_i† (W_i − v)`, which carries the
     /// curvature error `½ dᵀ H d` into every θ update, so the neurons learn a
@@ -334,10 +342,25 @@ impl CoupledLearner {
         let mut meas0 = cell.move_to(&theta0_cmd.as_slice()[..n_joints])?;
         let mut commander = commander;
         let mut babbled = false;
+        let other = 1 - commander;
+        if self.maps[commander]
+            .input_from(&meas0.end_effector)
+            .is_none()
+            && u[other].is_some()
+            && self.maps[other].input_from(&meas0.end_effector).is_some()
+        {
+            // The other map sees both the target and the end effector: let it
+            // take the feedback step instead of babbling.
+            commander = other;
+        }
         if self.maps[commander]
             .input_from(&meas0.end_effector)
             .is_none()
         {
+            if progress >= p.babble_until {
+                self.stats.end_effector_unseen += 1;
+                return Ok(StepOutcome::EndEffectorUnseen);
+            }
             // Babble until some map sees the end effector, then learn with
             // the observed position as target.
             let mut found = false;
@@ -387,6 +410,27 @@ impl CoupledLearner {
             for k in 0..n_joints {
                 theta1_cmd[k] += sigma * gaussian(rng);
             }
+        }
+        let sigma_null = s.explore_null_rad.at(progress);
+        if sigma_null > 0.0 {
+            // Null-space exploration: a step the end effector (to first
+            // order) does not feel, so it can be large enough to measure how
+            // H_O changes along the self-motion, which is what ξ_O needs.
+            let mc = &self.maps[commander];
+            let ranked = self.rankings[commander].ranked();
+            let (mut jbar, mut pbar, mut gs) =
+                (crate::Jacobian::zeros(), crate::JacobianPinv::zeros(), 0.0);
+            for (order, &(_, idx)) in ranked.iter().enumerate() {
+                let g = order_weight(order, lambda);
+                jbar += mc.neurons()[idx as usize].jac * g;
+                pbar += mc.pinv(idx as usize) * g;
+                gs += g;
+            }
+            let mut eta = JointVec::zeros();
+            for k in 0..n_joints {
+                eta[k] = sigma_null * gaussian(rng);
+            }
+            theta1_cmd += eta - (pbar / gs) * ((jbar / gs) * eta);
         }
         let meas1 = cell.move_to(&theta1_cmd.as_slice()[..n_joints])?;
         let theta1 = JointVec::from_column_slice(&meas1.joint_rad);

@@ -284,7 +284,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             anyhow::ensure!(n >= 1, "--targets must be at least 1");
             let (report, results) = visuomotor::eval::evaluate(&cfg, &file, n, seed)?;
             if let Some(path) = dump {
-                let mut csv = String::from("x_m,y_m,z_m,map,both,error_px,clamped,theta_deg\n");
+                let mut csv = String::from(
+                    "x_m,y_m,z_m,map,both,error_px,clamped,clearance_m,links_m,theta_deg\n",
+                );
                 let cell = visuomotor::setup::build_cell(&cfg);
                 for r in &results {
                     let p = r.target.position_m;
@@ -295,8 +297,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                         .iter()
                         .map(|x| format!("{:.1}", x.to_degrees()))
                         .collect();
+                    let mut links = [0.0; vm_cell::MAX_JOINTS];
+                    cell.link_clearances(&t, &mut links);
+                    let links: Vec<String> =
+                        links[..nj].iter().map(|d| format!("{d:.4}")).collect();
                     csv += &format!(
-                        "{},{},{},{},{},{},{},{}\n",
+                        "{},{},{},{},{},{},{},{},{},{}
+",
                         p.x,
                         p.y,
                         p.z,
@@ -304,6 +311,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                         r.both,
                         r.error_px,
                         clamped,
+                        cell.min_clearance_m(&t),
+                        links.join(" "),
                         deg.join(" ")
                     );
                 }
