@@ -79,6 +79,7 @@ pub struct RawSom {
     pub output_lambda: f64,
     pub output_rule: String,
     pub output_robust: bool,
+    pub output_weight_cutoff: f64,
     pub alpha_manipulability: f64,
     pub alpha_obstacle: f64,
     pub d0_m: f64,

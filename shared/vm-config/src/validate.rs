@@ -399,7 +399,12 @@ fn validate_som(s: &RawSom, n_joints: usize) -> VResult<SomConfig> {
         },
         output: OutputParams {
             lambda: range("som.output_lambda", s.output_lambda, 0.0, neurons as f64)?,
-            weight_cutoff,
+            weight_cutoff: range(
+                "som.output_weight_cutoff",
+                s.output_weight_cutoff,
+                1e-12,
+                0.999,
+            )?,
             rule,
             robust: s.output_robust,
         },
