@@ -336,6 +336,12 @@ struct Level {
     e: Vec<f64>,
     /// Right-hand side (restricted residual, scaled by h²).
     f: Vec<f64>,
+    /// Ghost coefficient at the image border: a neighbour outside the image
+    /// reads as `ghost · e_i`, which puts the border wall where the fine
+    /// level has it (half a fine pixel outside the image) on every level.
+    ghost: f64,
+    /// Scratch for this level's residual (no allocation per cycle).
+    r: Vec<f64>,
 }
 
 impl Multigrid {
@@ -346,6 +352,8 @@ impl Multigrid {
             free: kind.iter().map(|&k| k == FREE).collect(),
             e: vec![0.0; w * h],
             f: vec![0.0; w * h],
+            ghost: 0.0,
+            r: vec![0.0; w * h],
         }];
         while {
             let l = levels.last().expect("one level");
@@ -373,12 +381,19 @@ impl Multigrid {
                     }
                 }
             }
+            // Cell size at this level, in fine pixels; the wall lies
+            // a = 1/2 + 1/(2·size) cells from the first centre, and linear
+            // extrapolation through it gives the ghost value e (1 − 1/a).
+            let size = (1usize << levels.len()) as f64;
+            let a = 0.5 + 0.5 / size;
             levels.push(Level {
                 w: cw,
                 h: ch,
                 free,
                 e: vec![0.0; cw * ch],
                 f: vec![0.0; cw * ch],
+                ghost: 1.0 - 1.0 / a,
+                r: vec![0.0; cw * ch],
             });
         }
         Self { levels }
@@ -393,16 +408,16 @@ impl Multigrid {
         }
         // Residual of Δψ = 0, restricted to level 1 as the right-hand side.
         if self.levels.len() > 1 {
-            let r: Vec<f64> = (0..w * h)
-                .map(|i| {
-                    if !self.levels[0].free[i] {
-                        return 0.0;
-                    }
-                    let (x, y) = (i % w, i / w);
-                    neighbour_sum(psi, w, h, x, y) - 4.0 * psi[i]
-                })
-                .collect();
-            restrict(&r, w, h, &mut self.levels[1]);
+            let (lo, hi) = self.levels.split_at_mut(1);
+            let l0 = &mut lo[0];
+            for i in 0..w * h {
+                l0.r[i] = if l0.free[i] {
+                    neighbour_sum(psi, w, h, i % w, i / w) - 4.0 * psi[i]
+                } else {
+                    0.0
+                };
+            }
+            restrict(&l0.r, w, h, &mut hi[0]);
             self.solve_level(1);
             prolong_add(&self.levels[1], psi, &self.levels[0].free, w, h);
         }
@@ -420,45 +435,103 @@ impl Multigrid {
         {
             let l = &mut self.levels[k];
             for _ in 0..sweeps {
-                smooth_rb(&mut l.e, &l.free, Some(&l.f), w, h);
+                smooth_rb_ghost(&mut l.e, &l.free, &l.f, w, h, l.ghost);
             }
         }
         if coarsest {
             return;
         }
-        let r: Vec<f64> = {
-            let l = &self.levels[k];
-            (0..w * h)
-                .map(|i| {
-                    if !l.free[i] {
-                        return 0.0;
-                    }
+        {
+            let (lo, hi) = self.levels.split_at_mut(k + 1);
+            let l = &mut lo[k];
+            for i in 0..w * h {
+                l.r[i] = if l.free[i] {
                     let (x, y) = (i % w, i / w);
-                    l.f[i] + neighbour_sum(&l.e, w, h, x, y) - 4.0 * l.e[i]
-                })
-                .collect()
-        };
-        restrict(&r, w, h, &mut self.levels[k + 1]);
+                    let missing = missing_neighbours(w, h, x, y) as f64;
+                    l.f[i] + neighbour_sum(&l.e, w, h, x, y) - (4.0 - missing * l.ghost) * l.e[i]
+                } else {
+                    0.0
+                };
+            }
+            restrict(&l.r, w, h, &mut hi[0]);
+        }
         self.solve_level(k + 1);
         let (lo, hi) = self.levels.split_at_mut(k + 1);
         let fine = &mut lo[k];
         prolong_add(&hi[0], &mut fine.e, &fine.free, w, h);
         for _ in 0..2 {
-            smooth_rb(&mut fine.e, &fine.free, Some(&fine.f), w, h);
+            smooth_rb_ghost(&mut fine.e, &fine.free, &fine.f, w, h, fine.ghost);
         }
     }
 }
 
 /// Red–black Gauss–Seidel on `Σ nb u − 4u + f = 0` (f = None: f = 0).
+/// Interior cells take a path without bounds checks; the hot loop of every
+/// solve.
 fn smooth_rb(u: &mut [f64], free: &[bool], f: Option<&[f64]>, w: usize, h: usize) {
+    for colour in 0..2 {
+        for y in 0..h {
+            let start = (y + colour) % 2;
+            if y == 0 || y + 1 == h || w < 3 {
+                for x in (start..w).step_by(2) {
+                    let i = y * w + x;
+                    if free[i] {
+                        let rhs = f.map_or(0.0, |f| f[i]);
+                        u[i] = 0.25 * (neighbour_sum(u, w, h, x, y) + rhs);
+                    }
+                }
+                continue;
+            }
+            let row = y * w;
+            // Edge cells of the row.
+            for x in [0, w - 1] {
+                if (x + y + colour) % 2 == 0 && free[row + x] {
+                    let rhs = f.map_or(0.0, |f| f[row + x]);
+                    u[row + x] = 0.25 * (neighbour_sum(u, w, h, x, y) + rhs);
+                }
+            }
+            let first = if start == 0 { 2 } else { 1 };
+            let mut i = row + first;
+            let end = row + w - 1;
+            match f {
+                None => {
+                    while i < end {
+                        if free[i] {
+                            u[i] = 0.25 * (u[i - 1] + u[i + 1] + u[i - w] + u[i + w]);
+                        }
+                        i += 2;
+                    }
+                }
+                Some(f) => {
+                    while i < end {
+                        if free[i] {
+                            u[i] = 0.25 * (u[i - 1] + u[i + 1] + u[i - w] + u[i + w] + f[i]);
+                        }
+                        i += 2;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Neighbours of `(x, y)` that lie outside the image.
+#[inline]
+fn missing_neighbours(w: usize, h: usize, x: usize, y: usize) -> usize {
+    usize::from(x == 0) + usize::from(x + 1 == w) + usize::from(y == 0) + usize::from(y + 1 == h)
+}
+
+/// Red–black Gauss–Seidel on `Σ nb e + m·ghost·e − 4e + f = 0`, m the number
+/// of neighbours outside the image.
+fn smooth_rb_ghost(u: &mut [f64], free: &[bool], f: &[f64], w: usize, h: usize, ghost: f64) {
     for colour in 0..2 {
         for y in 0..h {
             let start = (y + colour) % 2;
             for x in (start..w).step_by(2) {
                 let i = y * w + x;
                 if free[i] {
-                    let rhs = f.map_or(0.0, |f| f[i]);
-                    u[i] = 0.25 * (neighbour_sum(u, w, h, x, y) + rhs);
+                    let m = missing_neighbours(w, h, x, y) as f64;
+                    u[i] = (neighbour_sum(u, w, h, x, y) + f[i]) / (4.0 - m * ghost);
                 }
             }
         }

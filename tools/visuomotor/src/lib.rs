@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod eval;
 pub mod figure;
+pub mod plan;
 pub mod setup;
 pub mod train;
 

@@ -121,6 +121,17 @@ enum Cmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Benchmark the potential solvers (paper's Gauss-Seidel, SOR, multigrid)
+    /// on the camera-1 obstacle mask at 128, 256 and 512 px, to the same
+    /// relative residual, plus one 512 × 512 solve and descent.
+    BenchPlan {
+        /// Config file.
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// Time cap per Gauss-Seidel or SOR run, s.
+        #[arg(long, default_value_t = 60.0)]
+        cap_s: f64,
+    },
 }
 
 fn main() -> ExitCode {
@@ -380,6 +391,17 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             for p in visuomotor::figure::draw_fig3_fig4(&cell, &results, &out, targets)? {
                 println!("{}", p.display());
             }
+        }
+        Cmd::BenchPlan { config, cap_s } => {
+            let cfg = Config::load(&config)?;
+            anyhow::ensure!(
+                cap_s > 0.0 && cap_s.is_finite(),
+                "--cap-s must be a positive number of seconds, got {cap_s}"
+            );
+            let cell = visuomotor::setup::build_cell(&cfg);
+            // The paper's Fig. 5 start and goal in camera 1.
+            let report = visuomotor::plan::bench(&cell, [300.0, 100.0], [450.0, 20.0], 6.0, cap_s)?;
+            println!("{}", serde_json::to_string_pretty(&report)?);
         }
         Cmd::Bench {
             config,
