@@ -104,6 +104,11 @@ pub enum Solver {
     /// Geometric multigrid V-cycles (red–black Gauss–Seidel smoothing,
     /// 2 + 2 sweeps, full-weighting restriction, bilinear prolongation).
     Multigrid,
+    /// Full multigrid: the problem is first solved loosely on each coarser
+    /// grid, coarsest first, and each solution interpolated up as the next
+    /// grid's starting guess; then V-cycles as [`Solver::Multigrid`]. The
+    /// finest grid starts near its discretisation error instead of from zero.
+    FullMultigrid,
 }
 
 /// When to stop.
@@ -116,6 +121,11 @@ pub struct SolveParams {
     pub max_iterations: usize,
     /// Check the residual every this many iterations (it costs a sweep).
     pub check_every: usize,
+    /// Where the path will start, px. When set, the residual is checked only
+    /// on cells with ψ ≥ ψ(start) / 10: ψ rises along the descent, so the
+    /// path never visits the rest, and the image corners far from the goal
+    /// no longer set the solve time. `None` checks every cell.
+    pub start_px: Option<[f64; 2]>,
 }
 
 impl Default for SolveParams {
@@ -124,6 +134,7 @@ impl Default for SolveParams {
             relative_tolerance: 1e-6,
             max_iterations: 200_000,
             check_every: 1,
+            start_px: None,
         }
     }
 }
@@ -198,15 +209,19 @@ pub fn solve(
 ) -> Result<(Potential, SolveStats), SolveError> {
     let (w, h) = (problem.mask.width(), problem.mask.height());
     let kind = problem.kind.clone();
-    let mut psi: Vec<f64> = kind
-        .iter()
-        .map(|&k| if k == GOAL { 1.0 } else { 0.0 })
-        .collect();
+    let mut psi: Vec<f64> = if solver == Solver::FullMultigrid {
+        fmg_guess(&kind, w, h)
+    } else {
+        kind.iter()
+            .map(|&k| if k == GOAL { 1.0 } else { 0.0 })
+            .collect()
+    };
     let check = params.check_every.max(1);
     let mut iterations = 0;
     let mut residual = f64::INFINITY;
     let omega = 2.0 / (1.0 + (std::f64::consts::PI / (w.max(h) as f64 + 1.0)).sin());
-    let mut mg = (solver == Solver::Multigrid).then(|| Multigrid::new(w, h, &kind));
+    let mut mg = matches!(solver, Solver::Multigrid | Solver::FullMultigrid)
+        .then(|| Multigrid::new(w, h, &kind));
     while iterations < params.max_iterations {
         match solver {
             Solver::GaussSeidel => sweep_lexicographic(&mut psi, &kind, w, h),
@@ -214,18 +229,20 @@ pub fn solve(
                 sweep_red_black(&mut psi, &kind, w, h, omega, 0);
                 sweep_red_black(&mut psi, &kind, w, h, omega, 1);
             }
-            Solver::Multigrid => mg.as_mut().expect("built").v_cycle(&mut psi),
+            Solver::Multigrid | Solver::FullMultigrid => {
+                mg.as_mut().expect("built").v_cycle(&mut psi)
+            }
         }
         iterations += 1;
         if iterations % check == 0 {
-            residual = relative_residual(&psi, &kind, w, h);
+            residual = focused_residual(&psi, &kind, w, h, params.start_px);
             if residual <= params.relative_tolerance {
                 break;
             }
         }
     }
     if residual > params.relative_tolerance {
-        residual = relative_residual(&psi, &kind, w, h);
+        residual = focused_residual(&psi, &kind, w, h, params.start_px);
         if residual > params.relative_tolerance {
             return Err(SolveError::NotConverged {
                 solver,
@@ -296,6 +313,34 @@ fn sweep_red_black(u: &mut [f64], kind: &[u8], w: usize, h: usize, omega: f64, c
     }
 }
 
+/// [`relative_residual`] over the cells a descent from `start` can visit:
+/// those with ψ ≥ ψ(start) / 10 (all cells while ψ(start) is still 0).
+fn focused_residual(u: &[f64], kind: &[u8], w: usize, h: usize, start: Option<[f64; 2]>) -> f64 {
+    let Some(p) = start else {
+        return relative_residual(u, kind, w, h);
+    };
+    let (x, y) = (
+        (p[0].max(0.0) as usize).min(w - 1),
+        (p[1].max(0.0) as usize).min(h - 1),
+    );
+    let floor = 0.1 * u[y * w + x];
+    if !(floor > 0.0) {
+        return relative_residual(u, kind, w, h);
+    }
+    let mut worst: f64 = 0.0;
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            if kind[i] != FREE || u[i] < floor {
+                continue;
+            }
+            let r = (0.25 * neighbour_sum(u, w, h, x, y) - u[i]).abs();
+            worst = worst.max(r / u[i]);
+        }
+    }
+    worst
+}
+
 /// `max |mean of neighbours − ψ| / ψ` over free cells (0/0 counts as 0).
 fn relative_residual(u: &[f64], kind: &[u8], w: usize, h: usize) -> f64 {
     let mut worst: f64 = 0.0;
@@ -320,6 +365,78 @@ fn relative_residual(u: &[f64], kind: &[u8], w: usize, h: usize) -> f64 {
         }
     }
     worst
+}
+
+/// The full-multigrid starting guess for a problem of cell kinds `kind`:
+/// the half-resolution problem (a coarse cell is goal if any child is, wall if
+/// at least two children are wall or outside), solved recursively and then to
+/// a loose 1e-2 relative residual, interpolated bilinearly to this grid.
+fn fmg_guess(kind: &[u8], w: usize, h: usize) -> Vec<f64> {
+    let fixed = |k: u8| if k == GOAL { 1.0 } else { 0.0 };
+    if w <= 16 || h <= 16 {
+        return kind.iter().map(|&k| fixed(k)).collect();
+    }
+    let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+    let mut ckind = vec![FREE; cw * ch];
+    for cy in 0..ch {
+        for cx in 0..cw {
+            let (mut goal, mut walls) = (false, 0);
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                let (x, y) = (2 * cx + dx, 2 * cy + dy);
+                if x >= w || y >= h {
+                    walls += 1;
+                    continue;
+                }
+                match kind[y * w + x] {
+                    GOAL => goal = true,
+                    WALL => walls += 1,
+                    _ => {}
+                }
+            }
+            ckind[cy * cw + cx] = if goal {
+                GOAL
+            } else if walls >= 2 {
+                WALL
+            } else {
+                FREE
+            };
+        }
+    }
+    let mut coarse = fmg_guess(&ckind, cw, ch);
+    let mut mg = Multigrid::new(cw, ch, &ckind);
+    for _ in 0..20 {
+        mg.v_cycle(&mut coarse);
+        if relative_residual(&coarse, &ckind, cw, ch) <= 1e-2 {
+            break;
+        }
+    }
+    // Bilinear interpolation of cell-centred values, 0 outside.
+    let at = |x: isize, y: isize| -> f64 {
+        if x < 0 || y < 0 || x >= cw as isize || y >= ch as isize {
+            0.0
+        } else {
+            coarse[y as usize * cw + x as usize]
+        }
+    };
+    let mut out = vec![0.0; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let i = y * w + x;
+            out[i] = match kind[i] {
+                FREE => {
+                    let (cx, cy) = ((x / 2) as isize, (y / 2) as isize);
+                    let ox = if x % 2 == 0 { -1 } else { 1 };
+                    let oy = if y % 2 == 0 { -1 } else { 1 };
+                    (0.5625 * at(cx, cy)
+                        + 0.1875 * (at(cx + ox, cy) + at(cx, cy + oy))
+                        + 0.0625 * at(cx + ox, cy + oy))
+                    .max(0.0)
+                }
+                k => fixed(k),
+            };
+        }
+    }
+    out
 }
 
 /// Cell-centred geometric multigrid for the correction equation.
@@ -604,6 +721,9 @@ mod tests {
         let (gs, s_gs) = solve(&p, Solver::GaussSeidel, &params).unwrap();
         let (sor, s_sor) = solve(&p, Solver::Sor, &params).unwrap();
         let (mg, s_mg) = solve(&p, Solver::Multigrid, &params).unwrap();
+        let (fmg, s_fmg) = solve(&p, Solver::FullMultigrid, &params).unwrap();
+        assert!(gs.max_abs_diff(&fmg) < 1e-7, "{}", gs.max_abs_diff(&fmg));
+        assert!(s_fmg.iterations <= s_mg.iterations, "{s_fmg:?} vs {s_mg:?}");
         assert!(gs.max_abs_diff(&sor) < 1e-7, "{}", gs.max_abs_diff(&sor));
         assert!(gs.max_abs_diff(&mg) < 1e-7, "{}", gs.max_abs_diff(&mg));
         assert!(
@@ -650,6 +770,7 @@ mod tests {
             relative_tolerance: 1e-12,
             max_iterations: 10,
             check_every: 1,
+            start_px: None,
         };
         assert!(matches!(
             solve(&p, Solver::GaussSeidel, &params),

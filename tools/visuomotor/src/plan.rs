@@ -99,16 +99,18 @@ pub fn bench(
             }
         }
         let problem = Problem::new(mask, [goal[0] / scale, goal[1] / scale])?;
+        let start_n = [start[0] / scale, start[1] / scale];
         let params = SolveParams {
             relative_tolerance: tol,
             max_iterations: usize::MAX,
             check_every: 1,
+            start_px: Some(start_n),
         };
         let mut mg_times = Vec::new();
         let mut mg = None;
         for _ in 0..7 {
             let t = Instant::now();
-            let r = solve(&problem, Solver::Multigrid, &params)?;
+            let r = solve(&problem, Solver::FullMultigrid, &params)?;
             mg_times.push(t.elapsed().as_secs_f64() * 1e3);
             mg = Some(r);
         }
@@ -117,7 +119,7 @@ pub fn bench(
         let mg_ms = mg_times[mg_times.len() / 2];
         timings.push(SolverTiming {
             grid: n,
-            solver: "multigrid".into(),
+            solver: "full_multigrid".into(),
             ms: mg_ms,
             runs: mg_times.len(),
             iterations: mg_stats.iterations,
@@ -129,7 +131,7 @@ pub fn bench(
             let mut times = Vec::new();
             for _ in 0..7 {
                 let t = Instant::now();
-                let (psi, _) = solve(&problem, Solver::Multigrid, &params)?;
+                let (psi, _) = solve(&problem, Solver::FullMultigrid, &params)?;
                 let path = psi.descend(start, 1.0, 100_000)?;
                 times.push(t.elapsed().as_secs_f64() * 1e3);
                 path_length = path.length_px;
@@ -137,14 +139,19 @@ pub fn bench(
             times.sort_by(f64::total_cmp);
             solve_plus_descent = times[times.len() / 2];
         }
-        for (name, solver) in [("sor", Solver::Sor), ("gauss_seidel", Solver::GaussSeidel)] {
+        for (name, solver) in [
+            ("multigrid", Solver::Multigrid),
+            ("sor", Solver::Sor),
+            ("gauss_seidel", Solver::GaussSeidel),
+        ] {
             // One run, stopped at the tolerance or after as many sweeps as
             // fit in the time cap; the residual is checked every 10 sweeps.
             let budget = estimate_sweeps(&problem, solver, gs_cap_s);
             let p = SolveParams {
                 relative_tolerance: tol,
                 max_iterations: budget,
-                check_every: 10,
+                check_every: if solver == Solver::Multigrid { 1 } else { 10 },
+                start_px: Some(start_n),
             };
             let t = Instant::now();
             let outcome = solve(&problem, solver, &p);
@@ -194,6 +201,7 @@ fn estimate_sweeps(problem: &Problem, solver: Solver, cap_s: f64) -> usize {
         relative_tolerance: 0.0,
         max_iterations: 50,
         check_every: 50,
+        start_px: None,
     };
     let t = Instant::now();
     let _ = solve(problem, solver, &p);
