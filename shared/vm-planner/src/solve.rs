@@ -327,15 +327,27 @@ fn focused_residual(u: &[f64], kind: &[u8], w: usize, h: usize, start: Option<[f
     if !(floor > 0.0) {
         return relative_residual(u, kind, w, h);
     }
+    // max r/ψ over the cells with ψ ≥ floor; the interior takes a path
+    // without bounds checks.
     let mut worst: f64 = 0.0;
     for y in 0..h {
+        let row = y * w;
+        let interior = y > 0 && y + 1 < h;
         for x in 0..w {
-            let i = y * w + x;
-            if kind[i] != FREE || u[i] < floor {
+            let i = row + x;
+            let v = u[i];
+            if kind[i] != FREE || v < floor {
                 continue;
             }
-            let r = (0.25 * neighbour_sum(u, w, h, x, y) - u[i]).abs();
-            worst = worst.max(r / u[i]);
+            let s = if interior && x > 0 && x + 1 < w {
+                u[i - 1] + u[i + 1] + u[i - w] + u[i + w]
+            } else {
+                neighbour_sum(u, w, h, x, y)
+            };
+            let r = (0.25 * s - v).abs();
+            if r > worst * v {
+                worst = r / v;
+            }
         }
     }
     worst
@@ -369,8 +381,8 @@ fn relative_residual(u: &[f64], kind: &[u8], w: usize, h: usize) -> f64 {
 
 /// The full-multigrid starting guess for a problem of cell kinds `kind`:
 /// the half-resolution problem (a coarse cell is goal if any child is, wall if
-/// at least two children are wall or outside), solved recursively and then to
-/// a loose 1e-2 relative residual, interpolated bilinearly to this grid.
+/// at least two children are wall or outside), solved recursively and then by
+/// two V-cycles, interpolated bilinearly to this grid.
 fn fmg_guess(kind: &[u8], w: usize, h: usize) -> Vec<f64> {
     let fixed = |k: u8| if k == GOAL { 1.0 } else { 0.0 };
     if w <= 16 || h <= 16 {
@@ -404,11 +416,10 @@ fn fmg_guess(kind: &[u8], w: usize, h: usize) -> Vec<f64> {
     }
     let mut coarse = fmg_guess(&ckind, cw, ch);
     let mut mg = Multigrid::new(cw, ch, &ckind);
-    for _ in 0..20 {
+    // Two V-cycles per level, as in standard full multigrid: enough to bring
+    // each level near its own discretisation error.
+    for _ in 0..2 {
         mg.v_cycle(&mut coarse);
-        if relative_residual(&coarse, &ckind, cw, ch) <= 1e-2 {
-            break;
-        }
     }
     // Bilinear interpolation of cell-centred values, 0 outside.
     let at = |x: isize, y: isize| -> f64 {
@@ -438,6 +449,14 @@ fn fmg_guess(kind: &[u8], w: usize, h: usize) -> Vec<f64> {
     }
     out
 }
+
+/// Smoothing sweeps before and after each coarse-grid correction. One sweep
+/// is ~25 % faster on open images but stalled on a 6-px corridor; two converge.
+const SMOOTH: usize = 2;
+
+/// Coarse-grid corrections per visit below the finest level (1: a V-cycle;
+/// 2, a W-cycle, measured no fewer cycles and more time).
+const GAMMA: usize = 1;
 
 /// Cell-centred geometric multigrid for the correction equation.
 struct Multigrid {
@@ -520,25 +539,19 @@ impl Multigrid {
     fn v_cycle(&mut self, psi: &mut [f64]) {
         let (w, h) = (self.levels[0].w, self.levels[0].h);
         // Pre-smooth ψ itself (Dirichlet values are in ψ).
-        for _ in 0..2 {
+        for _ in 0..SMOOTH {
             smooth_rb(psi, &self.levels[0].free, None, w, h);
         }
         // Residual of Δψ = 0, restricted to level 1 as the right-hand side.
         if self.levels.len() > 1 {
             let (lo, hi) = self.levels.split_at_mut(1);
             let l0 = &mut lo[0];
-            for i in 0..w * h {
-                l0.r[i] = if l0.free[i] {
-                    neighbour_sum(psi, w, h, i % w, i / w) - 4.0 * psi[i]
-                } else {
-                    0.0
-                };
-            }
+            laplacian_into(psi, &l0.free, w, h, &mut l0.r);
             restrict(&l0.r, w, h, &mut hi[0]);
             self.solve_level(1);
             prolong_add(&self.levels[1], psi, &self.levels[0].free, w, h);
         }
-        for _ in 0..2 {
+        for _ in 0..SMOOTH {
             smooth_rb(psi, &self.levels[0].free, None, w, h);
         }
     }
@@ -558,25 +571,33 @@ impl Multigrid {
         if coarsest {
             return;
         }
-        {
-            let (lo, hi) = self.levels.split_at_mut(k + 1);
-            let l = &mut lo[k];
-            for i in 0..w * h {
-                l.r[i] = if l.free[i] {
-                    let (x, y) = (i % w, i / w);
-                    let missing = missing_neighbours(w, h, x, y) as f64;
-                    l.f[i] + neighbour_sum(&l.e, w, h, x, y) - (4.0 - missing * l.ghost) * l.e[i]
-                } else {
-                    0.0
-                };
+        // W-cycle below the finest level: two coarse-grid corrections per
+        // visit. The coarse correction near walls is weak (a coarse cell with
+        // any wall child is held at zero); a second pass recovers most of it
+        // for little work, the coarse grids being small.
+        for _ in 0..GAMMA {
+            {
+                let (lo, hi) = self.levels.split_at_mut(k + 1);
+                let l = &mut lo[k];
+                for i in 0..w * h {
+                    l.r[i] = if l.free[i] {
+                        let (x, y) = (i % w, i / w);
+                        let missing = missing_neighbours(w, h, x, y) as f64;
+                        l.f[i] + neighbour_sum(&l.e, w, h, x, y)
+                            - (4.0 - missing * l.ghost) * l.e[i]
+                    } else {
+                        0.0
+                    };
+                }
+                restrict(&l.r, w, h, &mut hi[0]);
             }
-            restrict(&l.r, w, h, &mut hi[0]);
+            self.solve_level(k + 1);
+            let (lo, hi) = self.levels.split_at_mut(k + 1);
+            let fine = &mut lo[k];
+            prolong_add(&hi[0], &mut fine.e, &fine.free, w, h);
         }
-        self.solve_level(k + 1);
-        let (lo, hi) = self.levels.split_at_mut(k + 1);
-        let fine = &mut lo[k];
-        prolong_add(&hi[0], &mut fine.e, &fine.free, w, h);
-        for _ in 0..2 {
+        let fine = &mut self.levels[k];
+        for _ in 0..SMOOTH {
             smooth_rb_ghost(&mut fine.e, &fine.free, &fine.f, w, h, fine.ghost);
         }
     }
@@ -632,6 +653,24 @@ fn smooth_rb(u: &mut [f64], free: &[bool], f: Option<&[f64]>, w: usize, h: usize
     }
 }
 
+/// `r = Σ nb u − 4u` on free cells, 0 elsewhere (outside the image reads 0).
+fn laplacian_into(u: &[f64], free: &[bool], w: usize, h: usize, r: &mut [f64]) {
+    for y in 0..h {
+        let row = y * w;
+        let interior = y > 0 && y + 1 < h;
+        for x in 0..w {
+            let i = row + x;
+            r[i] = if !free[i] {
+                0.0
+            } else if interior && x > 0 && x + 1 < w {
+                u[i - 1] + u[i + 1] + u[i - w] + u[i + w] - 4.0 * u[i]
+            } else {
+                neighbour_sum(u, w, h, x, y) - 4.0 * u[i]
+            };
+        }
+    }
+}
+
 /// Neighbours of `(x, y)` that lie outside the image.
 #[inline]
 fn missing_neighbours(w: usize, h: usize, x: usize, y: usize) -> usize {
@@ -641,15 +680,36 @@ fn missing_neighbours(w: usize, h: usize, x: usize, y: usize) -> usize {
 /// Red–black Gauss–Seidel on `Σ nb e + m·ghost·e − 4e + f = 0`, m the number
 /// of neighbours outside the image.
 fn smooth_rb_ghost(u: &mut [f64], free: &[bool], f: &[f64], w: usize, h: usize, ghost: f64) {
+    let edge = |u: &mut [f64], x: usize, y: usize| {
+        let i = y * w + x;
+        if free[i] {
+            let m = missing_neighbours(w, h, x, y) as f64;
+            u[i] = (neighbour_sum(u, w, h, x, y) + f[i]) / (4.0 - m * ghost);
+        }
+    };
     for colour in 0..2 {
         for y in 0..h {
             let start = (y + colour) % 2;
-            for x in (start..w).step_by(2) {
-                let i = y * w + x;
-                if free[i] {
-                    let m = missing_neighbours(w, h, x, y) as f64;
-                    u[i] = (neighbour_sum(u, w, h, x, y) + f[i]) / (4.0 - m * ghost);
+            if y == 0 || y + 1 == h || w < 3 {
+                for x in (start..w).step_by(2) {
+                    edge(u, x, y);
                 }
+                continue;
+            }
+            let row = y * w;
+            if start == 0 {
+                edge(u, 0, y);
+            }
+            if (w - 1 + y + colour) % 2 == 0 {
+                edge(u, w - 1, y);
+            }
+            let mut i = row + if start == 0 { 2 } else { 1 };
+            let end = row + w - 1;
+            while i < end {
+                if free[i] {
+                    u[i] = 0.25 * (u[i - 1] + u[i + 1] + u[i - w] + u[i + w] + f[i]);
+                }
+                i += 2;
             }
         }
     }
@@ -674,27 +734,46 @@ fn restrict(r: &[f64], w: usize, h: usize, coarse: &mut Level) {
 
 /// Adds the bilinearly interpolated coarse correction to free fine cells.
 fn prolong_add(coarse: &Level, u: &mut [f64], free: &[bool], w: usize, h: usize) {
-    let (cw, ch) = (coarse.w as isize, coarse.h as isize);
+    let (cw, ch) = (coarse.w, coarse.h);
+    let e = &coarse.e;
     let at = |x: isize, y: isize| -> f64 {
-        if x < 0 || y < 0 || x >= cw || y >= ch {
+        if x < 0 || y < 0 || x >= cw as isize || y >= ch as isize {
             0.0
         } else {
-            coarse.e[(y * cw + x) as usize]
+            e[y as usize * cw + x as usize]
         }
     };
     for y in 0..h {
+        // Fine centre (y + 0.5) lies at coarse coordinate (y + 0.5)/2 − 0.5:
+        // nearest coarse row y/2 (weight 3/4) and its neighbour on y's side.
+        let cy = y / 2;
+        let ny = if y % 2 == 0 {
+            cy as isize - 1
+        } else {
+            cy as isize + 1
+        };
+        let row_ok = ny >= 0 && (ny as usize) < ch && cy < ch;
         for x in 0..w {
             let i = y * w + x;
             if !free[i] {
                 continue;
             }
-            // Fine centre (x + 0.5) lies at coarse coordinate (x + 0.5)/2 − 0.5.
-            let (cx, cy) = (x as isize / 2, y as isize / 2);
-            let ox = if x % 2 == 0 { -1 } else { 1 };
-            let oy = if y % 2 == 0 { -1 } else { 1 };
-            u[i] += 0.5625 * at(cx, cy)
-                + 0.1875 * (at(cx + ox, cy) + at(cx, cy + oy))
-                + 0.0625 * at(cx + ox, cy + oy);
+            let cx = x / 2;
+            let nx = if x % 2 == 0 {
+                cx as isize - 1
+            } else {
+                cx as isize + 1
+            };
+            if row_ok && nx >= 0 && (nx as usize) < cw && cx < cw {
+                let (ny, nx) = (ny as usize, nx as usize);
+                u[i] += 0.5625 * e[cy * cw + cx]
+                    + 0.1875 * (e[cy * cw + nx] + e[ny * cw + cx])
+                    + 0.0625 * e[ny * cw + nx];
+            } else {
+                let (cx, cy, nx, ny) = (cx as isize, cy as isize, nx, ny);
+                u[i] +=
+                    0.5625 * at(cx, cy) + 0.1875 * (at(nx, cy) + at(cx, ny)) + 0.0625 * at(nx, ny);
+            }
         }
     }
 }

@@ -131,6 +131,9 @@ enum Cmd {
         /// Time cap per Gauss-Seidel or SOR run, s.
         #[arg(long, default_value_t = 60.0)]
         cap_s: f64,
+        /// Relative residual every solver is run to (checked where the path can go).
+        #[arg(long, default_value_t = 1e-3)]
+        tolerance: f64,
     },
 }
 
@@ -392,7 +395,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 println!("{}", p.display());
             }
         }
-        Cmd::BenchPlan { config, cap_s } => {
+        Cmd::BenchPlan {
+            config,
+            cap_s,
+            tolerance,
+        } => {
+            anyhow::ensure!(
+                tolerance > 0.0 && tolerance < 1.0,
+                "--tolerance must be in (0, 1), got {tolerance}"
+            );
             let cfg = Config::load(&config)?;
             anyhow::ensure!(
                 cap_s > 0.0 && cap_s.is_finite(),
@@ -400,7 +411,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             );
             let cell = visuomotor::setup::build_cell(&cfg);
             // The paper's Fig. 5 start and goal in camera 1.
-            let report = visuomotor::plan::bench(&cell, [300.0, 100.0], [450.0, 20.0], 6.0, cap_s)?;
+            let report = visuomotor::plan::bench(
+                &cell,
+                [300.0, 100.0],
+                [450.0, 20.0],
+                6.0,
+                cap_s,
+                tolerance,
+            )?;
             println!("{}", serde_json::to_string_pretty(&report)?);
         }
         Cmd::Bench {

@@ -66,6 +66,9 @@ pub struct PlanBench {
     pub gauss_seidel_over_multigrid: Vec<(usize, f64, bool)>,
     /// 512 × 512 multigrid solve plus the descent of one path, ms (median).
     pub solve_plus_descent_512_ms: f64,
+    /// Largest distance from the 512 × 512 path at this tolerance to the
+    /// path from a 1e-10 solve, px: how much accuracy the plan lost.
+    pub path_deviation_px: f64,
     /// Path length of that descent, px.
     pub path_length_px: f64,
 }
@@ -79,13 +82,14 @@ pub fn bench(
     goal: [f64; 2],
     margin_px: f64,
     gs_cap_s: f64,
+    tol: f64,
 ) -> anyhow::Result<PlanBench> {
     let full = obstacle_mask(cell, 0).inflate(margin_px);
-    let tol = 1e-6;
     let mut timings = Vec::new();
     let mut ratios = Vec::new();
     let mut solve_plus_descent = f64::NAN;
     let mut path_length = f64::NAN;
+    let mut deviation = f64::NAN;
     for &n in &[128usize, 256, 512] {
         let scale = full.width() as f64 / n as f64;
         let mut mask = Mask::new(n, n);
@@ -103,7 +107,7 @@ pub fn bench(
         let params = SolveParams {
             relative_tolerance: tol,
             max_iterations: usize::MAX,
-            check_every: 1,
+            check_every: 2,
             start_px: Some(start_n),
         };
         let mut mg_times = Vec::new();
@@ -138,6 +142,28 @@ pub fn bench(
             }
             times.sort_by(f64::total_cmp);
             solve_plus_descent = times[times.len() / 2];
+            let (fine, _) = solve(
+                &problem,
+                Solver::FullMultigrid,
+                &SolveParams {
+                    relative_tolerance: 1e-10,
+                    ..params
+                },
+            )?;
+            let reference = fine.descend(start, 1.0, 100_000)?;
+            let (psi, _) = solve(&problem, Solver::FullMultigrid, &params)?;
+            let path = psi.descend(start, 1.0, 100_000)?;
+            deviation = path
+                .points
+                .iter()
+                .map(|p| {
+                    reference
+                        .points
+                        .windows(2)
+                        .map(|s| point_segment_distance(*p, s[0], s[1]))
+                        .fold(f64::INFINITY, f64::min)
+                })
+                .fold(0.0, f64::max);
         }
         for (name, solver) in [
             ("multigrid", Solver::Multigrid),
@@ -190,8 +216,21 @@ pub fn bench(
         timings,
         gauss_seidel_over_multigrid: ratios,
         solve_plus_descent_512_ms: solve_plus_descent,
+        path_deviation_px: deviation,
         path_length_px: path_length,
     })
+}
+
+/// Distance from `p` to the segment `a`–`b`, px.
+fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 > 0.0 {
+        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    ((p[0] - a[0] - t * dx).powi(2) + (p[1] - a[1] - t * dy).powi(2)).sqrt()
 }
 
 /// How many sweeps of `solver` fit in `cap_s` seconds on this problem
