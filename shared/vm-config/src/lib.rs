@@ -18,7 +18,7 @@
 mod raw;
 mod validate;
 
-pub use validate::{Config, EvalConfig, SomConfig, TrainingConfig};
+pub use validate::{Config, EvalConfig, PlannerConfig, Scenario, SomConfig, TrainingConfig};
 
 /// Why a configuration could not be loaded.
 #[derive(Debug, thiserror::Error, PartialEq)]

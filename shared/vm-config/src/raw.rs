@@ -13,6 +13,32 @@ pub struct RawConfig {
     pub som: RawSom,
     pub training: RawTraining,
     pub eval: RawEval,
+    pub planner: RawPlanner,
+    #[serde(default)]
+    pub scenarios: Vec<RawScenario>,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct RawPlanner {
+    pub margin_px: f64,
+    pub step_px: f64,
+    pub relative_tolerance: f64,
+    pub max_iterations: usize,
+    pub mid_target_spacing_px: f64,
+    pub joint_step_deg: f64,
+    pub feedback_steps: usize,
+    pub reach_tolerance_px: f64,
+}
+
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct RawScenario {
+    pub name: String,
+    pub start_m: [f64; 3],
+    pub goal_m: [f64; 3],
+    #[serde(default)]
+    pub plan_camera: Option<usize>,
 }
 
 #[derive(Deserialize, Debug)]

@@ -26,6 +26,47 @@ pub struct Config {
     pub training: TrainingConfig,
     /// Evaluation settings.
     pub eval: EvalConfig,
+    /// Image-space planning.
+    pub planner: PlannerConfig,
+    /// Named start/goal scenarios (world side: the simulator shows them to
+    /// the cameras as markers).
+    pub scenarios: Vec<Scenario>,
+}
+
+/// Image-space planning settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlannerConfig {
+    /// The obstacle's image region is grown by this much, px.
+    pub margin_px: f64,
+    /// Step s of the descent, Eq. (29)-(30), px.
+    pub step_px: f64,
+    /// Relative residual the potential is solved to (where the path can go).
+    pub relative_tolerance: f64,
+    /// Most V-cycles per solve.
+    pub max_iterations: usize,
+    /// Mid-targets are taken this far apart along the planned path, px.
+    pub mid_target_spacing_px: f64,
+    /// The arm moves between poses in joint steps of at most this, radians
+    /// (every intermediate pose is checked for collision).
+    pub joint_step_rad: f64,
+    /// Visual-feedback corrections at each mid-target.
+    pub feedback_steps: usize,
+    /// A goal counts as reached within this image error, px.
+    pub reach_tolerance_px: f64,
+}
+
+/// A named start and goal.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    /// Name, e.g. `one-map`.
+    pub name: String,
+    /// Where the end effector starts, world metres.
+    pub start_m: vm_world::Vec3,
+    /// The goal marker, world metres.
+    pub goal_m: vm_world::Vec3,
+    /// Camera (0-based) whose image the collision-free path is planned in;
+    /// `None`: the front camera that sees both ends.
+    pub plan_camera: Option<usize>,
 }
 
 /// The learner's and controller's part of the config. Holds nothing about
@@ -178,6 +219,62 @@ pub(crate) fn validate(raw: RawConfig) -> VResult<Config> {
             ),
         );
     }
+    let p = &raw.planner;
+    let planner = PlannerConfig {
+        margin_px: range("planner.margin_px", p.margin_px, 0.0, 100.0)?,
+        step_px: range("planner.step_px", p.step_px, 0.05, 50.0)?,
+        relative_tolerance: range(
+            "planner.relative_tolerance",
+            p.relative_tolerance,
+            1e-14,
+            0.5,
+        )?,
+        max_iterations: range("planner.max_iterations", p.max_iterations as f64, 1.0, 1e7)?
+            as usize,
+        mid_target_spacing_px: range(
+            "planner.mid_target_spacing_px",
+            p.mid_target_spacing_px,
+            0.5,
+            200.0,
+        )?,
+        joint_step_rad: range("planner.joint_step_deg", p.joint_step_deg, 0.01, 45.0)?.to_radians(),
+        feedback_steps: range(
+            "planner.feedback_steps",
+            p.feedback_steps as f64,
+            0.0,
+            100.0,
+        )? as usize,
+        reach_tolerance_px: range(
+            "planner.reach_tolerance_px",
+            p.reach_tolerance_px,
+            0.0,
+            100.0,
+        )?,
+    };
+    let mut scenarios: Vec<Scenario> = Vec::new();
+    for (i, sc) in raw.scenarios.iter().enumerate() {
+        let f = format!("scenarios[{i}]");
+        if sc.name.is_empty() || scenarios.iter().any(|s| s.name == sc.name) {
+            return err(
+                format!("{f}.name"),
+                format!("must be a unique, non-empty name, got \"{}\"", sc.name),
+            );
+        }
+        if let Some(c) = sc.plan_camera {
+            if c == 0 || c > NUM_CAMERAS {
+                return err(
+                    format!("{f}.plan_camera"),
+                    format!("must be a camera number in 1..={NUM_CAMERAS}, got {c}"),
+                );
+            }
+        }
+        scenarios.push(Scenario {
+            name: sc.name.clone(),
+            start_m: vec3(&format!("{f}.start_m"), sc.start_m)?,
+            goal_m: vec3(&format!("{f}.goal_m"), sc.goal_m)?,
+            plan_camera: sc.plan_camera.map(|c| c - 1),
+        });
+    }
     let eval = EvalConfig {
         targets: range("eval.targets", raw.eval.targets as f64, 1.0, 1e8)? as usize,
     };
@@ -189,6 +286,8 @@ pub(crate) fn validate(raw: RawConfig) -> VResult<Config> {
         som,
         training,
         eval,
+        planner,
+        scenarios,
     })
 }
 

@@ -5,7 +5,9 @@
 //! harmonic potential on a grid and three solvers for it ([`solve`]: the
 //! paper's Gauss–Seidel, SOR with the optimal ω, multigrid), the bilinear
 //! interpolation of Eq. (28) and the steepest descent of Eq. (29)–(30)
-//! ([`Potential::descend`]). It knows pixels only, not cameras or the arm;
+//! ([`Potential::descend`]), and the matching of two image paths through the
+//! example-target database ([`mid_targets`], [`choose_middle`]), which
+//! replaces camera calibration. It knows pixels only, not cameras or the arm;
 //! it does no I/O and reads no clock.
 //!
 //! ## Precision
@@ -33,10 +35,12 @@
 //! ```
 #![deny(missing_docs)]
 
+mod combine;
 mod descend;
 mod mask;
 mod solve;
 
+pub use combine::{choose_middle, examples_for, mid_targets, Examples};
 pub use descend::{Path, PlanError};
 pub use mask::Mask;
 pub use solve::{solve, Potential, Problem, SolveError, SolveParams, SolveStats, Solver};

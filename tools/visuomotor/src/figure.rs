@@ -122,3 +122,75 @@ pub fn draw_fig3_fig4(
     out.extend(draw_views(cell, &one, dir, "fig4_one_map")?);
     Ok(out)
 }
+
+/// Figures like the paper's Fig. 5 and 6: per camera, the obstacle, the
+/// potential as a heat map (in the camera a segment was planned in), the
+/// planned path, the executed end-effector track and some arm poses.
+pub fn draw_plan(
+    cell: &SimCell,
+    trace: &crate::plan::PlanTrace,
+    goal_m: Vec3,
+    dir: &Path,
+    stem: &str,
+) -> anyhow::Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut written = Vec::new();
+    for cam in 0..NUM_CAMERAS {
+        let [w, h] = cell.cameras()[cam].resolution_px();
+        let mut canvas = Canvas::new(w, h, BACKGROUND);
+        // Heat map of log10 ψ for the first segment planned in this camera.
+        if let Some((_, psi, _)) = trace.segments.iter().find(|s| s.0 == cam) {
+            for y in 0..psi.height().min(h as usize) {
+                for x in 0..psi.width().min(w as usize) {
+                    let v = psi.at(x, y);
+                    if v > 0.0 {
+                        let t = ((v.log10() + 6.0) / 6.0).clamp(0.0, 1.0);
+                        let c = Rgb(
+                            (40.0 + 200.0 * t) as u8,
+                            (40.0 + 120.0 * t * t) as u8,
+                            (90.0 * (1.0 - t) + 30.0) as u8,
+                        );
+                        canvas.blend(x as i64, y as i64, c, 0.55);
+                    }
+                }
+            }
+        }
+        draw_obstacles(&mut canvas, cell, cam);
+        let nj = cell.arm().n_joints();
+        let every = (trace.poses.len() / 12).max(1);
+        for (k, pose) in trace.poses.iter().enumerate() {
+            if k % every == 0 || k + 1 == trace.poses.len() {
+                draw_arm(&mut canvas, cell, cam, &pose[..nj], ARM[0], 0.3);
+            }
+        }
+        // Executed end-effector track.
+        let camera = &cell.cameras()[cam];
+        let track: Vec<[f64; 2]> = trace
+            .poses
+            .iter()
+            .filter_map(|p| camera.project_point_unbounded(cell.arm().end_effector(&p[..nj])))
+            .collect();
+        for s in track.windows(2) {
+            canvas.line(s[0], s[1], 2.0, REACHED, 0.9);
+        }
+        for (c, _, path) in &trace.segments {
+            if *c == cam {
+                for s in path.windows(2) {
+                    canvas.line(s[0], s[1], 1.5, Rgb(255, 255, 255), 0.9);
+                }
+            }
+        }
+        if let Some(m) = trace.middle.and_then(|m| m[cam]) {
+            canvas.ring(m, 6.0, 2.0, Rgb(120, 200, 255), 1.0);
+        }
+        if let Some(p) = camera.project_point_unbounded(goal_m) {
+            canvas.ring(p, 5.0, 1.5, TARGET, 1.0);
+        }
+        let path = dir.join(format!("{stem}_camera{}.png", cam + 1));
+        canvas
+            .save_png(&path)
+            .with_context(|| format!("writing {}", path.display()))?;
+        written.push(path);
+    }
+    Ok(written)
+}

@@ -121,6 +121,32 @@ enum Cmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Plan a collision-free path in image space and drive the arm along it
+    /// through the maps: a named scenario from the config, or --random N
+    /// start/goal pairs (with a straight, unplanned baseline beside them).
+    Plan {
+        /// Config file.
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// Map file from `visuomotor train`.
+        #[arg(long, default_value = "out/maps.vmmap")]
+        maps: PathBuf,
+        /// Scenario name from the config's [[scenarios]].
+        #[arg(long, conflicts_with = "random")]
+        scenario: Option<String>,
+        /// Instead of a scenario: this many random start/goal pairs.
+        #[arg(long)]
+        random: Option<usize>,
+        /// Seed of the random pairs.
+        #[arg(long, default_value_t = 3)]
+        seed: u64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Write figures (one PNG per camera) into this directory.
+        #[arg(long)]
+        figures: Option<PathBuf>,
+    },
     /// Benchmark the potential solvers (paper's Gauss-Seidel, SOR, multigrid)
     /// on the camera-1 obstacle mask at 128, 256 and 512 px, to the same
     /// relative residual, plus one 512 × 512 solve and descent.
@@ -393,6 +419,70 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let cell = visuomotor::setup::build_cell(&cfg);
             for p in visuomotor::figure::draw_fig3_fig4(&cell, &results, &out, targets)? {
                 println!("{}", p.display());
+            }
+        }
+        Cmd::Plan {
+            config,
+            maps,
+            scenario,
+            random,
+            seed,
+            json,
+            figures,
+        } => {
+            let cfg = Config::load(&config)?;
+            let file = MapFile::load(&maps)?;
+            check_maps_match(&cfg, &file)?;
+            match (scenario, random) {
+                (Some(name), None) => {
+                    let sc = cfg
+                        .scenarios
+                        .iter()
+                        .find(|s| s.name == name)
+                        .ok_or_else(|| {
+                            let names: Vec<&str> =
+                                cfg.scenarios.iter().map(|s| s.name.as_str()).collect();
+                            anyhow::anyhow!(
+                                "no scenario named {name:?} in {}; it has: {}",
+                                config.display(),
+                                names.join(", ")
+                            )
+                        })?;
+                    let (report, trace) = visuomotor::plan::run_motion(
+                        &cfg,
+                        &file,
+                        &sc.name,
+                        sc.start_m,
+                        sc.goal_m,
+                        sc.plan_camera,
+                    );
+                    if let Some(dir) = figures {
+                        let cell = visuomotor::setup::build_cell(&cfg);
+                        for p in
+                            visuomotor::figure::draw_plan(&cell, &trace, sc.goal_m, &dir, &sc.name)?
+                        {
+                            eprintln!("wrote {}", p.display());
+                        }
+                    }
+                    if json {
+                        println!("{}", serde_json::to_string(&report)?);
+                    } else {
+                        println!("{}", serde_json::to_string_pretty(&report)?);
+                    }
+                }
+                (None, Some(n)) => {
+                    anyhow::ensure!(
+                        (1..=100_000).contains(&n),
+                        "--random must be in 1..=100000, got {n}"
+                    );
+                    let report = visuomotor::plan::run_random(&cfg, &file, n, seed)?;
+                    if json {
+                        println!("{}", serde_json::to_string(&report)?);
+                    } else {
+                        println!("{}", serde_json::to_string_pretty(&report)?);
+                    }
+                }
+                _ => anyhow::bail!("give --scenario NAME or --random N"),
             }
         }
         Cmd::BenchPlan {

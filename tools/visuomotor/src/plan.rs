@@ -247,3 +247,540 @@ fn estimate_sweeps(problem: &Problem, solver: Solver, cap_s: f64) -> usize {
     let per = t.elapsed().as_secs_f64() / 50.0;
     ((cap_s / per) as usize).max(50)
 }
+
+// ---------------------------------------------------------------------------
+// Scenarios: plan in image space, execute through the maps, measure with
+// ground truth.
+
+use crate::eval::true_error_px;
+use vm_cell::{Sighting, MAX_JOINTS, NUM_CAMERAS};
+use vm_config::{Config, PlannerConfig};
+use vm_mapfile::MapFile;
+use vm_planner::{choose_middle, examples_for, mid_targets, Examples, Potential};
+use vm_som::{InVec, JointVec, Map, OutputParams, Ranking};
+use vm_world::Vec3;
+
+/// The JSON summary of one planned and executed motion.
+#[derive(Clone, Debug, Serialize)]
+pub struct PlanReport {
+    /// Scenario name (or `random-<k>`).
+    pub scenario: String,
+    /// Whether the end effector ended within the reach tolerance of the goal.
+    pub reached: bool,
+    /// Ground-truth image error at the end, mean over the last map's cameras, px.
+    pub final_error_px: f64,
+    /// Executed poses (every joint step) in which a link touches an obstacle.
+    pub collisions: usize,
+    /// Smallest link clearance over all executed poses, m.
+    pub min_clearance_m: f64,
+    /// Points of the planned image path(s).
+    pub path_points: usize,
+    /// Mid-targets commanded.
+    pub mid_targets: usize,
+    /// Planning time (potential, descent, matching), ms.
+    pub plan_ms: f64,
+    /// Whether the maps handed over at a middle point.
+    pub changeover: bool,
+    /// At the changeover, the largest joint difference between the pose the
+    /// first map held at M and the second map's output for M, degrees.
+    pub max_joint_jump_deg_at_changeover: f64,
+    /// Camera (1-based) each segment was planned in.
+    pub plan_cameras: Vec<usize>,
+    /// Why planning failed, if it did.
+    pub error: Option<String>,
+}
+
+/// What a figure needs of a run.
+#[derive(Clone, Debug, Default)]
+pub struct PlanTrace {
+    /// Per segment: plan camera, potential, path.
+    pub segments: Vec<(usize, Potential, Vec<[f64; 2]>)>,
+    /// Executed poses.
+    pub poses: Vec<Vec<f64>>,
+    /// The middle point, if any.
+    pub middle: Option<[Sighting; NUM_CAMERAS]>,
+}
+
+/// Drives the simulated arm through the maps and keeps the metrics.
+struct Executor<'a> {
+    cell: SimCell,
+    maps: &'a [Map; 2],
+    out: OutputParams,
+    pc: &'a PlannerConfig,
+    ranking: Ranking,
+    theta: Vec<f64>,
+    collisions: usize,
+    min_clear: f64,
+    poses: Vec<Vec<f64>>,
+}
+
+impl<'a> Executor<'a> {
+    fn new(cfg: &'a Config, file: &'a MapFile) -> Self {
+        let nj = cfg.arm.joints.len();
+        Self {
+            cell: crate::setup::build_cell(cfg),
+            maps: &file.maps,
+            out: cfg.som.output,
+            pc: &cfg.planner,
+            ranking: Ranking::with_capacity(file.maps[0].len().max(file.maps[1].len())),
+            theta: vec![0.0; nj],
+            collisions: 0,
+            min_clear: f64::INFINITY,
+            poses: Vec::new(),
+        }
+    }
+
+    fn seen(&self) -> [Sighting; NUM_CAMERAS] {
+        self.cell.measure(&self.theta).end_effector
+    }
+
+    /// Moves in joint space to `target` in steps of at most the configured
+    /// size, checking every intermediate pose with ground truth.
+    fn move_to(&mut self, target: &[f64]) {
+        let mut goal = target.to_vec();
+        self.cell.arm().clamp_to_limits(&mut goal);
+        let span = goal
+            .iter()
+            .zip(&self.theta)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let steps = (span / self.pc.joint_step_rad).ceil().max(1.0) as usize;
+        let from = self.theta.clone();
+        for s in 1..=steps {
+            let f = s as f64 / steps as f64;
+            let pose: Vec<f64> = from
+                .iter()
+                .zip(&goal)
+                .map(|(a, b)| a + f * (b - a))
+                .collect();
+            let c = self.cell.min_clearance_m(&pose);
+            self.min_clear = self.min_clear.min(c);
+            self.collisions += usize::from(c <= 0.0);
+            self.theta = pose;
+        }
+        self.poses.push(self.theta.clone());
+    }
+
+    /// Puts the arm at a pose without moving through the space between (the
+    /// start of a scenario).
+    fn place(&mut self, theta: &[f64]) {
+        self.theta = theta.to_vec();
+        self.cell.arm().clamp_to_limits(&mut self.theta);
+        self.poses.push(self.theta.clone());
+    }
+
+    /// Map `m`'s output for `u`, then the configured feedback corrections.
+    fn reach(&mut self, m: usize, u: &InVec, feedback: usize) {
+        let nj = self.theta.len();
+        let out = self.maps[m].output(u, &self.out, &mut self.ranking);
+        self.move_to(&out.theta_rad.as_slice()[..nj]);
+        for _ in 0..feedback {
+            let Some(v) = self.maps[m].input_from(&self.seen()) else {
+                break;
+            };
+            let t0 = JointVec::from_column_slice(&pad(&self.theta));
+            let t1 = self.maps[m].feedback_step(u, &t0, &v, &self.out, &mut self.ranking);
+            self.move_to(&t1.as_slice()[..nj]);
+        }
+    }
+}
+
+fn pad(t: &[f64]) -> [f64; MAX_JOINTS] {
+    let mut o = [0.0; MAX_JOINTS];
+    o[..t.len()].copy_from_slice(t);
+    o
+}
+
+fn input(cams: [usize; 2], s: &[Sighting; NUM_CAMERAS]) -> Option<InVec> {
+    vm_som::input_from(cams, s)
+}
+
+/// Which map reads front camera `c` (and the top camera).
+fn map_for_front(maps: &[Map; 2], c: usize) -> Option<usize> {
+    (0..2).find(|&m| maps[m].cameras().contains(&c))
+}
+
+/// Plans one segment with map `m` from image point `from` to `to` (both in
+/// map `m`'s 4-D space), the collision-free path in camera `plan_cam`.
+fn plan_segment(
+    cell: &SimCell,
+    pc: &PlannerConfig,
+    map: &Map,
+    examples: &Examples,
+    plan_cam: usize,
+    from: &InVec,
+    to: &InVec,
+) -> anyhow::Result<(Vec<[f64; 4]>, Potential, Vec<[f64; 2]>)> {
+    let cams = map.cameras();
+    let slot = cams
+        .iter()
+        .position(|&c| c == plan_cam)
+        .ok_or_else(|| anyhow::anyhow!("camera {} is not one of the map's", plan_cam + 1))?;
+    let other = 1 - slot;
+    let xy = |u: &InVec, k: usize| [u[2 * k], u[2 * k + 1]];
+    let raw = obstacle_mask(cell, plan_cam);
+    let mut mask = raw.inflate(pc.margin_px);
+    // The margin band (not the obstacle's own region) is cleared around the
+    // start and the goal, so an end point near the obstacle can still be
+    // planned from or to.
+    for p in [xy(from, slot), xy(to, slot)] {
+        let r = pc.margin_px + 1.5;
+        let (x0, y0) = (
+            (p[0] - r).floor().max(0.0) as usize,
+            (p[1] - r).floor().max(0.0) as usize,
+        );
+        for y in y0..=((p[1] + r) as usize) {
+            for x in x0..=((p[0] + r) as usize) {
+                let (dx, dy) = (x as f64 + 0.5 - p[0], y as f64 + 0.5 - p[1]);
+                if dx * dx + dy * dy <= r * r && !raw.get(x, y) {
+                    mask.set(x, y, false);
+                }
+            }
+        }
+    }
+    let problem = Problem::new(mask, xy(to, slot))
+        .map_err(|e| anyhow::anyhow!("camera {}: {e}", plan_cam + 1))?;
+    let params = SolveParams {
+        relative_tolerance: pc.relative_tolerance,
+        max_iterations: pc.max_iterations,
+        check_every: 1,
+        start_px: Some(xy(from, slot)),
+    };
+    let (psi, _) = solve(&problem, Solver::FullMultigrid, &params)?;
+    let path = psi
+        .descend(xy(from, slot), pc.step_px, 100_000)
+        .map_err(|e| anyhow::anyhow!("camera {}: {e}", plan_cam + 1))?;
+    let goal = [to[0], to[1], to[2], to[3]];
+    let mids = mid_targets(
+        &path.points,
+        slot,
+        xy(from, other),
+        xy(to, other),
+        examples,
+        goal,
+        pc.mid_target_spacing_px,
+    );
+    Ok((mids, psi, path.points))
+}
+
+/// [`plan_segment`] in camera `first`, and if that fails in the map's other
+/// camera; returns the camera that worked.
+#[allow(clippy::type_complexity)]
+fn plan_with_fallback(
+    cell: &SimCell,
+    pc: &PlannerConfig,
+    map: &Map,
+    examples: &Examples,
+    first: usize,
+    from: &InVec,
+    to: &InVec,
+) -> anyhow::Result<(usize, (Vec<[f64; 4]>, Potential, Vec<[f64; 2]>))> {
+    let cams = map.cameras();
+    let second = if cams[0] == first { cams[1] } else { cams[0] };
+    match plan_segment(cell, pc, map, examples, first, from, to) {
+        Ok(r) => Ok((first, r)),
+        Err(e1) => plan_segment(cell, pc, map, examples, second, from, to)
+            .map(|r| (second, r))
+            .map_err(|e2| anyhow::anyhow!("{e1:#}; then {e2:#}")),
+    }
+}
+
+/// Plans and executes a motion from the end effector at `start_m` to the
+/// marker at `goal_m`. `plan_camera`: where to plan (None: automatic).
+pub fn run_motion(
+    cfg: &Config,
+    file: &MapFile,
+    name: &str,
+    start_m: Vec3,
+    goal_m: Vec3,
+    plan_camera: Option<usize>,
+) -> (PlanReport, PlanTrace) {
+    let mut ex = Executor::new(cfg, file);
+    let mut trace = PlanTrace::default();
+    let mut report = PlanReport {
+        scenario: name.to_string(),
+        reached: false,
+        final_error_px: f64::NAN,
+        collisions: 0,
+        min_clearance_m: f64::NAN,
+        path_points: 0,
+        mid_targets: 0,
+        plan_ms: 0.0,
+        changeover: false,
+        max_joint_jump_deg_at_changeover: 0.0,
+        plan_cameras: Vec::new(),
+        error: None,
+    };
+    let result = (|| -> anyhow::Result<usize> {
+        let maps = &file.maps;
+        // Go to the start through the maps (the controller's own pose for it).
+        let start_view = ex.cell.see_point(start_m);
+        let (m0, u0) = crate::eval::choose_map(maps, &vm_cell::TargetView { image: start_view })
+            .ok_or_else(|| anyhow::anyhow!("no map sees the start"))?;
+        let out = maps[m0].output(&u0, &ex.out, &mut ex.ranking);
+        ex.place(&out.theta_rad.as_slice()[..ex.theta.len()]);
+        ex.reach(m0, &u0, cfg.planner.feedback_steps);
+        let s = ex.seen();
+        let g = ex.cell.see_point(goal_m);
+        let top = 2;
+        // One map if a front camera sees both ends.
+        let front = [0usize, 1]
+            .into_iter()
+            .find(|&c| s[c].is_some() && g[c].is_some() && s[top].is_some() && g[top].is_some());
+        let t_plan = Instant::now();
+        let mut legs: Vec<(usize, Vec<[f64; 4]>)> = Vec::new();
+        if let Some(c) = front {
+            let m = map_for_front(maps, c)
+                .ok_or_else(|| anyhow::anyhow!("no map reads camera {}", c + 1))?;
+            let (from, to) = (
+                input(maps[m].cameras(), &s).expect("seen"),
+                input(maps[m].cameras(), &g).expect("seen"),
+            );
+            let examples = examples_for(&file.database, maps[m].cameras());
+            let (pcam, (mids, psi, path)) = plan_with_fallback(
+                &ex.cell,
+                &cfg.planner,
+                &maps[m],
+                &examples,
+                plan_camera.unwrap_or(c),
+                &from,
+                &to,
+            )?;
+            report.plan_cameras.push(pcam + 1);
+            report.path_points += path.len();
+            trace.segments.push((pcam, psi, path));
+            legs.push((m, mids));
+        } else {
+            let cs = [0usize, 1]
+                .into_iter()
+                .find(|&c| s[c].is_some())
+                .ok_or_else(|| anyhow::anyhow!("no front camera sees the start"))?;
+            let cg = [0usize, 1]
+                .into_iter()
+                .find(|&c| g[c].is_some())
+                .ok_or_else(|| anyhow::anyhow!("no front camera sees the goal"))?;
+            anyhow::ensure!(
+                cs != cg,
+                "start and goal are seen by the same front camera only partly"
+            );
+            // M must lie clear of the obstacle's (inflated) region in both
+            // front cameras, where the two segments are planned.
+            let masks = [cs, cg].map(|c| obstacle_mask(&ex.cell, c).inflate(cfg.planner.margin_px));
+            let usable: Vec<vm_cell::TargetView> = file
+                .database
+                .iter()
+                .filter(|v| {
+                    [cs, cg].iter().zip(&masks).all(|(&c, mk)| {
+                        v.image[c].is_some_and(|p| !mk.get(p[0] as usize, p[1] as usize))
+                    })
+                })
+                .copied()
+                .collect();
+            let mid = choose_middle(&usable, &s, cs, &g, cg, top).ok_or_else(|| {
+                anyhow::anyhow!("no example is seen by all three cameras clear of the obstacle")
+            })?;
+            trace.middle = Some(mid.image);
+            report.changeover = true;
+            for (c, from_s, to_s) in [(cs, s, mid.image), (cg, mid.image, g)] {
+                let m = map_for_front(maps, c)
+                    .ok_or_else(|| anyhow::anyhow!("no map reads camera {}", c + 1))?;
+                let (from, to) = (
+                    input(maps[m].cameras(), &from_s).expect("seen"),
+                    input(maps[m].cameras(), &to_s).expect("seen"),
+                );
+                let examples = examples_for(&file.database, maps[m].cameras());
+                let (pcam, (mids, psi, path)) =
+                    plan_with_fallback(&ex.cell, &cfg.planner, &maps[m], &examples, c, &from, &to)?;
+                report.plan_cameras.push(pcam + 1);
+                let c = pcam;
+                report.path_points += path.len();
+                trace.segments.push((c, psi, path));
+                legs.push((m, mids));
+            }
+        }
+        report.plan_ms = t_plan.elapsed().as_secs_f64() * 1e3;
+        let mut last_m = legs[0].0;
+        for (k, (m, mids)) in legs.iter().enumerate() {
+            if k > 0 {
+                // Changeover: the pose the first map holds at M against the
+                // second map's output for M.
+                let prev = legs[k - 1].1.last().expect("a goal");
+                let cams = maps[*m].cameras();
+                let mid_view = trace.middle.expect("two-map");
+                let u = input(cams, &mid_view).expect("M is seen by all cameras");
+                let _ = prev;
+                let new = maps[*m].output(&u, &ex.out, &mut ex.ranking).theta_rad;
+                let jump = ex
+                    .theta
+                    .iter()
+                    .enumerate()
+                    .map(|(j, t)| (new[j] - t).abs())
+                    .fold(0.0, f64::max);
+                report.max_joint_jump_deg_at_changeover = jump.to_degrees();
+            }
+            for (i, q) in mids.iter().enumerate() {
+                let u = InVec::new(q[0], q[1], q[2], q[3]);
+                let last = i + 1 == mids.len();
+                ex.reach(
+                    *m,
+                    &u,
+                    if last {
+                        cfg.planner.feedback_steps.max(3)
+                    } else {
+                        cfg.planner.feedback_steps
+                    },
+                );
+                report.mid_targets += 1;
+            }
+            last_m = *m;
+        }
+        Ok(last_m)
+    })();
+    match result {
+        Ok(m) => {
+            report.final_error_px =
+                true_error_px(&ex.cell, &ex.theta, goal_m, file.maps[m].cameras());
+            report.reached = report.final_error_px <= cfg.planner.reach_tolerance_px;
+        }
+        Err(e) => report.error = Some(format!("{e:#}")),
+    }
+    report.collisions = ex.collisions;
+    report.min_clearance_m = ex.min_clear;
+    trace.poses = std::mem::take(&mut ex.poses);
+    (report, trace)
+}
+
+/// The baseline without planning: from the start, command the goal through
+/// the map that sees it and move there in joint space.
+pub fn run_straight(
+    cfg: &Config,
+    file: &MapFile,
+    start_m: Vec3,
+    goal_m: Vec3,
+) -> (bool, usize, f64) {
+    let mut ex = Executor::new(cfg, file);
+    let maps = &file.maps;
+    let start_view = ex.cell.see_point(start_m);
+    let Some((m0, u0)) = crate::eval::choose_map(maps, &vm_cell::TargetView { image: start_view })
+    else {
+        return (false, 0, f64::NAN);
+    };
+    let out = maps[m0].output(&u0, &ex.out, &mut ex.ranking);
+    ex.place(&out.theta_rad.as_slice()[..ex.theta.len()]);
+    ex.reach(m0, &u0, cfg.planner.feedback_steps);
+    ex.collisions = 0;
+    ex.min_clear = f64::INFINITY;
+    let g = ex.cell.see_point(goal_m);
+    let Some((m, u)) = crate::eval::choose_map(maps, &vm_cell::TargetView { image: g }) else {
+        return (false, 0, f64::NAN);
+    };
+    ex.reach(m, &u, cfg.planner.feedback_steps.max(3));
+    let err = true_error_px(&ex.cell, &ex.theta, goal_m, maps[m].cameras());
+    (
+        err <= cfg.planner.reach_tolerance_px && ex.collisions == 0,
+        ex.collisions,
+        ex.min_clear,
+    )
+}
+
+/// The JSON summary of `visuomotor plan --random N`.
+#[derive(Clone, Debug, Serialize)]
+pub struct RandomReport {
+    /// Pairs tried.
+    pub pairs: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Planned: share that reached the goal without any collision.
+    pub success_rate: f64,
+    /// Planned: pairs that reached the goal.
+    pub reached: usize,
+    /// Planned: executed poses in collision, summed over pairs.
+    pub collisions: usize,
+    /// Planned: pairs with at least one colliding pose.
+    pub pairs_with_collision: usize,
+    /// Planned: smallest clearance over all pairs, m.
+    pub min_clearance_m: f64,
+    /// Planned: pairs that used two maps.
+    pub changeovers: usize,
+    /// Planned: largest joint jump at a changeover, degrees.
+    pub max_joint_jump_deg_at_changeover: f64,
+    /// Planned: median planning time, ms.
+    pub plan_ms_median: f64,
+    /// Planned: why failed pairs failed (first few).
+    pub failures: Vec<String>,
+    /// Straight baseline: share that reached without collision.
+    pub baseline_success_rate: f64,
+    /// Straight baseline: executed poses in collision, summed.
+    pub baseline_collisions: usize,
+    /// Straight baseline: pairs with at least one colliding pose.
+    pub baseline_pairs_with_collision: usize,
+    /// Straight baseline: smallest clearance, m.
+    pub baseline_min_clearance_m: f64,
+}
+
+/// Runs `n` random start/goal pairs (test targets of stream `seed`).
+pub fn run_random(
+    cfg: &Config,
+    file: &MapFile,
+    n: usize,
+    seed: u64,
+) -> anyhow::Result<RandomReport> {
+    let (targets, _) = crate::train::sample_targets(
+        cfg,
+        crate::streams::derive(seed, crate::streams::EVAL_TARGETS),
+        2 * n,
+    )?;
+    let mut r = RandomReport {
+        pairs: n,
+        seed,
+        success_rate: 0.0,
+        reached: 0,
+        collisions: 0,
+        pairs_with_collision: 0,
+        min_clearance_m: f64::INFINITY,
+        changeovers: 0,
+        max_joint_jump_deg_at_changeover: 0.0,
+        plan_ms_median: f64::NAN,
+        failures: Vec::new(),
+        baseline_success_rate: 0.0,
+        baseline_collisions: 0,
+        baseline_pairs_with_collision: 0,
+        baseline_min_clearance_m: f64::INFINITY,
+    };
+    let (mut ok, mut base_ok) = (0, 0);
+    let mut plan_ms = Vec::new();
+    for k in 0..n {
+        let (a, b) = (targets[2 * k].position_m, targets[2 * k + 1].position_m);
+        let (p, _) = run_motion(cfg, file, &format!("random-{k}"), a, b, None);
+        r.reached += usize::from(p.reached);
+        r.collisions += p.collisions;
+        r.pairs_with_collision += usize::from(p.collisions > 0);
+        r.min_clearance_m = r.min_clearance_m.min(p.min_clearance_m);
+        r.changeovers += usize::from(p.changeover);
+        r.max_joint_jump_deg_at_changeover = r
+            .max_joint_jump_deg_at_changeover
+            .max(p.max_joint_jump_deg_at_changeover);
+        plan_ms.push(p.plan_ms);
+        if p.reached && p.collisions == 0 {
+            ok += 1;
+        } else if r.failures.len() < 10 {
+            r.failures.push(format!(
+                "pair {k}: reached {} ({:.2} px), {} colliding poses{}",
+                p.reached,
+                p.final_error_px,
+                p.collisions,
+                p.error.map(|e| format!(", {e}")).unwrap_or_default()
+            ));
+        }
+        let (bok, bcol, bclear) = run_straight(cfg, file, a, b);
+        base_ok += usize::from(bok);
+        r.baseline_collisions += bcol;
+        r.baseline_pairs_with_collision += usize::from(bcol > 0);
+        r.baseline_min_clearance_m = r.baseline_min_clearance_m.min(bclear);
+    }
+    plan_ms.sort_by(f64::total_cmp);
+    r.plan_ms_median = plan_ms[plan_ms.len() / 2];
+    r.success_rate = ok as f64 / n as f64;
+    r.baseline_success_rate = base_ok as f64 / n as f64;
+    Ok(r)
+}
