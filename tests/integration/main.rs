@@ -1,3 +1,4 @@
 //! Integration tests: the learner against the real simulated cell.
 
 mod learning;
+mod planning;

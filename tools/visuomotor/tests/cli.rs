@@ -108,3 +108,28 @@ fn train_then_eval_prints_the_documented_json_fields() {
         );
     }
 }
+
+#[test]
+fn unknown_scenario_is_named_with_exit_2() {
+    let dir = tmp("plan");
+    let maps = dir.join("m.vmmap");
+    let (code, _, err) = visuomotor(&[
+        "train",
+        "--targets",
+        "300",
+        "--out",
+        maps.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = visuomotor(&[
+        "plan",
+        "--maps",
+        maps.to_str().unwrap(),
+        "--scenario",
+        "nowhere",
+    ]);
+    assert_eq!(code, 2);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("nowhere") && err.contains("two-map"), "{err}");
+}
