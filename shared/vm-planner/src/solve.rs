@@ -450,6 +450,10 @@ fn fmg_guess(kind: &[u8], w: usize, h: usize) -> Vec<f64> {
     out
 }
 
+/// Over-relaxation of the fine-level red–black smoother: 1.15 takes the
+/// Fig. 5 camera-1 problem to 1e-3 in 5 V-cycles instead of 6.
+const SMOOTH_OMEGA: f64 = 1.15;
+
 /// Smoothing sweeps before and after each coarse-grid correction. One sweep
 /// is ~25 % faster on open images but stalled on a 6-px corridor; two converge.
 const SMOOTH: usize = 2;
@@ -635,7 +639,8 @@ fn smooth_rb(u: &mut [f64], free: &[bool], f: Option<&[f64]>, w: usize, h: usize
                 None => {
                     while i < end {
                         if free[i] {
-                            u[i] = 0.25 * (u[i - 1] + u[i + 1] + u[i - w] + u[i + w]);
+                            let gs = 0.25 * (u[i - 1] + u[i + 1] + u[i - w] + u[i + w]);
+                            u[i] += SMOOTH_OMEGA * (gs - u[i]);
                         }
                         i += 2;
                     }
