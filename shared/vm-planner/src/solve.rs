@@ -327,12 +327,11 @@ fn focused_residual(u: &[f64], kind: &[u8], w: usize, h: usize, start: Option<[f
     if !(floor > 0.0) {
         return relative_residual(u, kind, w, h);
     }
-    // max r/ψ over the cells with ψ ≥ floor; the interior takes a path
-    // without bounds checks.
+    // max r/ψ over the cells with ψ ≥ floor.
     let mut worst: f64 = 0.0;
     for y in 0..h {
         let row = y * w;
-        let interior = y > 0 && y + 1 < h;
+        let interior = y > 0 && y + 1 < h && w >= 3;
         for x in 0..w {
             let i = row + x;
             let v = u[i];
@@ -458,6 +457,12 @@ const SMOOTH_OMEGA: f64 = 1.15;
 /// is ~25 % faster on open images but stalled on a 6-px corridor; two converge.
 const SMOOTH: usize = 2;
 
+/// Smoothing sweeps on the finest grid before and after the coarse
+/// correction. V(1, 2) there was measured: one cycle more (6, not 5) on the
+/// Fig. 5 problem, so more work in all.
+const FINE_PRE: usize = 2;
+const FINE_POST: usize = 2;
+
 /// Coarse-grid corrections per visit below the finest level (1: a V-cycle;
 /// 2, a W-cycle, measured no fewer cycles and more time).
 const GAMMA: usize = 1;
@@ -543,10 +548,12 @@ impl Multigrid {
     fn v_cycle(&mut self, psi: &mut [f64]) {
         let (w, h) = (self.levels[0].w, self.levels[0].h);
         // Pre-smooth ψ itself (Dirichlet values are in ψ).
-        for _ in 0..SMOOTH {
+        for _ in 0..FINE_PRE {
             smooth_rb(psi, &self.levels[0].free, None, w, h);
         }
         // Residual of Δψ = 0, restricted to level 1 as the right-hand side.
+        // (Computing it straight into the coarse cells, without the array,
+        // measured more instructions: each child then branches on the border.)
         if self.levels.len() > 1 {
             let (lo, hi) = self.levels.split_at_mut(1);
             let l0 = &mut lo[0];
@@ -555,7 +562,7 @@ impl Multigrid {
             self.solve_level(1);
             prolong_add(&self.levels[1], psi, &self.levels[0].free, w, h);
         }
-        for _ in 0..SMOOTH {
+        for _ in 0..FINE_POST {
             smooth_rb(psi, &self.levels[0].free, None, w, h);
         }
     }
@@ -633,45 +640,35 @@ fn smooth_rb(u: &mut [f64], free: &[bool], f: Option<&[f64]>, w: usize, h: usize
                 }
             }
             let first = if start == 0 { 2 } else { 1 };
-            let mut i = row + first;
-            let end = row + w - 1;
+            // Rows above, here and below as slices of one length, so the
+            // neighbour reads need no bounds checks of their own.
+            let (above, rest) = u.split_at_mut(row);
+            let (cur, below) = rest.split_at_mut(w);
+            let up = &above[row - w..];
+            let down = &below[..w];
+            let fr = &free[row..row + w];
             match f {
                 None => {
-                    while i < end {
-                        if free[i] {
-                            let gs = 0.25 * (u[i - 1] + u[i + 1] + u[i - w] + u[i + w]);
-                            u[i] += SMOOTH_OMEGA * (gs - u[i]);
+                    let mut x = first;
+                    while x + 1 < w {
+                        if fr[x] {
+                            let gs = 0.25 * (cur[x - 1] + cur[x + 1] + up[x] + down[x]);
+                            cur[x] += SMOOTH_OMEGA * (gs - cur[x]);
                         }
-                        i += 2;
+                        x += 2;
                     }
                 }
                 Some(f) => {
-                    while i < end {
-                        if free[i] {
-                            u[i] = 0.25 * (u[i - 1] + u[i + 1] + u[i - w] + u[i + w] + f[i]);
+                    let fr2 = &f[row..row + w];
+                    let mut x = first;
+                    while x + 1 < w {
+                        if fr[x] {
+                            cur[x] = 0.25 * (cur[x - 1] + cur[x + 1] + up[x] + down[x] + fr2[x]);
                         }
-                        i += 2;
+                        x += 2;
                     }
                 }
             }
-        }
-    }
-}
-
-/// `r = Σ nb u − 4u` on free cells, 0 elsewhere (outside the image reads 0).
-fn laplacian_into(u: &[f64], free: &[bool], w: usize, h: usize, r: &mut [f64]) {
-    for y in 0..h {
-        let row = y * w;
-        let interior = y > 0 && y + 1 < h;
-        for x in 0..w {
-            let i = row + x;
-            r[i] = if !free[i] {
-                0.0
-            } else if interior && x > 0 && x + 1 < w {
-                u[i - 1] + u[i + 1] + u[i - w] + u[i + w] - 4.0 * u[i]
-            } else {
-                neighbour_sum(u, w, h, x, y) - 4.0 * u[i]
-            };
         }
     }
 }
@@ -708,14 +705,51 @@ fn smooth_rb_ghost(u: &mut [f64], free: &[bool], f: &[f64], w: usize, h: usize, 
             if (w - 1 + y + colour) % 2 == 0 {
                 edge(u, w - 1, y);
             }
-            let mut i = row + if start == 0 { 2 } else { 1 };
-            let end = row + w - 1;
-            while i < end {
-                if free[i] {
-                    u[i] = 0.25 * (u[i - 1] + u[i + 1] + u[i - w] + u[i + w] + f[i]);
+            let (above, rest) = u.split_at_mut(row);
+            let (cur, below) = rest.split_at_mut(w);
+            let (up, down) = (&above[row - w..], &below[..w]);
+            let (fr, ff) = (&free[row..row + w], &f[row..row + w]);
+            let mut x = if start == 0 { 2 } else { 1 };
+            while x + 1 < w {
+                if fr[x] {
+                    cur[x] = 0.25 * (cur[x - 1] + cur[x + 1] + up[x] + down[x] + ff[x]);
                 }
-                i += 2;
+                x += 2;
             }
+        }
+    }
+}
+
+/// `r = Σ nb u − 4u` on free cells, 0 elsewhere (outside the image reads 0).
+fn laplacian_into(u: &[f64], free: &[bool], w: usize, h: usize, r: &mut [f64]) {
+    for y in 0..h {
+        let row = y * w;
+        if y == 0 || y + 1 == h || w < 3 {
+            for x in 0..w {
+                let i = row + x;
+                r[i] = if free[i] {
+                    neighbour_sum(u, w, h, x, y) - 4.0 * u[i]
+                } else {
+                    0.0
+                };
+            }
+            continue;
+        }
+        let (up, cur, down) = (&u[row - w..row], &u[row..row + w], &u[row + w..row + 2 * w]);
+        let (fr, rr) = (&free[row..row + w], &mut r[row..row + w]);
+        for x in [0, w - 1] {
+            rr[x] = if fr[x] {
+                neighbour_sum(u, w, h, x, y) - 4.0 * cur[x]
+            } else {
+                0.0
+            };
+        }
+        for x in 1..w - 1 {
+            rr[x] = if fr[x] {
+                cur[x - 1] + cur[x + 1] + up[x] + down[x] - 4.0 * cur[x]
+            } else {
+                0.0
+            };
         }
     }
 }
@@ -724,60 +758,76 @@ fn smooth_rb_ghost(u: &mut [f64], free: &[bool], f: &[f64], w: usize, h: usize, 
 /// coarse operator has spacing 2, so its `h²` factor is 4: the sum of the
 /// four children is the restricted value.
 fn restrict(r: &[f64], w: usize, h: usize, coarse: &mut Level) {
-    coarse.f.iter_mut().for_each(|v| *v = 0.0);
-    for y in 0..h {
-        for x in 0..w {
-            coarse.f[(y / 2) * coarse.w + x / 2] += r[y * w + x];
+    let cw = coarse.w;
+    for cy in 0..coarse.h {
+        for cx in 0..cw {
+            let i = cy * cw + cx;
+            if !coarse.free[i] {
+                coarse.f[i] = 0.0;
+                continue;
+            }
+            // A free coarse cell has all four children inside the image.
+            let (x, y) = (2 * cx, 2 * cy);
+            let a = y * w + x;
+            coarse.f[i] = r[a] + r[a + 1] + r[a + w] + r[a + w + 1];
         }
     }
-    for (f, &free) in coarse.f.iter_mut().zip(&coarse.free) {
-        if !free {
-            *f = 0.0;
-        }
-    }
+    let _ = h;
 }
 
 /// Adds the bilinearly interpolated coarse correction to free fine cells.
 fn prolong_add(coarse: &Level, u: &mut [f64], free: &[bool], w: usize, h: usize) {
     let (cw, ch) = (coarse.w, coarse.h);
     let e = &coarse.e;
-    let at = |x: isize, y: isize| -> f64 {
-        if x < 0 || y < 0 || x >= cw as isize || y >= ch as isize {
-            0.0
-        } else {
-            e[y as usize * cw + x as usize]
-        }
-    };
-    for y in 0..h {
-        // Fine centre (y + 0.5) lies at coarse coordinate (y + 0.5)/2 − 0.5:
-        // nearest coarse row y/2 (weight 3/4) and its neighbour on y's side.
-        let cy = y / 2;
-        let ny = if y % 2 == 0 {
-            cy as isize - 1
-        } else {
-            cy as isize + 1
-        };
-        let row_ok = ny >= 0 && (ny as usize) < ch && cy < ch;
-        for x in 0..w {
-            let i = y * w + x;
-            if !free[i] {
+    // Bilinear interpolation is separable: interpolate each coarse row along
+    // x once (fine centre x + 0.5 lies at coarse x/2 with weight 3/4 and its
+    // neighbour on x's side with 1/4; 0 beyond the edge), then blend two such
+    // rows per fine row.
+    let mut rows = vec![0.0; ch * w];
+    for cy in 0..ch {
+        let src = &e[cy * cw..(cy + 1) * cw];
+        let dst = &mut rows[cy * w..(cy + 1) * w];
+        for (x, d) in dst.iter_mut().enumerate() {
+            let cx = x / 2;
+            if cx >= cw {
                 continue;
             }
-            let cx = x / 2;
-            let nx = if x % 2 == 0 {
-                cx as isize - 1
+            let n = if x % 2 == 0 {
+                cx.checked_sub(1)
             } else {
-                cx as isize + 1
+                (cx + 1 < cw).then_some(cx + 1)
             };
-            if row_ok && nx >= 0 && (nx as usize) < cw && cx < cw {
-                let (ny, nx) = (ny as usize, nx as usize);
-                u[i] += 0.5625 * e[cy * cw + cx]
-                    + 0.1875 * (e[cy * cw + nx] + e[ny * cw + cx])
-                    + 0.0625 * e[ny * cw + nx];
-            } else {
-                let (cx, cy, nx, ny) = (cx as isize, cy as isize, nx, ny);
-                u[i] +=
-                    0.5625 * at(cx, cy) + 0.1875 * (at(nx, cy) + at(cx, ny)) + 0.0625 * at(nx, ny);
+            *d = 0.75 * src[cx] + n.map_or(0.0, |n| 0.25 * src[n]);
+        }
+    }
+    for y in 0..h {
+        let cy = y / 2;
+        if cy >= ch {
+            continue;
+        }
+        let ny = if y % 2 == 0 {
+            cy.checked_sub(1)
+        } else {
+            (cy + 1 < ch).then_some(cy + 1)
+        };
+        let near = &rows[cy * w..(cy + 1) * w];
+        let urow = &mut u[y * w..(y + 1) * w];
+        let frow = &free[y * w..(y + 1) * w];
+        match ny {
+            Some(ny) => {
+                let far = &rows[ny * w..(ny + 1) * w];
+                for x in 0..w {
+                    if frow[x] {
+                        urow[x] += 0.75 * near[x] + 0.25 * far[x];
+                    }
+                }
+            }
+            None => {
+                for x in 0..w {
+                    if frow[x] {
+                        urow[x] += 0.75 * near[x];
+                    }
+                }
             }
         }
     }
