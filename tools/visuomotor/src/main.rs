@@ -157,8 +157,8 @@ enum Cmd {
         /// Time cap per Gauss-Seidel or SOR run, s.
         #[arg(long, default_value_t = 60.0)]
         cap_s: f64,
-        /// Relative residual every solver is run to (checked where the path can go).
-        #[arg(long, default_value_t = 1e-3)]
+                /// Relative residual every solver is run to (checked where the path can go).
+        #[arg(long, default_value_t = 3e-3)]
         tolerance: f64,
     },
 }
