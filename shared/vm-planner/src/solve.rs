@@ -558,7 +558,7 @@ impl Multigrid {
             let (lo, hi) = self.levels.split_at_mut(1);
             let l0 = &mut lo[0];
             laplacian_into(psi, &l0.free, w, h, &mut l0.r);
-            restrict(&l0.r, w, h, &mut hi[0]);
+            restrict(&l0.r, w, &mut hi[0]);
             self.solve_level(1);
             prolong_add(&self.levels[1], psi, &self.levels[0].free, w, h);
         }
@@ -600,7 +600,7 @@ impl Multigrid {
                         0.0
                     };
                 }
-                restrict(&l.r, w, h, &mut hi[0]);
+                restrict(&l.r, w, &mut hi[0]);
             }
             self.solve_level(k + 1);
             let (lo, hi) = self.levels.split_at_mut(k + 1);
@@ -757,7 +757,7 @@ fn laplacian_into(u: &[f64], free: &[bool], w: usize, h: usize, r: &mut [f64]) {
 /// Full weighting of a fine residual onto the coarse right-hand side. The
 /// coarse operator has spacing 2, so its `h²` factor is 4: the sum of the
 /// four children is the restricted value.
-fn restrict(r: &[f64], w: usize, h: usize, coarse: &mut Level) {
+fn restrict(r: &[f64], w: usize, coarse: &mut Level) {
     let cw = coarse.w;
     for cy in 0..coarse.h {
         for cx in 0..cw {
@@ -772,7 +772,6 @@ fn restrict(r: &[f64], w: usize, h: usize, coarse: &mut Level) {
             coarse.f[i] = r[a] + r[a + 1] + r[a + w] + r[a + w + 1];
         }
     }
-    let _ = h;
 }
 
 /// Adds the bilinearly interpolated coarse correction to free fine cells.

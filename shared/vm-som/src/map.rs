@@ -576,22 +576,26 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
+    /// A neuron at u_a = `x` whose J maps joint 0 to u_a (100 px/rad) and
+    /// joint 1 to u_b (50 px/rad), with θ0 = `theta0`.
+    fn linear_neuron(x: f64, theta0: f64) -> Neuron {
+        let mut jac = Jacobian::zeros();
+        jac[(0, 0)] = 100.0;
+        jac[(2, 1)] = 50.0;
+        let mut theta = JointVec::zeros();
+        theta[0] = theta0;
+        Neuron {
+            w: InVec::new(x, 0.0, 0.0, 0.0),
+            jac,
+            theta,
+            xi_m: JointVec::zeros(),
+            xi_o: JointVec::zeros(),
+        }
+    }
+
     fn line_map() -> Map {
         // Three neurons on a line in image space; J maps joint 0 to u_a.
-        let mk = |x: f64, t: f64| {
-            let mut jac = Jacobian::zeros();
-            jac[(0, 0)] = 100.0;
-            jac[(2, 1)] = 50.0;
-            let mut theta = JointVec::zeros();
-            theta[0] = t;
-            Neuron {
-                w: InVec::new(x, 0.0, 0.0, 0.0),
-                jac,
-                theta,
-                xi_m: JointVec::zeros(),
-                xi_o: JointVec::zeros(),
-            }
-        };
+        let mk = linear_neuron;
         let rank = RankPolicy {
             max_rank: 2,
             relative_tolerance: 1e-9,
@@ -688,20 +692,7 @@ mod tests {
     fn robust_output_discounts_a_stale_neuron() {
         // Five neurons encode θ0 = u_a / 100 exactly; one has a stale θ that
         // is off by 0.2 rad (20 px through its J).
-        let mk = |x: f64, stale: bool| {
-            let mut jac = Jacobian::zeros();
-            jac[(0, 0)] = 100.0;
-            jac[(2, 1)] = 50.0;
-            let mut theta = JointVec::zeros();
-            theta[0] = x / 100.0 + if stale { 0.2 } else { 0.0 };
-            Neuron {
-                w: InVec::new(x, 0.0, 0.0, 0.0),
-                jac,
-                theta,
-                xi_m: JointVec::zeros(),
-                xi_o: JointVec::zeros(),
-            }
-        };
+        let mk = |x: f64, stale: bool| linear_neuron(x, x / 100.0 + if stale { 0.2 } else { 0.0 });
         let rank = RankPolicy {
             max_rank: 2,
             relative_tolerance: 1e-9,

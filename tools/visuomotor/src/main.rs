@@ -157,7 +157,7 @@ enum Cmd {
         /// Time cap per Gauss-Seidel or SOR run, s.
         #[arg(long, default_value_t = 60.0)]
         cap_s: f64,
-                /// Relative residual every solver is run to (checked where the path can go).
+        /// Relative residual every solver is run to (checked where the path can go).
         #[arg(long, default_value_t = 3e-3)]
         tolerance: f64,
     },

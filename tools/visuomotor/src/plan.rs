@@ -604,11 +604,10 @@ pub fn run_motion(
             if k > 0 {
                 // Changeover: the pose the first map holds at M against the
                 // second map's output for M.
-                let prev = legs[k - 1].1.last().expect("a goal");
                 let cams = maps[*m].cameras();
                 let mid_view = trace.middle.expect("two-map");
                 let u = input(cams, &mid_view).expect("M is seen by all cameras");
-                let _ = prev;
+
                 let new = maps[*m].output(&u, &ex.out, &mut ex.ranking).theta_rad;
                 let jump = ex
                     .theta
