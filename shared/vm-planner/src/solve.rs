@@ -91,6 +91,12 @@ impl Problem {
     pub fn goal_px(&self) -> [f64; 2] {
         self.goal_px
     }
+
+    /// The cell kinds, row-major: 0 free, 1 wall (obstacle), 2 goal. For
+    /// exporting the problem to other solvers.
+    pub fn kind_grid(&self) -> &[u8] {
+        &self.kind
+    }
 }
 
 /// Which solver.

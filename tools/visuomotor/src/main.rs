@@ -160,6 +160,9 @@ enum Cmd {
         /// Relative residual every solver is run to (checked where the path can go).
         #[arg(long, default_value_t = 3e-3)]
         tolerance: f64,
+        /// Also write the 512 x 512 problem here, for tools/pyamg_reference.py.
+        #[arg(long)]
+        dump: Option<PathBuf>,
     },
 }
 
@@ -489,6 +492,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             config,
             cap_s,
             tolerance,
+            dump,
         } => {
             anyhow::ensure!(
                 tolerance > 0.0 && tolerance < 1.0,
@@ -508,6 +512,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 6.0,
                 cap_s,
                 tolerance,
+                dump.as_deref(),
             )?;
             println!("{}", serde_json::to_string_pretty(&report)?);
         }

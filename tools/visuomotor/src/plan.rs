@@ -83,6 +83,7 @@ pub fn bench(
     margin_px: f64,
     gs_cap_s: f64,
     tol: f64,
+    dump: Option<&std::path::Path>,
 ) -> anyhow::Result<PlanBench> {
     let full = obstacle_mask(cell, 0).inflate(margin_px);
     let mut timings = Vec::new();
@@ -132,6 +133,19 @@ pub fn bench(
             max_abs_diff_to_multigrid: 0.0,
         });
         if n == 512 {
+            if let Some(dir) = dump {
+                std::fs::create_dir_all(dir)?;
+                std::fs::write(dir.join("kind.u8"), problem.kind_grid())?;
+                let meta = serde_json::json!({
+                    "width": n, "height": n, "start_px": start, "goal_px": goal,
+                    "relative_tolerance": tol, "full_multigrid_ms": mg_ms,
+                    "kinds": "row-major u8: 0 free, 1 wall, 2 goal (psi = 1); outside the image psi = 0",
+                });
+                std::fs::write(
+                    dir.join("problem.json"),
+                    serde_json::to_string_pretty(&meta)?,
+                )?;
+            }
             let mut times = Vec::new();
             for _ in 0..7 {
                 let t = Instant::now();
