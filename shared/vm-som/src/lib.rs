@@ -28,7 +28,7 @@ pub use learn::{
     image_error_px, obstacle_term, widrow_hoff_delta, Anchor, CoupledLearner, LearnParams,
     LearnStats, Manipulability, Schedule, Schedules, StepOutcome,
 };
-pub use linalg::{pseudo_inverse, RankPolicy};
+pub use linalg::{pseudo_inverse, pseudo_inverse_warm, RankPolicy};
 pub use map::{
     input_from, Map, MapError, MapInit, Neuron, Output, OutputParams, OutputRule, Ranking,
 };

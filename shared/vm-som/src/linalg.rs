@@ -13,7 +13,7 @@
 //!   velocity ellipsoid in the 3-D subspace the images actually span.
 
 use crate::{Jacobian, JacobianPinv, Real};
-use nalgebra::{Matrix4, SymmetricEigen};
+use nalgebra::Matrix4;
 
 /// How many singular directions of J to keep.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -36,21 +36,34 @@ impl Default for RankPolicy {
 /// Returns `(J†, manipulability)` of `j` under `policy`. A zero Jacobian
 /// gives a zero pseudo-inverse and zero manipulability.
 pub fn pseudo_inverse(j: &Jacobian, policy: RankPolicy) -> (JacobianPinv, Real) {
+    let (p, m, _) = pseudo_inverse_warm(j, policy, &Matrix4::identity());
+    (p, m)
+}
+
+/// [`pseudo_inverse`] from a guess of the eigenvectors of `J Jᵀ` (columns of
+/// `v0`); also returns the eigenvectors found, for the next call. A learning
+/// update changes J a little, so the last eigenvectors nearly diagonalise
+/// the new `J Jᵀ` and one or two Jacobi sweeps finish the job.
+pub fn pseudo_inverse_warm(
+    j: &Jacobian,
+    policy: RankPolicy,
+    v0: &Matrix4<Real>,
+) -> (JacobianPinv, Real, Matrix4<Real>) {
     let jjt: Matrix4<Real> = j * j.transpose();
-    let eig = SymmetricEigen::new(jjt);
+    let (values, vectors) = jacobi_eigen(&jjt, v0);
     let mut order = [0usize, 1, 2, 3];
-    order.sort_unstable_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-    let lambda_max = eig.eigenvalues[order[0]].max(0.0);
+    order.sort_unstable_by(|&a, &b| values[b].total_cmp(&values[a]));
+    let lambda_max = values[order[0]].max(0.0);
     let floor = lambda_max * policy.relative_tolerance * policy.relative_tolerance;
     let mut inner = Matrix4::<Real>::zeros();
     let mut volume = 1.0;
     let mut kept = 0;
     for &k in order.iter().take(policy.max_rank) {
-        let l = eig.eigenvalues[k];
+        let l = values[k];
         if !(l > floor) || l <= 0.0 {
             break;
         }
-        let v = eig.eigenvectors.column(k);
+        let v = vectors.column(k);
         inner += (v * v.transpose()) / l;
         volume *= l.sqrt();
         kept += 1;
@@ -58,7 +71,58 @@ pub fn pseudo_inverse(j: &Jacobian, policy: RankPolicy) -> (JacobianPinv, Real) 
     if kept < policy.max_rank {
         volume = 0.0;
     }
-    (j.transpose() * inner, volume)
+    (j.transpose() * inner, volume, vectors)
+}
+
+/// Eigen-decomposition of a symmetric 4 × 4 matrix by cyclic Jacobi
+/// rotations, starting from the orthonormal guess `v0`: returns the
+/// eigenvalues and the eigenvectors (columns), in no particular order.
+/// Sweeps until the off-diagonal part is below 1e-15 of the diagonal (at
+/// most 30 sweeps; a 4 × 4 from identity needs about 5, from a good guess 1–2).
+fn jacobi_eigen(a: &Matrix4<Real>, v0: &Matrix4<Real>) -> (nalgebra::Vector4<Real>, Matrix4<Real>) {
+    let mut v = *v0;
+    let mut b = v.transpose() * a * v;
+    for _ in 0..30 {
+        let mut off = 0.0;
+        let mut diag = 0.0;
+        for p in 0..4 {
+            diag += b[(p, p)] * b[(p, p)];
+            for q in (p + 1)..4 {
+                off += b[(p, q)] * b[(p, q)];
+            }
+        }
+        if off <= 1e-30 * diag || off == 0.0 {
+            break;
+        }
+        for p in 0..3 {
+            for q in (p + 1)..4 {
+                let bpq = b[(p, q)];
+                if bpq == 0.0 {
+                    continue;
+                }
+                let theta = (b[(q, q)] - b[(p, p)]) / (2.0 * bpq);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for k in 0..4 {
+                    let (bkp, bkq) = (b[(k, p)], b[(k, q)]);
+                    b[(k, p)] = c * bkp - s * bkq;
+                    b[(k, q)] = s * bkp + c * bkq;
+                }
+                for k in 0..4 {
+                    let (bpk, bqk) = (b[(p, k)], b[(q, k)]);
+                    b[(p, k)] = c * bpk - s * bqk;
+                    b[(q, k)] = s * bpk + c * bqk;
+                }
+                for k in 0..4 {
+                    let (vkp, vkq) = (v[(k, p)], v[(k, q)]);
+                    v[(k, p)] = c * vkp - s * vkq;
+                    v[(k, q)] = s * vkp + c * vkq;
+                }
+            }
+        }
+    }
+    (b.diagonal(), v)
 }
 
 #[cfg(test)]
@@ -92,6 +156,33 @@ mod tests {
         );
         // det(J Jᵀ) of the paper's Eq. (4) vanishes for this J.
         assert!((j * j.transpose()).determinant().abs() < 1e-6 * vol * vol);
+    }
+
+    #[test]
+    fn warm_start_gives_the_same_pseudo_inverse() {
+        let mut j = Jacobian::zeros();
+        for (k, c) in [
+            [100.0, 10.0, 30.0, -20.0],
+            [-5.0, 80.0, 10.0, 40.0],
+            [20.0, -30.0, 90.0, 5.0],
+            [7.0, 3.0, -2.0, 60.0],
+        ]
+        .iter()
+        .enumerate()
+        {
+            j.set_column(k, &nalgebra::Vector4::from_column_slice(c));
+        }
+        let (p_cold, m_cold) = pseudo_inverse(&j, RankPolicy::default());
+        let (_, _, v) = pseudo_inverse_warm(&j, RankPolicy::default(), &Matrix4::identity());
+        // A small learning-sized change, then a warm start from the old vectors.
+        let mut j2 = j;
+        j2[(1, 2)] += 0.5;
+        let (p_warm, m_warm, _) = pseudo_inverse_warm(&j2, RankPolicy::default(), &v);
+        let (p_ref, m_ref) = pseudo_inverse(&j2, RankPolicy::default());
+        assert!((p_warm - p_ref).norm() < 1e-12 * p_ref.norm());
+        assert!((m_warm - m_ref).abs() < 1e-9 * m_ref);
+        assert!((p_cold - p_ref).norm() > 0.0);
+        assert!(m_cold > 0.0);
     }
 
     #[test]

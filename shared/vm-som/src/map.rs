@@ -1,6 +1,6 @@
 //! One self-organizing map: neurons, ranking and the output of Eq. (2)–(3).
 
-use crate::linalg::{pseudo_inverse, RankPolicy};
+use crate::linalg::RankPolicy;
 use crate::{InVec, Jacobian, JacobianPinv, JointVec, Real};
 use rand::Rng;
 use vm_cell::{MAX_JOINTS, NUM_CAMERAS};
@@ -26,6 +26,8 @@ pub(crate) struct Derived {
     pub pinv: JacobianPinv,
     /// Product of the kept singular values of J (see [`crate::linalg`]).
     pub manipulability: Real,
+    /// Eigenvectors of `J Jᵀ`, the warm start of the next refresh.
+    pub eigenvectors: nalgebra::Matrix4<Real>,
 }
 
 /// How a fresh map is initialised before learning.
@@ -266,7 +268,10 @@ impl Map {
                 return Err(bad("jac"));
             }
         }
-        let derived = neurons.iter().map(|n| derive(&n.jac, rank)).collect();
+        let derived = neurons
+            .iter()
+            .map(|n| derive(&n.jac, rank, &nalgebra::Matrix4::identity()))
+            .collect();
         Ok(Self {
             cameras,
             n_joints,
@@ -537,7 +542,11 @@ impl Map {
 
     /// Recomputes neuron `i`'s cached pseudo-inverse and manipulability.
     pub(crate) fn refresh(&mut self, i: usize) {
-        self.derived[i] = derive(&self.neurons[i].jac, self.rank);
+        self.derived[i] = derive(
+            &self.neurons[i].jac,
+            self.rank,
+            &self.derived[i].eigenvectors,
+        );
     }
 }
 
@@ -563,11 +572,12 @@ pub(crate) fn order_weight(order: usize, lambda: Real) -> Real {
     }
 }
 
-fn derive(jac: &Jacobian, rank: RankPolicy) -> Derived {
-    let (pinv, manipulability) = pseudo_inverse(jac, rank);
+fn derive(jac: &Jacobian, rank: RankPolicy, warm: &nalgebra::Matrix4<Real>) -> Derived {
+    let (pinv, manipulability, eigenvectors) = crate::linalg::pseudo_inverse_warm(jac, rank, warm);
     Derived {
         pinv,
         manipulability,
+        eigenvectors,
     }
 }
 
