@@ -2,8 +2,10 @@
 //!
 //! Owns everything a real cell would *be* rather than *measure*: the arm's
 //! kinematic chain ([`Arm`]), pinhole cameras ([`Camera`]), obstacles as parry
-//! shapes ([`Scene`]), the target sampler ([`TargetSampler`]) and [`SimCell`],
-//! which answers the learner's [`vm_cell::Cell`] calls from all of these.
+//! shapes ([`Scene`]), the target sampler ([`TargetSampler`]), the joint
+//! servo ([`Servo`]: velocity and joint limits, command checks) and
+//! [`SimCell`], which answers the learner's [`vm_cell::Cell`] calls from all
+//! of these.
 //!
 //! It does not learn, plan or do I/O, and reads no clock. Nothing in the
 //! learner or the controller may depend on this crate: ground truth is for
@@ -31,12 +33,14 @@ mod camera;
 mod cell;
 mod sampler;
 mod scene;
+mod servo;
 
 pub use arm::{Arm, ArmSpec, JointSpec};
 pub use camera::{Camera, CameraSpec};
 pub use cell::SimCell;
 pub use sampler::{SampleCounts, SampledTarget, SamplerSpec, TargetSampler};
 pub use scene::{ObstacleSpec, Scene};
+pub use servo::{Refusal, Servo, ServoTick};
 
 /// The scalar type of the simulator.
 pub type Real = f64;
