@@ -205,9 +205,9 @@ pub struct CameraFrame {
 
 /// One marker sighting in one camera.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmSightingV1")]
+#[type_name("VmMarkerSightingV1")]
 #[repr(C)]
-pub struct Sighting {
+pub struct MarkerSighting {
     /// Sub-pixel centroid `[u, v]`, px (valid when `seen` is 1).
     pub uv_px: [f64; 2],
     /// 1 when the marker was found.
@@ -224,9 +224,9 @@ pub struct Observation {
     /// Common header; `seq` is the `JointState` tick.
     pub header: Header,
     /// The end-effector marker per camera.
-    pub end_effector: [Sighting; NUM_CAMERAS],
+    pub end_effector: [MarkerSighting; NUM_CAMERAS],
     /// The target marker per camera.
-    pub target: [Sighting; NUM_CAMERAS],
+    pub target: [MarkerSighting; NUM_CAMERAS],
     /// Per camera, 1 when its frame for this tick did not arrive in time.
     pub stale: [u32; NUM_CAMERAS],
     /// Padding, 0.
@@ -311,7 +311,7 @@ const _: () = assert!(core::mem::size_of::<Header>() == 32);
 const _: () = assert!(core::mem::size_of::<JointState>() == 32 + 3 * 64 + 24 + 8 + 16);
 const _: () =
     assert!(core::mem::size_of::<CameraFrame>() == 32 + 16 + FRAME_SIDE_PX * FRAME_SIDE_PX);
-const _: () = assert!(core::mem::size_of::<Sighting>() == 24);
+const _: () = assert!(core::mem::size_of::<MarkerSighting>() == 24);
 const _: () = assert!(core::mem::size_of::<Observation>() == 32 + 6 * 24 + 16);
 const _: () = assert!(core::mem::size_of::<JointCommand>() == 32 + 64 + 8);
 const _: () = assert!(core::mem::size_of::<SceneGoal>() == 32 + 24 + 8);

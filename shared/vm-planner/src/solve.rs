@@ -426,30 +426,15 @@ fn fmg_guess(kind: &[u8], w: usize, h: usize) -> Vec<f64> {
     for _ in 0..2 {
         mg.v_cycle(&mut coarse);
     }
-    // Bilinear interpolation of cell-centred values, 0 outside.
-    let at = |x: isize, y: isize| -> f64 {
-        if x < 0 || y < 0 || x >= cw as isize || y >= ch as isize {
-            0.0
-        } else {
-            coarse[y as usize * cw + x as usize]
-        }
-    };
-    let mut out = vec![0.0; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let i = y * w + x;
-            out[i] = match kind[i] {
-                FREE => {
-                    let (cx, cy) = ((x / 2) as isize, (y / 2) as isize);
-                    let ox = if x % 2 == 0 { -1 } else { 1 };
-                    let oy = if y % 2 == 0 { -1 } else { 1 };
-                    (0.5625 * at(cx, cy)
-                        + 0.1875 * (at(cx + ox, cy) + at(cx, cy + oy))
-                        + 0.0625 * at(cx + ox, cy + oy))
-                    .max(0.0)
-                }
-                k => fixed(k),
-            };
+    // Interpolate up with the V-cycle's own prolongation, onto the fixed
+    // values (free cells start at 0); clip the bilinear overshoot below 0.
+    let mut out: Vec<f64> = kind.iter().map(|&k| fixed(k)).collect();
+    let free: Vec<bool> = kind.iter().map(|&k| k == FREE).collect();
+    let mut rows = vec![0.0; ch * w];
+    prolong_add(&coarse, cw, ch, &mut out, &free, w, h, &mut rows);
+    for (v, &f) in out.iter_mut().zip(&free) {
+        if f {
+            *v = v.max(0.0);
         }
     }
     out
@@ -566,7 +551,19 @@ impl Multigrid {
             laplacian_into(psi, &l0.free, w, h, &mut l0.r);
             restrict(&l0.r, w, &mut hi[0]);
             self.solve_level(1);
-            prolong_add(&self.levels[1], psi, &self.levels[0].free, w, h);
+            let (lo, hi) = self.levels.split_at_mut(1);
+            let (fine, coarse) = (&mut lo[0], &hi[0]);
+            // The fine residual is restricted already: its buffer is scratch now.
+            prolong_add(
+                &coarse.e,
+                coarse.w,
+                coarse.h,
+                psi,
+                &fine.free,
+                w,
+                h,
+                &mut fine.r,
+            );
         }
         for _ in 0..FINE_POST {
             smooth_rb(psi, &self.levels[0].free, None, w, h);
@@ -611,7 +608,16 @@ impl Multigrid {
             self.solve_level(k + 1);
             let (lo, hi) = self.levels.split_at_mut(k + 1);
             let fine = &mut lo[k];
-            prolong_add(&hi[0], &mut fine.e, &fine.free, w, h);
+            prolong_add(
+                &hi[0].e,
+                hi[0].w,
+                hi[0].h,
+                &mut fine.e,
+                &fine.free,
+                w,
+                h,
+                &mut fine.r,
+            );
         }
         let fine = &mut self.levels[k];
         for _ in 0..SMOOTH {
@@ -781,14 +787,22 @@ fn restrict(r: &[f64], w: usize, coarse: &mut Level) {
 }
 
 /// Adds the bilinearly interpolated coarse correction to free fine cells.
-fn prolong_add(coarse: &Level, u: &mut [f64], free: &[bool], w: usize, h: usize) {
-    let (cw, ch) = (coarse.w, coarse.h);
-    let e = &coarse.e;
+#[allow(clippy::too_many_arguments)]
+fn prolong_add(
+    e: &[f64],
+    cw: usize,
+    ch: usize,
+    u: &mut [f64],
+    free: &[bool],
+    w: usize,
+    h: usize,
+    rows: &mut [f64],
+) {
     // Bilinear interpolation is separable: interpolate each coarse row along
     // x once (fine centre x + 0.5 lies at coarse x/2 with weight 3/4 and its
     // neighbour on x's side with 1/4; 0 beyond the edge), then blend two such
     // rows per fine row.
-    let mut rows = vec![0.0; ch * w];
+    let rows = &mut rows[..ch * w];
     for cy in 0..ch {
         let src = &e[cy * cw..(cy + 1) * cw];
         let dst = &mut rows[cy * w..(cy + 1) * w];

@@ -131,28 +131,22 @@ impl Canvas {
 
     /// Fills a disc of radius `r` around `center`.
     pub fn fill_disc(&mut self, center: [f64; 2], r: f64, c: Rgb, alpha: f64) {
-        let (x0, x1) = (
-            (center[0] - r).floor() as i64,
-            (center[0] + r).ceil() as i64,
-        );
-        let (y0, y1) = (
-            (center[1] - r).floor() as i64,
-            (center[1] + r).ceil() as i64,
-        );
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                let (dx, dy) = (x as f64 + 0.5 - center[0], y as f64 + 0.5 - center[1]);
-                if dx * dx + dy * dy <= r * r {
-                    self.blend(x, y, c, alpha);
-                }
-            }
-        }
+        self.fill_annulus(center, 0.0, r, c, alpha);
     }
 
     /// Draws a ring (circle outline) of radius `r` and the given width.
     pub fn ring(&mut self, center: [f64; 2], r: f64, width: f64, c: Rgb, alpha: f64) {
-        let ro = r + width / 2.0;
-        let ri = (r - width / 2.0).max(0.0);
+        self.fill_annulus(
+            center,
+            (r - width / 2.0).max(0.0),
+            r + width / 2.0,
+            c,
+            alpha,
+        );
+    }
+
+    /// Blends every pixel whose centre lies between radii `ri` and `ro`.
+    fn fill_annulus(&mut self, center: [f64; 2], ri: f64, ro: f64, c: Rgb, alpha: f64) {
         let (x0, x1) = (
             (center[0] - ro).floor() as i64,
             (center[0] + ro).ceil() as i64,

@@ -416,21 +416,13 @@ impl CoupledLearner {
             // Null-space exploration: a step the end effector (to first
             // order) does not feel, so it can be large enough to measure how
             // H_O changes along the self-motion, which is what ξ_O needs.
-            let mc = &self.maps[commander];
-            let ranked = self.rankings[commander].ranked();
-            let (mut jbar, mut pbar, mut gs) =
-                (crate::Jacobian::zeros(), crate::JacobianPinv::zeros(), 0.0);
-            for (order, &(_, idx)) in ranked.iter().enumerate() {
-                let g = order_weight(order, lambda);
-                jbar += mc.neurons()[idx as usize].jac * g;
-                pbar += mc.pinv(idx as usize) * g;
-                gs += g;
-            }
+            let (jbar, pbar) =
+                self.maps[commander].mean_jacobians(self.rankings[commander].ranked(), lambda);
             let mut eta = JointVec::zeros();
             for k in 0..n_joints {
                 eta[k] = sigma_null * gaussian(rng);
             }
-            theta1_cmd += eta - (pbar / gs) * ((jbar / gs) * eta);
+            theta1_cmd += eta - pbar * (jbar * eta);
         }
         let meas1 = cell.move_to(&theta1_cmd.as_slice()[..n_joints])?;
         let theta1 = JointVec::from_column_slice(&meas1.joint_rad);

@@ -486,6 +486,22 @@ impl Map {
         mean
     }
 
+    /// The order-weighted means `(Σg J_i / Σg, Σg J_i† / Σg)` over `ranked`.
+    pub(crate) fn mean_jacobians(
+        &self,
+        ranked: &[(Real, u32)],
+        lambda: Real,
+    ) -> (Jacobian, JacobianPinv) {
+        let (mut jac, mut pinv, mut gs) = (Jacobian::zeros(), JacobianPinv::zeros(), 0.0);
+        for (order, &(_, idx)) in ranked.iter().enumerate() {
+            let g = order_weight(order, lambda);
+            jac += self.neurons[idx as usize].jac * g;
+            pinv += self.derived[idx as usize].pinv * g;
+            gs += g;
+        }
+        (jac / gs, pinv / gs)
+    }
+
     /// Estimates J† at `u` from the ranked neurons' J_k† by weighted local
     /// *linear* regression: `Ĵ† = Σ β_k J_k†`, where the weights β reproduce
     /// any field that is linear in W (so the estimate is not biased towards
@@ -495,15 +511,7 @@ impl Map {
     /// weighted mean.
     pub(crate) fn slope_at(&self, ranked: &[(Real, u32)], lambda: Real, u: &InVec) -> JacobianPinv {
         let weights = |order| order_weight(order, lambda.max(1.0));
-        let mean = || {
-            let (mut acc, mut gs) = (JacobianPinv::zeros(), 0.0);
-            for (order, &(_, idx)) in ranked.iter().enumerate() {
-                let g = weights(order);
-                acc += self.derived[idx as usize].pinv * g;
-                gs += g;
-            }
-            acc / gs
-        };
+        let mean = || self.mean_jacobians(ranked, lambda.max(1.0)).1;
         if ranked.len() < 6 {
             return mean();
         }

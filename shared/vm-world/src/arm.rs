@@ -60,6 +60,16 @@ impl Arm {
         clamped
     }
 
+    /// A copy of `theta_rad` clamped into the joint limits (entries past the
+    /// joint count are 0).
+    pub fn clamped(&self, theta_rad: &[f64]) -> [f64; MAX_JOINTS] {
+        let n = self.n_joints();
+        let mut t = [0.0; MAX_JOINTS];
+        t[..n].copy_from_slice(&theta_rad[..n]);
+        self.clamp_to_limits(&mut t[..n]);
+        t
+    }
+
     /// Computes the chain's points: `points[0]` is the base, `points[i + 1]`
     /// the end of link `i`, and `points[n]` the end effector, all in world
     /// metres. Entries past `n` are left untouched.
@@ -177,5 +187,6 @@ mod tests {
         assert!(arm.clamp_to_limits(&mut t));
         assert_eq!(t, [0.0, 3.0, -3.0]);
         assert!(!arm.clamp_to_limits(&mut t));
+        assert_eq!(arm.clamped(&[0.0, 5.0, -1.0])[..3], [0.0, 3.0, -1.0]);
     }
 }

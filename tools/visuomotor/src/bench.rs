@@ -26,7 +26,8 @@ pub struct Stats {
 }
 
 impl Stats {
-    fn of(mut v: Vec<f64>) -> Self {
+    /// Statistics of the samples `v` (not empty).
+    pub(crate) fn of(mut v: Vec<f64>) -> Self {
         v.sort_by(f64::total_cmp);
         let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
         Self {

@@ -92,9 +92,7 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 /// Ground-truth image error of a pose for a target, mean over `cams`.
 pub fn true_error_px(cell: &SimCell, theta: &[f64], target: Vec3, cams: [usize; 2]) -> f64 {
-    let mut t = theta.to_vec();
-    cell.arm().clamp_to_limits(&mut t);
-    let ee = cell.arm().end_effector(&t);
+    let ee = cell.arm().end_effector(&cell.arm().clamped(theta));
     let pe = cell.true_projection(ee);
     let pt = cell.true_projection(target);
     let mut sum = 0.0;
@@ -159,7 +157,7 @@ pub fn evaluate(
         errors.push(e);
         served[m] += 1;
         per_map[m] += e;
-        let clear = cell.min_clearance_m(&clamped(&cell, &theta, nj));
+        let clear = cell.min_clearance_m(&cell.arm().clamped(theta.as_slice()));
         min_clear = min_clear.min(clear);
         colliding += usize::from(clear <= 0.0);
         // One visual-feedback correction from what the cameras see.
@@ -177,7 +175,8 @@ pub fn evaluate(
             t.position_m,
             maps[m].cameras(),
         ));
-        colliding_fb += usize::from(cell.min_clearance_m(&clamped(&cell, &theta_fb, nj)) <= 0.0);
+        colliding_fb +=
+            usize::from(cell.min_clearance_m(&cell.arm().clamped(theta_fb.as_slice())) <= 0.0);
         let both = maps[1 - m].input_from(&t.view.image);
         if let Some(u2) = both {
             let o2 = maps[1 - m].output(&u2, &params, &mut ranking).theta_rad;
@@ -210,9 +209,10 @@ pub fn evaluate(
         let [a, b] = map.cameras();
         let mut sum = 0.0;
         for n in map.neurons() {
-            let mut t = n.theta.as_slice()[..nj].to_vec();
-            cell.arm().clamp_to_limits(&mut t);
-            let p = cell.true_projection(cell.arm().end_effector(&t));
+            let p = cell.true_projection(
+                cell.arm()
+                    .end_effector(&cell.arm().clamped(n.theta.as_slice())),
+            );
             let (Some(pa), Some(pb)) = (p[a], p[b]) else {
                 return f64::INFINITY;
             };
@@ -250,12 +250,6 @@ pub fn evaluate(
         excluded: counts.into(),
     };
     Ok((report, results))
-}
-
-fn clamped(cell: &SimCell, theta: &JointVec, nj: usize) -> Vec<f64> {
-    let mut t = theta.as_slice()[..nj].to_vec();
-    cell.arm().clamp_to_limits(&mut t);
-    t
 }
 
 /// Diagnostic (ground truth): the same maps with every θ_i replaced by the

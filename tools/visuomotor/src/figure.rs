@@ -16,6 +16,15 @@ const TARGET: Rgb = Rgb(250, 250, 250);
 const REACHED: Rgb = Rgb(255, 200, 40);
 const HIDDEN: Rgb = Rgb(120, 120, 120);
 
+/// Writes camera `cam`'s canvas as `{stem}_camera{k}.png` in `dir`.
+fn save_view(canvas: &Canvas, dir: &Path, stem: &str, cam: usize) -> anyhow::Result<PathBuf> {
+    let path = dir.join(format!("{stem}_camera{}.png", cam + 1));
+    canvas
+        .save_png(&path)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
 /// Draws the obstacles of the scene into a camera's canvas.
 pub fn draw_obstacles(canvas: &mut Canvas, cell: &SimCell, cam: usize) {
     for i in 0..cell.scene().obstacles().len() {
@@ -38,8 +47,7 @@ pub fn draw_arm(
     colour: Rgb,
     alpha: f64,
 ) {
-    let mut t = theta.to_vec();
-    cell.arm().clamp_to_limits(&mut t);
+    let t = cell.arm().clamped(theta);
     let mut pts = [Vec3::ZERO; MAX_JOINTS + 1];
     cell.arm().forward_kinematics(&t, &mut pts);
     let n = cell.arm().n_joints();
@@ -79,8 +87,7 @@ pub fn draw_views(
         }
         for r in results {
             let camera = &cell.cameras()[cam];
-            let mut t = r.theta.as_slice()[..nj].to_vec();
-            cell.arm().clamp_to_limits(&mut t);
+            let t = cell.arm().clamped(r.theta.as_slice());
             if let Some(p) = camera.project_point_unbounded(cell.arm().end_effector(&t)) {
                 canvas.cross(p, 4.0, 1.5, REACHED, 1.0);
             }
@@ -89,11 +96,7 @@ pub fn draw_views(
                 canvas.ring(p, 5.0, 1.5, if seen { TARGET } else { HIDDEN }, 1.0);
             }
         }
-        let path = dir.join(format!("{stem}_camera{}.png", cam + 1));
-        canvas
-            .save_png(&path)
-            .with_context(|| format!("writing {}", path.display()))?;
-        written.push(path);
+        written.push(save_view(&canvas, dir, stem, cam)?);
     }
     Ok(written)
 }
@@ -186,11 +189,7 @@ pub fn draw_plan(
         if let Some(p) = camera.project_point_unbounded(goal_m) {
             canvas.ring(p, 5.0, 1.5, TARGET, 1.0);
         }
-        let path = dir.join(format!("{stem}_camera{}.png", cam + 1));
-        canvas
-            .save_png(&path)
-            .with_context(|| format!("writing {}", path.display()))?;
-        written.push(path);
+        written.push(save_view(&canvas, dir, stem, cam)?);
     }
     Ok(written)
 }

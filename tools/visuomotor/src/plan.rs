@@ -119,9 +119,9 @@ pub fn bench(
             mg_times.push(t.elapsed().as_secs_f64() * 1e3);
             mg = Some(r);
         }
-        mg_times.sort_by(f64::total_cmp);
+
         let (mg_psi, mg_stats) = mg.expect("ran");
-        let mg_ms = mg_times[mg_times.len() / 2];
+        let mg_ms = crate::bench::Stats::of(mg_times.clone()).p50;
         timings.push(SolverTiming {
             grid: n,
             solver: "full_multigrid".into(),
@@ -154,8 +154,7 @@ pub fn bench(
                 times.push(t.elapsed().as_secs_f64() * 1e3);
                 path_length = path.length_px;
             }
-            times.sort_by(f64::total_cmp);
-            solve_plus_descent = times[times.len() / 2];
+            solve_plus_descent = crate::bench::Stats::of(times).p50;
             let (fine, _) = solve(
                 &problem,
                 Solver::FullMultigrid,
@@ -405,26 +404,65 @@ fn pad(t: &[f64]) -> [f64; MAX_JOINTS] {
     o
 }
 
-fn input(cams: [usize; 2], s: &[Sighting; NUM_CAMERAS]) -> Option<InVec> {
-    vm_som::input_from(cams, s)
-}
-
 /// Which map reads front camera `c` (and the top camera).
 fn map_for_front(maps: &[Map; 2], c: usize) -> Option<usize> {
     (0..2).find(|&m| maps[m].cameras().contains(&c))
 }
 
+/// What planning needs that does not change between motions: the
+/// obstacle's image region per camera (raw and inflated, made on first use;
+/// the obstacles are static) and each map's example targets.
+pub struct PlanContext {
+    cell: SimCell,
+    margin_px: f64,
+    masks: [std::cell::OnceCell<(Mask, Mask)>; NUM_CAMERAS],
+    examples: [Examples; 2],
+}
+
+impl PlanContext {
+    /// The context for a config and its map file.
+    pub fn new(cfg: &Config, file: &MapFile) -> Self {
+        Self {
+            cell: crate::setup::build_cell(cfg),
+            margin_px: cfg.planner.margin_px,
+            masks: Default::default(),
+            examples: [0, 1].map(|m| examples_for(&file.database, file.maps[m].cameras())),
+        }
+    }
+
+    /// Camera `cam`'s obstacle region: `(raw, inflated by the margin)`.
+    fn masks(&self, cam: usize) -> &(Mask, Mask) {
+        self.masks[cam].get_or_init(|| {
+            let raw = obstacle_mask(&self.cell, cam);
+            let inflated = raw.inflate(self.margin_px);
+            (raw, inflated)
+        })
+    }
+}
+
+/// One planned segment.
+struct Segment {
+    /// Camera the path was planned in (0-based).
+    camera: usize,
+    /// Mid-targets in the map's 4-D space, goal last.
+    mids: Vec<[f64; 4]>,
+    /// The potential it was planned on.
+    psi: Potential,
+    /// The planned image path.
+    path: Vec<[f64; 2]>,
+}
+
 /// Plans one segment with map `m` from image point `from` to `to` (both in
 /// map `m`'s 4-D space), the collision-free path in camera `plan_cam`.
 fn plan_segment(
-    cell: &SimCell,
+    ctx: &PlanContext,
     pc: &PlannerConfig,
+    m: usize,
     map: &Map,
-    examples: &Examples,
     plan_cam: usize,
     from: &InVec,
     to: &InVec,
-) -> anyhow::Result<(Vec<[f64; 4]>, Potential, Vec<[f64; 2]>)> {
+) -> anyhow::Result<Segment> {
     let cams = map.cameras();
     let slot = cams
         .iter()
@@ -432,8 +470,8 @@ fn plan_segment(
         .ok_or_else(|| anyhow::anyhow!("camera {} is not one of the map's", plan_cam + 1))?;
     let other = 1 - slot;
     let xy = |u: &InVec, k: usize| [u[2 * k], u[2 * k + 1]];
-    let raw = obstacle_mask(cell, plan_cam);
-    let mut mask = raw.inflate(pc.margin_px);
+    let (raw, inflated) = ctx.masks(plan_cam);
+    let mut mask = inflated.clone();
     // The margin band (not the obstacle's own region) is cleared around the
     // start and the goal, so an end point near the obstacle can still be
     // planned from or to.
@@ -470,38 +508,64 @@ fn plan_segment(
         slot,
         xy(from, other),
         xy(to, other),
-        examples,
+        &ctx.examples[m],
         goal,
         pc.mid_target_spacing_px,
     );
-    Ok((mids, psi, path.points))
+    Ok(Segment {
+        camera: plan_cam,
+        mids,
+        psi,
+        path: path.points,
+    })
 }
 
-/// [`plan_segment`] in camera `first`, and if that fails in the map's other
-/// camera; returns the camera that worked.
-#[allow(clippy::type_complexity)]
-fn plan_with_fallback(
-    cell: &SimCell,
+/// A segment with map `m` between two sets of sightings, planned in camera
+/// `first` and, if that fails, in the map's other camera.
+fn plan_leg(
+    ctx: &PlanContext,
     pc: &PlannerConfig,
-    map: &Map,
-    examples: &Examples,
+    maps: &[Map; 2],
+    m: usize,
     first: usize,
-    from: &InVec,
-    to: &InVec,
-) -> anyhow::Result<(usize, (Vec<[f64; 4]>, Potential, Vec<[f64; 2]>))> {
-    let cams = map.cameras();
+    from: &[Sighting; NUM_CAMERAS],
+    to: &[Sighting; NUM_CAMERAS],
+) -> anyhow::Result<Segment> {
+    let cams = maps[m].cameras();
+    let unseen = || anyhow::anyhow!("map {} does not see both ends of the segment", m + 1);
+    let from = vm_som::input_from(cams, from).ok_or_else(unseen)?;
+    let to = vm_som::input_from(cams, to).ok_or_else(unseen)?;
     let second = if cams[0] == first { cams[1] } else { cams[0] };
-    match plan_segment(cell, pc, map, examples, first, from, to) {
-        Ok(r) => Ok((first, r)),
-        Err(e1) => plan_segment(cell, pc, map, examples, second, from, to)
-            .map(|r| (second, r))
-            .map_err(|e2| anyhow::anyhow!("{e1:#}; then {e2:#}")),
-    }
+    plan_segment(ctx, pc, m, &maps[m], first, &from, &to).or_else(|e1| {
+        plan_segment(ctx, pc, m, &maps[m], second, &from, &to)
+            .map_err(|e2| anyhow::anyhow!("{e1:#}; then {e2:#}"))
+    })
 }
 
 /// Plans and executes a motion from the end effector at `start_m` to the
 /// marker at `goal_m`. `plan_camera`: where to plan (None: automatic).
 pub fn run_motion(
+    cfg: &Config,
+    file: &MapFile,
+    name: &str,
+    start_m: Vec3,
+    goal_m: Vec3,
+    plan_camera: Option<usize>,
+) -> (PlanReport, PlanTrace) {
+    run_motion_in(
+        &PlanContext::new(cfg, file),
+        cfg,
+        file,
+        name,
+        start_m,
+        goal_m,
+        plan_camera,
+    )
+}
+
+/// [`run_motion`] with a context shared between motions.
+pub fn run_motion_in(
+    ctx: &PlanContext,
     cfg: &Config,
     file: &MapFile,
     name: &str,
@@ -527,43 +591,31 @@ pub fn run_motion(
     };
     let result = (|| -> anyhow::Result<usize> {
         let maps = &file.maps;
+        let pc = &cfg.planner;
         // Go to the start through the maps (the controller's own pose for it).
         let start_view = ex.cell.see_point(start_m);
         let (m0, u0) = crate::eval::choose_map(maps, &vm_cell::TargetView { image: start_view })
             .ok_or_else(|| anyhow::anyhow!("no map sees the start"))?;
         let out = maps[m0].output(&u0, &ex.out, &mut ex.ranking);
         ex.place(&out.theta_rad.as_slice()[..ex.theta.len()]);
-        ex.reach(m0, &u0, cfg.planner.feedback_steps);
+        ex.reach(m0, &u0, pc.feedback_steps);
         let s = ex.seen();
         let g = ex.cell.see_point(goal_m);
         let top = 2;
+        let front_map = |c: usize| {
+            map_for_front(maps, c).ok_or_else(|| anyhow::anyhow!("no map reads camera {}", c + 1))
+        };
         // One map if a front camera sees both ends.
         let front = [0usize, 1]
             .into_iter()
             .find(|&c| s[c].is_some() && g[c].is_some() && s[top].is_some() && g[top].is_some());
         let t_plan = Instant::now();
-        let mut legs: Vec<(usize, Vec<[f64; 4]>)> = Vec::new();
-        if let Some(c) = front {
-            let m = map_for_front(maps, c)
-                .ok_or_else(|| anyhow::anyhow!("no map reads camera {}", c + 1))?;
-            let (from, to) = (
-                input(maps[m].cameras(), &s).expect("seen"),
-                input(maps[m].cameras(), &g).expect("seen"),
-            );
-            let examples = examples_for(&file.database, maps[m].cameras());
-            let (pcam, (mids, psi, path)) = plan_with_fallback(
-                &ex.cell,
-                &cfg.planner,
-                &maps[m],
-                &examples,
-                plan_camera.unwrap_or(c),
-                &from,
-                &to,
-            )?;
-            report.plan_cameras.push(pcam + 1);
-            report.path_points += path.len();
-            trace.segments.push((pcam, psi, path));
-            legs.push((m, mids));
+        let segments: Vec<(usize, Segment)> = if let Some(c) = front {
+            let m = front_map(c)?;
+            vec![(
+                m,
+                plan_leg(ctx, pc, maps, m, plan_camera.unwrap_or(c), &s, &g)?,
+            )]
         } else {
             let cs = [0usize, 1]
                 .into_iter()
@@ -579,15 +631,13 @@ pub fn run_motion(
             );
             // M must lie clear of the obstacle's (inflated) region in both
             // front cameras, where the two segments are planned.
-            let masks = [cs, cg].map(|c| obstacle_mask(&ex.cell, c).inflate(cfg.planner.margin_px));
+            let clear = |c: usize, p: Option<[f64; 2]>| {
+                p.is_some_and(|p| !ctx.masks(c).1.get(p[0] as usize, p[1] as usize))
+            };
             let usable: Vec<vm_cell::TargetView> = file
                 .database
                 .iter()
-                .filter(|v| {
-                    [cs, cg].iter().zip(&masks).all(|(&c, mk)| {
-                        v.image[c].is_some_and(|p| !mk.get(p[0] as usize, p[1] as usize))
-                    })
-                })
+                .filter(|v| clear(cs, v.image[cs]) && clear(cg, v.image[cg]))
                 .copied()
                 .collect();
             let mid = choose_middle(&usable, &s, cs, &g, cg, top).ok_or_else(|| {
@@ -595,22 +645,18 @@ pub fn run_motion(
             })?;
             trace.middle = Some(mid.image);
             report.changeover = true;
-            for (c, from_s, to_s) in [(cs, s, mid.image), (cg, mid.image, g)] {
-                let m = map_for_front(maps, c)
-                    .ok_or_else(|| anyhow::anyhow!("no map reads camera {}", c + 1))?;
-                let (from, to) = (
-                    input(maps[m].cameras(), &from_s).expect("seen"),
-                    input(maps[m].cameras(), &to_s).expect("seen"),
-                );
-                let examples = examples_for(&file.database, maps[m].cameras());
-                let (pcam, (mids, psi, path)) =
-                    plan_with_fallback(&ex.cell, &cfg.planner, &maps[m], &examples, c, &from, &to)?;
-                report.plan_cameras.push(pcam + 1);
-                let c = pcam;
-                report.path_points += path.len();
-                trace.segments.push((c, psi, path));
-                legs.push((m, mids));
-            }
+            let (ms, mg) = (front_map(cs)?, front_map(cg)?);
+            vec![
+                (ms, plan_leg(ctx, pc, maps, ms, cs, &s, &mid.image)?),
+                (mg, plan_leg(ctx, pc, maps, mg, cg, &mid.image, &g)?),
+            ]
+        };
+        let mut legs: Vec<(usize, Vec<[f64; 4]>)> = Vec::new();
+        for (m, seg) in segments {
+            report.plan_cameras.push(seg.camera + 1);
+            report.path_points += seg.path.len();
+            trace.segments.push((seg.camera, seg.psi, seg.path));
+            legs.push((m, seg.mids));
         }
         report.plan_ms = t_plan.elapsed().as_secs_f64() * 1e3;
         let mut last_m = legs[0].0;
@@ -620,7 +666,7 @@ pub fn run_motion(
                 // second map's output for M.
                 let cams = maps[*m].cameras();
                 let mid_view = trace.middle.expect("two-map");
-                let u = input(cams, &mid_view).expect("M is seen by all cameras");
+                let u = vm_som::input_from(cams, &mid_view).expect("M is seen by all cameras");
 
                 let new = maps[*m].output(&u, &ex.out, &mut ex.ranking).theta_rad;
                 let jump = ex
@@ -760,11 +806,12 @@ pub fn run_random(
         baseline_pairs_with_collision: 0,
         baseline_min_clearance_m: f64::INFINITY,
     };
+    let ctx = PlanContext::new(cfg, file);
     let (mut ok, mut base_ok) = (0, 0);
     let mut plan_ms = Vec::new();
     for k in 0..n {
         let (a, b) = (targets[2 * k].position_m, targets[2 * k + 1].position_m);
-        let (p, _) = run_motion(cfg, file, &format!("random-{k}"), a, b, None);
+        let (p, _) = run_motion_in(&ctx, cfg, file, &format!("random-{k}"), a, b, None);
         r.reached += usize::from(p.reached);
         r.collisions += p.collisions;
         r.pairs_with_collision += usize::from(p.collisions > 0);
@@ -791,8 +838,7 @@ pub fn run_random(
         r.baseline_pairs_with_collision += usize::from(bcol > 0);
         r.baseline_min_clearance_m = r.baseline_min_clearance_m.min(bclear);
     }
-    plan_ms.sort_by(f64::total_cmp);
-    r.plan_ms_median = plan_ms[plan_ms.len() / 2];
+    r.plan_ms_median = crate::bench::Stats::of(plan_ms).p50;
     r.success_rate = ok as f64 / n as f64;
     r.baseline_success_rate = base_ok as f64 / n as f64;
     Ok(r)
