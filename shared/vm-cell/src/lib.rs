@@ -40,6 +40,11 @@ pub const MAX_JOINTS: usize = 8;
 /// `k - 1` here.
 pub const NUM_CAMERAS: usize = 3;
 
+/// Pixels per side of every camera image the process group exchanges. The
+/// frame message has this size; a config whose cameras differ is rejected
+/// at load.
+pub const FRAME_SIDE_PX: usize = 512;
+
 /// Where a marker appears in one camera image, in pixels `[u_px, v_px]`
 /// (u to the right, v down, origin at the top-left pixel corner), or `None`
 /// when that camera cannot see it.

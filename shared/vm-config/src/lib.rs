@@ -18,7 +18,7 @@
 mod raw;
 mod validate;
 
-pub use validate::{Config, EvalConfig, PlannerConfig, Scenario, SomConfig, TrainingConfig};
+pub use validate::{Config, EvalConfig, GroupConfig, PlannerConfig, Scenario, SomConfig, TrainingConfig};
 
 /// Why a configuration could not be loaded.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -115,6 +115,18 @@ mod tests {
         assert_eq!(c.arm.joints.len(), 4);
         assert_eq!(c.som.neurons, 240);
         assert_eq!(c.som.map_cameras, [[0, 2], [1, 2]]);
+    }
+
+    #[test]
+    fn group_values_are_checked() {
+        let zero = with("period_us = 1000", "period_us = 0");
+        assert_eq!(invalid_field(&zero), "group.period_us");
+        let late = with("frame_deadline_us = 600", "frame_deadline_us = 1000");
+        assert_eq!(invalid_field(&late), "group.frame_deadline_us");
+        let c = Config::from_toml_str(DEFAULT, "default.toml").unwrap();
+        assert_eq!(c.group.period_us, 1000);
+        let res = with("resolution_px = [512, 512]", "resolution_px = [640, 480]");
+        assert_eq!(invalid_field(&res), "cameras[0].resolution_px");
     }
 
     #[test]

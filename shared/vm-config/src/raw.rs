@@ -16,6 +16,54 @@ pub struct RawConfig {
     pub planner: RawPlanner,
     #[serde(default)]
     pub scenarios: Vec<RawScenario>,
+    #[serde(default)]
+    pub group: RawGroup,
+}
+
+/// The real-time process group. Every key has the default written in
+/// `config/default.toml`, so configs made for learning alone still load.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawGroup {
+    pub period_us: u64,
+    pub servo_max_velocity_degps: f64,
+    pub servo_range_tolerance_deg: f64,
+    pub marker_radius_m: f64,
+    pub frame_deadline_us: u64,
+    pub tracker_search_radius_px: f64,
+    pub tracker_partial_ratio: f64,
+    pub controller_max_joint_speed_degps: f64,
+    pub controller_settle_deg: f64,
+    pub goal_change_px: f64,
+    pub heartbeat_deadline_ms: u64,
+    pub ready_timeout_s: f64,
+    pub stop_grace_ms: u64,
+    pub restart_backoff_ms: [u64; 2],
+    pub max_restarts: u32,
+    pub restart_window_s: f64,
+}
+
+impl Default for RawGroup {
+    fn default() -> Self {
+        Self {
+            period_us: 1000,
+            servo_max_velocity_degps: 180.0,
+            servo_range_tolerance_deg: 1.0,
+            marker_radius_m: 0.01,
+            frame_deadline_us: 600,
+            tracker_search_radius_px: 40.0,
+            tracker_partial_ratio: 1.12,
+            controller_max_joint_speed_degps: 60.0,
+            controller_settle_deg: 0.02,
+            goal_change_px: 3.0,
+            heartbeat_deadline_ms: 30,
+            ready_timeout_s: 20.0,
+            stop_grace_ms: 500,
+            restart_backoff_ms: [20, 1000],
+            max_restarts: 5,
+            restart_window_s: 10.0,
+        }
+    }
 }
 
 #[derive(Deserialize, Debug)]

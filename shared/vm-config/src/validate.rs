@@ -31,6 +31,48 @@ pub struct Config {
     /// Named start/goal scenarios (world side: the simulator shows them to
     /// the cameras as markers).
     pub scenarios: Vec<Scenario>,
+    /// The real-time process group.
+    pub group: GroupConfig,
+}
+
+/// The real-time process group: its cycle, each stage's settings and the
+/// supervisor's policy.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GroupConfig {
+    /// Cycle period of the servo (the clock master), µs.
+    pub period_us: u64,
+    /// Largest joint speed of the servo, rad/s.
+    pub servo_max_velocity_radps: f64,
+    /// A command beyond a joint limit by more than this is refused, rad.
+    pub servo_range_tolerance_rad: f64,
+    /// Radius of the end-effector and target markers (lamps), m.
+    pub marker_radius_m: f64,
+    /// A frame that has not reached the tracker this long after the
+    /// `JointState` was sent makes its camera stale for the cycle, µs.
+    pub frame_deadline_us: u64,
+    /// The tracker looks for a marker this far around where it last was, px.
+    pub tracker_search_radius_px: f64,
+    /// A blob whose second moment exceeds a disc's of the same area by this
+    /// ratio is flagged partial.
+    pub tracker_partial_ratio: f64,
+    /// The controller ramps its joint command at most this fast, rad/s.
+    pub controller_max_joint_speed_radps: f64,
+    /// The arm has settled on a command within this, rad.
+    pub controller_settle_rad: f64,
+    /// A target sighting that moves this far is a new goal, px.
+    pub goal_change_px: f64,
+    /// A process silent this long is hung, ms.
+    pub heartbeat_deadline_ms: u64,
+    /// Each process must report ready within this, s.
+    pub ready_timeout_s: f64,
+    /// Between SIGTERM and SIGKILL on stop, ms.
+    pub stop_grace_ms: u64,
+    /// Restart delay: first, and the cap it doubles up to, ms.
+    pub restart_backoff_ms: [u64; 2],
+    /// At most this many restarts of one process ...
+    pub max_restarts: u32,
+    /// ... within this window, s; past that the group stops.
+    pub restart_window_s: f64,
 }
 
 /// Image-space planning settings.
@@ -278,6 +320,7 @@ pub(crate) fn validate(raw: RawConfig) -> VResult<Config> {
     let eval = EvalConfig {
         targets: range("eval.targets", raw.eval.targets as f64, 1.0, 1e8)? as usize,
     };
+    let group = validate_group(&raw.group)?;
     Ok(Config {
         arm,
         cameras,
@@ -288,6 +331,84 @@ pub(crate) fn validate(raw: RawConfig) -> VResult<Config> {
         eval,
         planner,
         scenarios,
+        group,
+    })
+}
+
+fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
+    let period_us = range("group.period_us", g.period_us as f64, 100.0, 100_000.0)? as u64;
+    let frame_deadline_us =
+        range("group.frame_deadline_us", g.frame_deadline_us as f64, 10.0, 1e6)? as u64;
+    if frame_deadline_us >= period_us {
+        return err(
+            "group.frame_deadline_us",
+            format!("must be below group.period_us ({period_us}), got {frame_deadline_us}"),
+        );
+    }
+    let [b0, b1] = g.restart_backoff_ms;
+    if b0 == 0 || b0 > b1 || b1 > 60_000 {
+        return err(
+            "group.restart_backoff_ms",
+            format!("must be [first, cap] with 0 < first <= cap <= 60000, got [{b0}, {b1}]"),
+        );
+    }
+    Ok(GroupConfig {
+        period_us,
+        servo_max_velocity_radps: range(
+            "group.servo_max_velocity_degps",
+            g.servo_max_velocity_degps,
+            1.0,
+            3600.0,
+        )?
+        .to_radians(),
+        servo_range_tolerance_rad: range(
+            "group.servo_range_tolerance_deg",
+            g.servo_range_tolerance_deg,
+            0.0,
+            45.0,
+        )?
+        .to_radians(),
+        marker_radius_m: range("group.marker_radius_m", g.marker_radius_m, 1e-4, 0.2)?,
+        frame_deadline_us,
+        tracker_search_radius_px: range(
+            "group.tracker_search_radius_px",
+            g.tracker_search_radius_px,
+            4.0,
+            512.0,
+        )?,
+        tracker_partial_ratio: range(
+            "group.tracker_partial_ratio",
+            g.tracker_partial_ratio,
+            1.0,
+            10.0,
+        )?,
+        controller_max_joint_speed_radps: range(
+            "group.controller_max_joint_speed_degps",
+            g.controller_max_joint_speed_degps,
+            0.1,
+            3600.0,
+        )?
+        .to_radians(),
+        controller_settle_rad: range(
+            "group.controller_settle_deg",
+            g.controller_settle_deg,
+            1e-4,
+            10.0,
+        )?
+        .to_radians(),
+        goal_change_px: range("group.goal_change_px", g.goal_change_px, 0.1, 512.0)?,
+        heartbeat_deadline_ms: range(
+            "group.heartbeat_deadline_ms",
+            g.heartbeat_deadline_ms as f64,
+            5.0,
+            60_000.0,
+        )? as u64,
+        ready_timeout_s: range("group.ready_timeout_s", g.ready_timeout_s, 0.1, 600.0)?,
+        stop_grace_ms: range("group.stop_grace_ms", g.stop_grace_ms as f64, 0.0, 60_000.0)?
+            as u64,
+        restart_backoff_ms: [b0, b1],
+        max_restarts: range("group.max_restarts", g.max_restarts as f64, 0.0, 1000.0)? as u32,
+        restart_window_s: range("group.restart_window_s", g.restart_window_s, 0.1, 86_400.0)?,
     })
 }
 
@@ -344,10 +465,11 @@ fn validate_camera(f: &str, c: &RawCamera) -> VResult<CameraSpec> {
         );
     }
     let [w, h] = c.resolution_px;
-    if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
+    let side = vm_cell::FRAME_SIDE_PX as u32;
+    if w != side || h != side {
         return err(
             format!("{f}.resolution_px"),
-            format!("each side must be in [16, 8192], got {w}×{h}"),
+            format!("must be [{side}, {side}], the size of the frame message, got [{w}, {h}]"),
         );
     }
     Ok(CameraSpec {

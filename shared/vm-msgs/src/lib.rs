@@ -22,12 +22,56 @@
 use iceoryx2::prelude::*;
 use vm_cell::{MAX_JOINTS, NUM_CAMERAS};
 
+mod trace;
+pub use trace::{CycleReport, Trace, TrackerReport};
+
 /// Version of this contract; a process refuses messages of another version.
 pub const PROTOCOL_VERSION: u32 = 1;
 
-/// Pixels per camera frame side. The frame size is fixed by the message
-/// layout; a config whose cameras differ is rejected at load.
-pub const FRAME_SIDE_PX: usize = 512;
+pub use vm_cell::FRAME_SIDE_PX;
+
+/// Pixels in one frame.
+pub const FRAME_PIXELS: usize = FRAME_SIDE_PX * FRAME_SIDE_PX;
+
+/// What the 8-bit pixel values of a [`CameraFrame`] mean. The cameras
+/// render these codes; the tracker and the planner read them. Values of 128
+/// and above are markers, so a test of the top bit of eight pixels at once
+/// finds them. A marker's pixel value also carries how much of the pixel the
+/// marker covers, for sub-pixel centroids.
+pub mod pixel {
+    /// Nothing in front of the camera.
+    pub const BACKGROUND: u8 = 0;
+    /// An obstacle.
+    pub const OBSTACLE: u8 = 40;
+    /// A link of the arm.
+    pub const ARM: u8 = 80;
+    /// First value of the end-effector marker (coverage 1/64); up to 191
+    /// (full coverage).
+    pub const END_EFFECTOR_BASE: u8 = 128;
+    /// First value of the target marker (coverage 1/64); up to 255.
+    pub const TARGET_BASE: u8 = 192;
+    /// Coverage steps per marker code range.
+    pub const COVERAGE_LEVELS: u8 = 64;
+
+    /// The code of a marker pixel with `coverage` in (0, 1]; `base` is
+    /// [`END_EFFECTOR_BASE`] or [`TARGET_BASE`]. `None` for coverage too small
+    /// to show.
+    #[inline]
+    pub fn marker(base: u8, coverage: f32) -> Option<u8> {
+        let level = (coverage * COVERAGE_LEVELS as f32).round();
+        if level < 1.0 {
+            return None;
+        }
+        Some(base + (level.min(COVERAGE_LEVELS as f32) as u8 - 1))
+    }
+
+    /// Coverage in (0, 1] of a marker pixel code (its base is given by the
+    /// code's top two bits).
+    #[inline]
+    pub fn coverage(code: u8) -> f32 {
+        ((code & 0x3f) as f32 + 1.0) / COVERAGE_LEVELS as f32
+    }
+}
 
 /// Service names, one place for all of them.
 pub mod service {
@@ -43,6 +87,22 @@ pub mod service {
     pub const OBSERVATION: &str = "visuomotor/v1/observation";
     /// `som_controller` → `servo_sim`.
     pub const JOINT_COMMAND: &str = "visuomotor/v1/joint_command";
+    /// `servo_sim` → `supervisor`: the stamps and ground truth of each
+    /// finished cycle.
+    pub const CYCLE_REPORT: &str = "visuomotor/v1/cycle_report";
+    /// `tracker` → `supervisor`: its error against ground truth.
+    pub const TRACKER_REPORT: &str = "visuomotor/v1/tracker_report";
+    /// Wake-up events, one per hop; publish-subscribe carries the data.
+    pub mod event {
+        /// `servo_sim` has published a `JointState`.
+        pub const JOINT_STATE: &str = "visuomotor/v1/event/joint_state";
+        /// A camera has published a frame (event id = camera number).
+        pub const CAMERA_FRAME: &str = "visuomotor/v1/event/camera_frame";
+        /// `tracker` has published an `Observation`.
+        pub const OBSERVATION: &str = "visuomotor/v1/event/observation";
+        /// `som_controller` has published a `JointCommand`.
+        pub const JOINT_COMMAND: &str = "visuomotor/v1/event/joint_command";
+    }
     /// scenario input → `servo_sim` (which places the goal marker in the scene).
     pub const SCENE_GOAL: &str = "visuomotor/v1/scene_goal";
     /// every process → `supervisor`.
@@ -159,7 +219,9 @@ fn check_finite(field: &'static str, v: &[f64]) -> Result<(), Invalid> {
 }
 
 /// The arm's state at one tick, from `servo_sim` (the clock master), with
-/// the ground truth the simulator computes (for metrics and safety only).
+/// the ground truth the simulator computes (for metrics and safety only; the
+/// controller reads the joint angles and the link clearances, which a real
+/// cell measures too).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("VmJointStateV1")]
 #[repr(C)]
@@ -182,6 +244,25 @@ pub struct JointState {
     pub rejected_commands: u64,
     /// Ticks so far whose command did not arrive in time.
     pub deadline_misses: u64,
+    /// The goal's number (counts up with every new [`SceneGoal`]; 0: none).
+    pub goal_id: u64,
+}
+
+/// Ground truth a camera simulator knows about its frame: where the markers
+/// really project. For the tracker's error metric only.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("VmFrameTruthV1")]
+#[repr(C)]
+pub struct FrameTruth {
+    /// True projection `[u, v]` of the end-effector marker's centre, px.
+    pub end_effector_uv_px: [f64; 2],
+    /// True projection of the target marker's centre, px.
+    pub target_uv_px: [f64; 2],
+    /// 1 when the end-effector marker is drawn whole (in the image, nothing
+    /// in front of any part of it).
+    pub end_effector_whole: u32,
+    /// 1 when the target marker is drawn whole.
+    pub target_whole: u32,
 }
 
 /// One camera image, rendered straight into the loaned sample.
@@ -189,18 +270,25 @@ pub struct JointState {
 #[type_name("VmCameraFrameV1")]
 #[repr(C)]
 pub struct CameraFrame {
-    /// Common header; `seq` is the `JointState` tick it shows.
+    /// Common header; `seq` is the `JointState` tick it shows, `input_ns`
+    /// when the camera received that `JointState`.
     pub header: Header,
+    /// The `JointState`'s send stamp, ns (carried on for latency).
+    pub state_sent_ns: u64,
+    /// Time spent rendering, ns.
+    pub exec_ns: u64,
     /// Camera number, 1–3.
     pub camera: u32,
-    /// Image width and height, px (both [`FRAME_SIDE_PX`]).
+    /// Image width, px ([`FRAME_SIDE_PX`]).
     pub width_px: u32,
-    /// Image height, px.
+    /// Image height, px ([`FRAME_SIDE_PX`]).
     pub height_px: u32,
     /// Padding, 0.
     pub reserved: u32,
-    /// 8-bit grey pixels, row-major, top-left first.
-    pub pixels: [u8; FRAME_SIDE_PX * FRAME_SIDE_PX],
+    /// Ground truth, for metrics only.
+    pub truth: FrameTruth,
+    /// 8-bit pixel codes (see [`pixel`]), row-major, top-left first.
+    pub pixels: [u8; FRAME_PIXELS],
 }
 
 /// One marker sighting in one camera.
@@ -212,8 +300,27 @@ pub struct MarkerSighting {
     pub uv_px: [f64; 2],
     /// 1 when the marker was found.
     pub seen: u32,
-    /// 1 when it was found but partly occluded (its area is below expectation).
+    /// 1 when it was found but partly hidden or cut by the image border.
     pub partial: u32,
+}
+
+impl MarkerSighting {
+    /// Not seen.
+    pub const NONE: Self = Self {
+        uv_px: [0.0; 2],
+        seen: 0,
+        partial: 0,
+    };
+
+    /// The centroid when seen whole.
+    pub fn whole(&self) -> Option<[f64; 2]> {
+        (self.seen == 1 && self.partial == 0).then_some(self.uv_px)
+    }
+
+    /// The centroid when seen at all.
+    pub fn any(&self) -> Option<[f64; 2]> {
+        (self.seen == 1).then_some(self.uv_px)
+    }
 }
 
 /// What the tracker found in the cycle's frames.
@@ -223,6 +330,8 @@ pub struct MarkerSighting {
 pub struct Observation {
     /// Common header; `seq` is the `JointState` tick.
     pub header: Header,
+    /// Stamps of the cycle so far.
+    pub trace: Trace,
     /// The end-effector marker per camera.
     pub end_effector: [MarkerSighting; NUM_CAMERAS],
     /// The target marker per camera.
@@ -233,6 +342,40 @@ pub struct Observation {
     pub reserved: u32,
 }
 
+impl Observation {
+    /// Checks the header and every seen centroid for NaN.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        check_header(&self.header)?;
+        for s in self.end_effector.iter().chain(&self.target) {
+            if s.seen > 1 || s.partial > 1 {
+                return Err(Invalid::Count("seen", s.seen.max(s.partial)));
+            }
+            if s.seen == 1 {
+                check_finite("uv_px", &s.uv_px)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the controller is doing (`Heartbeat::state` of the controller).
+pub mod controller_state {
+    /// No goal seen yet.
+    pub const IDLE: u32 = 0;
+    /// A path is being planned (on the worker thread); holding.
+    pub const PLANNING: u32 = 1;
+    /// Following the planned path.
+    pub const FOLLOWING: u32 = 2;
+    /// At the goal, within the reach tolerance.
+    pub const REACHED: u32 = 3;
+    /// No usable observation: holding the last safe command.
+    pub const HOLDING: u32 = 4;
+    /// Planning failed; holding.
+    pub const FAILED: u32 = 5;
+    /// Learning online.
+    pub const LEARNING: u32 = 6;
+}
+
 /// The controller's command for one tick.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("VmJointCommandV1")]
@@ -240,6 +383,8 @@ pub struct Observation {
 pub struct JointCommand {
     /// Common header; `seq` is the `JointState` tick it answers.
     pub header: Header,
+    /// Stamps of the cycle so far.
+    pub trace: Trace,
     /// Commanded joint angles, rad; entries past `n_joints` are 0.
     pub joint_rad: [f64; MAX_JOINTS],
     /// Number of joints commanded.
@@ -253,6 +398,7 @@ impl JointCommand {
     pub fn zeroed() -> Self {
         Self {
             header: Header::new(Sender::Controller, 0, 0),
+            trace: Trace::default(),
             joint_rad: [0.0; MAX_JOINTS],
             n_joints: 0,
             map: 0,
@@ -294,8 +440,8 @@ impl SceneGoal {
     }
 }
 
-/// Liveness and per-stage timing, from every process each cycle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+/// Liveness and state, from every process at least every wait timeout.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("VmHeartbeatV1")]
 #[repr(C)]
 pub struct Heartbeat {
@@ -305,17 +451,28 @@ pub struct Heartbeat {
     pub execution_ns: u64,
     /// Cycles handled since start.
     pub cycles: u64,
+    /// Process-specific state (the controller's: [`controller_state`]).
+    pub state: u32,
+    /// Process-specific detail (the controller's: the map in use, 0–2).
+    pub detail: u32,
+    /// Process-specific values (the controller's: image error to the goal
+    /// in px, the last planning time in ms, the goal's target sighting in
+    /// the planning camera `[u, v]`).
+    pub values: [f64; 4],
 }
 
 const _: () = assert!(core::mem::size_of::<Header>() == 32);
-const _: () = assert!(core::mem::size_of::<JointState>() == 32 + 3 * 64 + 24 + 8 + 16);
-const _: () =
-    assert!(core::mem::size_of::<CameraFrame>() == 32 + 16 + FRAME_SIDE_PX * FRAME_SIDE_PX);
+const _: () = assert!(core::mem::size_of::<JointState>() == 32 + 3 * 64 + 24 + 8 + 24);
+const _: () = assert!(core::mem::size_of::<FrameTruth>() == 40);
+const _: () = assert!(core::mem::size_of::<CameraFrame>() == 32 + 32 + 40 + FRAME_PIXELS);
 const _: () = assert!(core::mem::size_of::<MarkerSighting>() == 24);
-const _: () = assert!(core::mem::size_of::<Observation>() == 32 + 6 * 24 + 16);
-const _: () = assert!(core::mem::size_of::<JointCommand>() == 32 + 64 + 8);
+const _: () = assert!(core::mem::size_of::<Observation>() == 32 + 144 + 6 * 24 + 16);
+const _: () = assert!(core::mem::size_of::<JointCommand>() == 32 + 144 + 64 + 8);
 const _: () = assert!(core::mem::size_of::<SceneGoal>() == 32 + 24 + 8);
-const _: () = assert!(core::mem::size_of::<Heartbeat>() == 32 + 16);
+const _: () = assert!(core::mem::size_of::<Heartbeat>() == 32 + 16 + 8 + 32);
+const _: () = assert!(core::mem::size_of::<Trace>() == 18 * 8);
+const _: () = assert!(core::mem::size_of::<CycleReport>() == 32 + 144 + 64 + 8 + 24 + 24 + 16);
+const _: () = assert!(core::mem::size_of::<TrackerReport>() == 32 + 48 + 8);
 
 #[cfg(test)]
 mod tests {
@@ -323,12 +480,15 @@ mod tests {
 
     #[test]
     fn messages_have_their_expected_sizes() {
-        assert_eq!(core::mem::size_of::<JointState>(), 272);
-        assert_eq!(core::mem::size_of::<CameraFrame>(), 262_192);
-        assert_eq!(core::mem::size_of::<Observation>(), 192);
-        assert_eq!(core::mem::size_of::<JointCommand>(), 104);
+        assert_eq!(core::mem::size_of::<JointState>(), 280);
+        assert_eq!(core::mem::size_of::<CameraFrame>(), 262_248);
+        assert_eq!(core::mem::size_of::<Observation>(), 336);
+        assert_eq!(core::mem::size_of::<JointCommand>(), 248);
         assert_eq!(core::mem::size_of::<SceneGoal>(), 64);
-        assert_eq!(core::mem::size_of::<Heartbeat>(), 48);
+        assert_eq!(core::mem::size_of::<Heartbeat>(), 88);
+        assert_eq!(core::mem::size_of::<Trace>(), 144);
+        assert_eq!(core::mem::size_of::<CycleReport>(), 312);
+        assert_eq!(core::mem::size_of::<TrackerReport>(), 88);
     }
 
     #[test]
@@ -346,6 +506,20 @@ mod tests {
         assert_eq!(c.validate(4), Err(Invalid::Sender(99)));
         c.header.sender = Sender::Controller as u32;
         assert_eq!(c.validate(5), Err(Invalid::Count("n_joints", 4)));
+    }
+
+    #[test]
+    fn marker_codes_carry_their_coverage() {
+        for base in [pixel::END_EFFECTOR_BASE, pixel::TARGET_BASE] {
+            assert_eq!(pixel::marker(base, 0.001), None);
+            let full = pixel::marker(base, 1.0).unwrap();
+            assert_eq!(full, base + 63);
+            assert_eq!(pixel::coverage(full), 1.0);
+            let half = pixel::marker(base, 0.5).unwrap();
+            assert!((pixel::coverage(half) - 0.5).abs() < 1.0 / 64.0);
+            assert!(half >= 128, "markers have the top bit set");
+        }
+        assert!(pixel::OBSTACLE < 128 && pixel::ARM < 128);
     }
 
     #[test]

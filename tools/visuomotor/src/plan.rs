@@ -269,7 +269,8 @@ use crate::eval::true_error_px;
 use vm_cell::{Sighting, MAX_JOINTS, NUM_CAMERAS};
 use vm_config::{Config, PlannerConfig};
 use vm_mapfile::MapFile;
-use vm_planner::{choose_middle, examples_for, mid_targets, Examples, Potential};
+use vm_control::{plan_route, RouteContext, RouteParams};
+use vm_planner::Potential;
 use vm_som::{InVec, JointVec, Map, OutputParams, Ranking};
 use vm_world::Vec3;
 
@@ -404,142 +405,34 @@ fn pad(t: &[f64]) -> [f64; MAX_JOINTS] {
     o
 }
 
-/// Which map reads front camera `c` (and the top camera).
-fn map_for_front(maps: &[Map; 2], c: usize) -> Option<usize> {
-    (0..2).find(|&m| maps[m].cameras().contains(&c))
-}
-
 /// What planning needs that does not change between motions: the
-/// obstacle's image region per camera (raw and inflated, made on first use;
-/// the obstacles are static) and each map's example targets.
+/// obstacle's image region per camera (the obstacles are static) and each
+/// map's example targets.
 pub struct PlanContext {
-    cell: SimCell,
-    margin_px: f64,
-    masks: [std::cell::OnceCell<(Mask, Mask)>; NUM_CAMERAS],
-    examples: [Examples; 2],
+    route: RouteContext,
 }
 
 impl PlanContext {
     /// The context for a config and its map file.
     pub fn new(cfg: &Config, file: &MapFile) -> Self {
+        let cell = crate::setup::build_cell(cfg);
+        let raw = [0, 1, 2].map(|c| obstacle_mask(&cell, c));
+        let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
         Self {
-            cell: crate::setup::build_cell(cfg),
-            margin_px: cfg.planner.margin_px,
-            masks: Default::default(),
-            examples: [0, 1].map(|m| examples_for(&file.database, file.maps[m].cameras())),
+            route: RouteContext::new(raw, cams, &file.database, cfg.planner.margin_px),
         }
-    }
-
-    /// Camera `cam`'s obstacle region: `(raw, inflated by the margin)`.
-    fn masks(&self, cam: usize) -> &(Mask, Mask) {
-        self.masks[cam].get_or_init(|| {
-            let raw = obstacle_mask(&self.cell, cam);
-            let inflated = raw.inflate(self.margin_px);
-            (raw, inflated)
-        })
     }
 }
 
-/// One planned segment.
-struct Segment {
-    /// Camera the path was planned in (0-based).
-    camera: usize,
-    /// Mid-targets in the map's 4-D space, goal last.
-    mids: Vec<[f64; 4]>,
-    /// The potential it was planned on.
-    psi: Potential,
-    /// The planned image path.
-    path: Vec<[f64; 2]>,
-}
-
-/// Plans one segment with map `m` from image point `from` to `to` (both in
-/// map `m`'s 4-D space), the collision-free path in camera `plan_cam`.
-fn plan_segment(
-    ctx: &PlanContext,
-    pc: &PlannerConfig,
-    m: usize,
-    map: &Map,
-    plan_cam: usize,
-    from: &InVec,
-    to: &InVec,
-) -> anyhow::Result<Segment> {
-    let cams = map.cameras();
-    let slot = cams
-        .iter()
-        .position(|&c| c == plan_cam)
-        .ok_or_else(|| anyhow::anyhow!("camera {} is not one of the map's", plan_cam + 1))?;
-    let other = 1 - slot;
-    let xy = |u: &InVec, k: usize| [u[2 * k], u[2 * k + 1]];
-    let (raw, inflated) = ctx.masks(plan_cam);
-    let mut mask = inflated.clone();
-    // The margin band (not the obstacle's own region) is cleared around the
-    // start and the goal, so an end point near the obstacle can still be
-    // planned from or to.
-    for p in [xy(from, slot), xy(to, slot)] {
-        let r = pc.margin_px + 1.5;
-        let (x0, y0) = (
-            (p[0] - r).floor().max(0.0) as usize,
-            (p[1] - r).floor().max(0.0) as usize,
-        );
-        for y in y0..=((p[1] + r) as usize) {
-            for x in x0..=((p[0] + r) as usize) {
-                let (dx, dy) = (x as f64 + 0.5 - p[0], y as f64 + 0.5 - p[1]);
-                if dx * dx + dy * dy <= r * r && !raw.get(x, y) {
-                    mask.set(x, y, false);
-                }
-            }
-        }
-    }
-    let problem = Problem::new(mask, xy(to, slot))
-        .map_err(|e| anyhow::anyhow!("camera {}: {e}", plan_cam + 1))?;
-    let params = SolveParams {
+/// The planner section as route parameters.
+pub fn route_params(pc: &PlannerConfig) -> RouteParams {
+    RouteParams {
+        margin_px: pc.margin_px,
+        step_px: pc.step_px,
         relative_tolerance: pc.relative_tolerance,
         max_iterations: pc.max_iterations,
-        check_every: 1,
-        start_px: Some(xy(from, slot)),
-    };
-    let (psi, _) = solve(&problem, Solver::FullMultigrid, &params)?;
-    let path = psi
-        .descend(xy(from, slot), pc.step_px, 100_000)
-        .map_err(|e| anyhow::anyhow!("camera {}: {e}", plan_cam + 1))?;
-    let goal = [to[0], to[1], to[2], to[3]];
-    let mids = mid_targets(
-        &path.points,
-        slot,
-        xy(from, other),
-        xy(to, other),
-        &ctx.examples[m],
-        goal,
-        pc.mid_target_spacing_px,
-    );
-    Ok(Segment {
-        camera: plan_cam,
-        mids,
-        psi,
-        path: path.points,
-    })
-}
-
-/// A segment with map `m` between two sets of sightings, planned in camera
-/// `first` and, if that fails, in the map's other camera.
-fn plan_leg(
-    ctx: &PlanContext,
-    pc: &PlannerConfig,
-    maps: &[Map; 2],
-    m: usize,
-    first: usize,
-    from: &[Sighting; NUM_CAMERAS],
-    to: &[Sighting; NUM_CAMERAS],
-) -> anyhow::Result<Segment> {
-    let cams = maps[m].cameras();
-    let unseen = || anyhow::anyhow!("map {} does not see both ends of the segment", m + 1);
-    let from = vm_som::input_from(cams, from).ok_or_else(unseen)?;
-    let to = vm_som::input_from(cams, to).ok_or_else(unseen)?;
-    let second = if cams[0] == first { cams[1] } else { cams[0] };
-    plan_segment(ctx, pc, m, &maps[m], first, &from, &to).or_else(|e1| {
-        plan_segment(ctx, pc, m, &maps[m], second, &from, &to)
-            .map_err(|e2| anyhow::anyhow!("{e1:#}; then {e2:#}"))
-    })
+        mid_target_spacing_px: pc.mid_target_spacing_px,
+    }
 }
 
 /// Plans and executes a motion from the end effector at `start_m` to the
@@ -601,64 +494,19 @@ pub fn run_motion_in(
         ex.reach(m0, &u0, pc.feedback_steps);
         let s = ex.seen();
         let g = ex.cell.see_point(goal_m);
-        let top = 2;
-        let front_map = |c: usize| {
-            map_for_front(maps, c).ok_or_else(|| anyhow::anyhow!("no map reads camera {}", c + 1))
-        };
-        // One map if a front camera sees both ends.
-        let front = [0usize, 1]
-            .into_iter()
-            .find(|&c| s[c].is_some() && g[c].is_some() && s[top].is_some() && g[top].is_some());
         let t_plan = Instant::now();
-        let segments: Vec<(usize, Segment)> = if let Some(c) = front {
-            let m = front_map(c)?;
-            vec![(
-                m,
-                plan_leg(ctx, pc, maps, m, plan_camera.unwrap_or(c), &s, &g)?,
-            )]
-        } else {
-            let cs = [0usize, 1]
-                .into_iter()
-                .find(|&c| s[c].is_some())
-                .ok_or_else(|| anyhow::anyhow!("no front camera sees the start"))?;
-            let cg = [0usize, 1]
-                .into_iter()
-                .find(|&c| g[c].is_some())
-                .ok_or_else(|| anyhow::anyhow!("no front camera sees the goal"))?;
-            anyhow::ensure!(
-                cs != cg,
-                "start and goal are seen by the same front camera only partly"
-            );
-            // M must lie clear of the obstacle's (inflated) region in both
-            // front cameras, where the two segments are planned.
-            let clear = |c: usize, p: Option<[f64; 2]>| {
-                p.is_some_and(|p| !ctx.masks(c).1.get(p[0] as usize, p[1] as usize))
-            };
-            let usable: Vec<vm_cell::TargetView> = file
-                .database
-                .iter()
-                .filter(|v| clear(cs, v.image[cs]) && clear(cg, v.image[cg]))
-                .copied()
-                .collect();
-            let mid = choose_middle(&usable, &s, cs, &g, cg, top).ok_or_else(|| {
-                anyhow::anyhow!("no example is seen by all three cameras clear of the obstacle")
-            })?;
-            trace.middle = Some(mid.image);
-            report.changeover = true;
-            let (ms, mg) = (front_map(cs)?, front_map(cg)?);
-            vec![
-                (ms, plan_leg(ctx, pc, maps, ms, cs, &s, &mid.image)?),
-                (mg, plan_leg(ctx, pc, maps, mg, cg, &mid.image, &g)?),
-            ]
-        };
-        let mut legs: Vec<(usize, Vec<[f64; 4]>)> = Vec::new();
-        for (m, seg) in segments {
-            report.plan_cameras.push(seg.camera + 1);
-            report.path_points += seg.path.len();
-            trace.segments.push((seg.camera, seg.psi, seg.path));
-            legs.push((m, seg.mids));
-        }
+        let route = plan_route(&ctx.route, &route_params(pc), maps, &s, &g, plan_camera)
+            .map_err(|e| anyhow::anyhow!(e))?;
         report.plan_ms = t_plan.elapsed().as_secs_f64() * 1e3;
+        trace.middle = route.middle;
+        report.changeover = route.middle.is_some();
+        let mut legs: Vec<(usize, Vec<[f64; 4]>)> = Vec::new();
+        for leg in route.legs {
+            report.plan_cameras.push(leg.camera + 1);
+            report.path_points += leg.path.len();
+            trace.segments.push((leg.camera, leg.potential, leg.path));
+            legs.push((leg.map, leg.mids));
+        }
         let mut last_m = legs[0].0;
         for (k, (m, mids)) in legs.iter().enumerate() {
             if k > 0 {

@@ -1,0 +1,382 @@
+//! The controller's cycle step: a state machine that turns one cycle's
+//! sightings (and the arm's joint angles) into one joint command. It never
+//! plans on the cycle thread: when a new goal appears it asks for a route
+//! ([`Step::request`]) and holds until [`Controller::on_route`] hands one
+//! over.
+//!
+//! Following a route, the command ramps in a straight line in joint space
+//! towards the map's output for the next mid-target, at most
+//! `max_step_rad` per cycle; once the arm has settled there, visual
+//! feedback corrections (Eq. 10) follow, then the next mid-target. When the
+//! active map's cameras give no usable sighting of the end effector (a
+//! stale camera, a hidden marker) the command freezes: no motion from stale
+//! data.
+
+use crate::route::{Route, TOP};
+use std::sync::Arc;
+use vm_cell::{Sighting, MAX_JOINTS, NUM_CAMERAS};
+use vm_som::{InVec, JointVec, Map, OutputParams, Ranking};
+
+/// What the controller does, as reported in its heartbeat.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// No goal seen yet.
+    Idle,
+    /// Waiting for a route.
+    Planning,
+    /// Following a route.
+    Following,
+    /// At the goal.
+    Reached,
+    /// No usable observation: command frozen.
+    Holding,
+    /// No route could be planned; command frozen.
+    Failed,
+}
+
+/// Settings of the cycle step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControlParams {
+    /// Eq. (2)–(3).
+    pub output: OutputParams,
+    /// Feedback corrections at each mid-target (at least 3 at the goal).
+    pub feedback_steps: usize,
+    /// The goal counts as reached within this image error, px.
+    pub reach_tolerance_px: f64,
+    /// Largest change of any joint's command per cycle, rad.
+    pub max_step_rad: f64,
+    /// The arm has settled on its command within this, rad.
+    pub settle_rad: f64,
+    /// A target sighting that moves this far is a new goal, px.
+    pub goal_change_px: f64,
+}
+
+/// One cycle's input.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sensed {
+    /// End-effector sightings per camera that may be used (seen whole,
+    /// camera not stale).
+    pub end_effector: [Sighting; NUM_CAMERAS],
+    /// Target sightings per camera that may be used.
+    pub target: [Sighting; NUM_CAMERAS],
+    /// The arm's joint angles, rad (entries past the joint count are 0).
+    pub joint_rad: [f64; MAX_JOINTS],
+}
+
+/// A route request for the planner thread.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RouteRequest {
+    /// Request number (the reply must carry it).
+    pub id: u64,
+    /// Where the end effector is, per camera.
+    pub from: [Sighting; NUM_CAMERAS],
+    /// Where the goal is, per camera.
+    pub to: [Sighting; NUM_CAMERAS],
+}
+
+/// One cycle's output.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Step {
+    /// The joint command, rad.
+    pub joint_rad: [f64; MAX_JOINTS],
+    /// The map in use (1 or 2), 0 when none.
+    pub map: u32,
+    /// What the controller is doing.
+    pub mode: Mode,
+    /// Image error to the goal in the active map's cameras, px (NaN when
+    /// unknown): the larger of the two cameras' distances.
+    pub error_px: f64,
+    /// A route to plan, to be handed to the planner thread.
+    pub request: Option<RouteRequest>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Phase {
+    /// Ramping to `aim` (the map's output for the mid-target).
+    Moving,
+    /// `k` feedback corrections done.
+    Correcting(usize),
+}
+
+/// The controller. Allocates nothing per cycle.
+pub struct Controller {
+    maps: Arc<[Map; 2]>,
+    n_joints: usize,
+    params: ControlParams,
+    ranking: Ranking,
+    initialized: bool,
+    command: [f64; MAX_JOINTS],
+    aim: [f64; MAX_JOINTS],
+    mode: Mode,
+    route: Option<Route>,
+    leg: usize,
+    mid: usize,
+    phase: Phase,
+    goal_view: Option<[Sighting; NUM_CAMERAS]>,
+    pending: Option<u64>,
+    next_id: u64,
+    error_px: f64,
+    last_jump_rad: f64,
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+impl Controller {
+    /// A controller over the two maps for an arm of `n_joints` joints.
+    pub fn new(maps: Arc<[Map; 2]>, n_joints: usize, params: ControlParams) -> Self {
+        let cap = maps[0].len().max(maps[1].len());
+        Self {
+            maps,
+            n_joints,
+            params,
+            ranking: Ranking::with_capacity(cap),
+            initialized: false,
+            command: [0.0; MAX_JOINTS],
+            aim: [0.0; MAX_JOINTS],
+            mode: Mode::Idle,
+            route: None,
+            leg: 0,
+            mid: 0,
+            phase: Phase::Moving,
+            goal_view: None,
+            pending: None,
+            next_id: 1,
+            error_px: f64::NAN,
+            last_jump_rad: 0.0,
+        }
+    }
+
+    /// The current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The largest joint jump at the last changeover between maps, rad.
+    pub fn last_changeover_jump_rad(&self) -> f64 {
+        self.last_jump_rad
+    }
+
+    /// The route being followed.
+    pub fn route(&self) -> Option<&Route> {
+        self.route.as_ref()
+    }
+
+    /// Is `now` a different goal from the one planned for?
+    fn goal_moved(&self, now: &[Sighting; NUM_CAMERAS]) -> bool {
+        let seen = now.iter().filter(|s| s.is_some()).count();
+        if now[TOP].is_none() || seen < 2 {
+            return false; // not enough of it in view to act on
+        }
+        match &self.goal_view {
+            None => true,
+            Some(g) => (0..NUM_CAMERAS).any(|c| match (g[c], now[c]) {
+                (Some(a), Some(b)) => dist(a, b) > self.params.goal_change_px,
+                _ => false,
+            }),
+        }
+    }
+
+    fn active_map(&self) -> Option<usize> {
+        let r = self.route.as_ref()?;
+        Some(r.legs.get(self.leg)?.map)
+    }
+
+    fn mid_target(&self) -> Option<InVec> {
+        let r = self.route.as_ref()?;
+        let q = r.legs.get(self.leg)?.mids.get(self.mid)?;
+        Some(InVec::new(q[0], q[1], q[2], q[3]))
+    }
+
+    fn goal_target(&self) -> Option<(usize, InVec)> {
+        let r = self.route.as_ref()?;
+        let leg = r.legs.last()?;
+        let q = leg.mids.last()?;
+        Some((leg.map, InVec::new(q[0], q[1], q[2], q[3])))
+    }
+
+    fn set_aim_from_output(&mut self) {
+        let (Some(m), Some(u)) = (self.active_map(), self.mid_target()) else {
+            return;
+        };
+        let out = self.maps[m].output(&u, &self.params.output, &mut self.ranking);
+        self.aim[..self.n_joints].copy_from_slice(&out.theta_rad.as_slice()[..self.n_joints]);
+        self.phase = Phase::Moving;
+    }
+
+    /// Moves `command` towards `aim` by at most the step; true once there.
+    fn ramp(&mut self) -> bool {
+        let n = self.n_joints;
+        let span = (0..n)
+            .map(|j| (self.aim[j] - self.command[j]).abs())
+            .fold(0.0, f64::max);
+        if span <= self.params.max_step_rad {
+            self.command[..n].copy_from_slice(&self.aim[..n]);
+            return true;
+        }
+        let f = self.params.max_step_rad / span;
+        for j in 0..n {
+            self.command[j] += f * (self.aim[j] - self.command[j]);
+        }
+        false
+    }
+
+    fn settled(&self, joint_rad: &[f64; MAX_JOINTS]) -> bool {
+        (0..self.n_joints).all(|j| (joint_rad[j] - self.command[j]).abs() <= self.params.settle_rad)
+    }
+
+    /// One cycle.
+    pub fn step(&mut self, s: &Sensed) -> Step {
+        let n = self.n_joints;
+        if !self.initialized {
+            self.command[..n].copy_from_slice(&s.joint_rad[..n]);
+            self.aim = self.command;
+            self.initialized = true;
+        }
+        let mut request = None;
+        if self.pending.is_none() && self.goal_moved(&s.target) {
+            // Plan from where the end effector is seen now.
+            let seen_by_a_map = self.maps.iter().any(|m| m.input_from(&s.end_effector).is_some());
+            if seen_by_a_map {
+                let id = self.next_id;
+                self.next_id += 1;
+                self.pending = Some(id);
+                self.goal_view = Some(s.target);
+                request = Some(RouteRequest {
+                    id,
+                    from: s.end_effector,
+                    to: s.target,
+                });
+                self.mode = Mode::Planning;
+                self.aim = self.command; // hold while planning
+            } else {
+                self.mode = Mode::Holding;
+            }
+        }
+        if self.mode == Mode::Following || self.mode == Mode::Holding && self.route.is_some() {
+            self.follow(s);
+        }
+        self.error_px = match self.goal_target() {
+            Some((m, u)) => match self.maps[m].input_from(&s.end_effector) {
+                Some(v) => {
+                    let c = [u[0] - v[0], u[1] - v[1], u[2] - v[2], u[3] - v[3]];
+                    (c[0].hypot(c[1])).max(c[2].hypot(c[3]))
+                }
+                None => f64::NAN,
+            },
+            None => f64::NAN,
+        };
+        Step {
+            joint_rad: self.command,
+            map: self.active_map().map_or(0, |m| m as u32 + 1),
+            mode: self.mode,
+            error_px: self.error_px,
+            request,
+        }
+    }
+
+    fn follow(&mut self, s: &Sensed) {
+        let Some(m) = self.active_map() else {
+            return;
+        };
+        let Some(v) = self.maps[m].input_from(&s.end_effector) else {
+            self.mode = Mode::Holding; // no motion from stale or hidden data
+            return;
+        };
+        self.mode = Mode::Following;
+        if !self.ramp() || !self.settled(&s.joint_rad) {
+            return;
+        }
+        let legs = self.route.as_ref().map_or(0, |r| r.legs.len());
+        let mids = self
+            .route
+            .as_ref()
+            .map_or(0, |r| r.legs[self.leg].mids.len());
+        let at_goal = self.leg + 1 == legs && self.mid + 1 == mids;
+        let needed = if at_goal {
+            self.params.feedback_steps.max(3)
+        } else {
+            self.params.feedback_steps
+        };
+        let done = match self.phase {
+            Phase::Moving => 0,
+            Phase::Correcting(k) => k,
+        };
+        let u = self.mid_target().expect("a route is being followed");
+        let err = {
+            let d = u - v;
+            d[0].hypot(d[1]).max(d[2].hypot(d[3]))
+        };
+        let reached = at_goal && err <= self.params.reach_tolerance_px;
+        // At the goal, keep correcting until within tolerance (up to 4× the
+        // configured corrections); on the way, the configured number.
+        let more = if at_goal {
+            !reached && done < 4 * needed.max(1) || done < needed
+        } else {
+            done < needed
+        };
+        if more {
+            let mut t0 = JointVec::zeros();
+            t0.as_mut_slice()[..self.n_joints].copy_from_slice(&s.joint_rad[..self.n_joints]);
+            let t1 = self.maps[m].feedback_step(&u, &t0, &v, &self.params.output, &mut self.ranking);
+            self.aim[..self.n_joints].copy_from_slice(&t1.as_slice()[..self.n_joints]);
+            self.phase = Phase::Correcting(done + 1);
+            return;
+        }
+        if at_goal {
+            self.mode = Mode::Reached;
+            return;
+        }
+        if self.mid + 1 < mids {
+            self.mid += 1;
+        } else {
+            // Changeover: the next leg's map takes over from here.
+            self.leg += 1;
+            self.mid = 0;
+            let before = self.command;
+            self.set_aim_from_output();
+            self.last_jump_rad = (0..self.n_joints)
+                .map(|j| (self.aim[j] - before[j]).abs())
+                .fold(0.0, f64::max);
+            return;
+        }
+        self.set_aim_from_output();
+    }
+
+    /// Hands over the planner's answer to request `id`; returns the route it
+    /// replaces, for the caller to drop off the cycle thread.
+    pub fn on_route(&mut self, id: u64, result: Result<Route, ()>) -> Option<Route> {
+        if self.pending != Some(id) {
+            return result.ok();
+        }
+        self.pending = None;
+        match result {
+            Ok(route) if route.legs.iter().all(|l| !l.mids.is_empty()) => {
+                let old = self.route.replace(route);
+                self.leg = 0;
+                self.mid = 0;
+                self.set_aim_from_output();
+                self.mode = Mode::Following;
+                old
+            }
+            _ => {
+                self.mode = Mode::Failed;
+                self.aim = self.command;
+                self.route.take()
+            }
+        }
+    }
+}
+
+/// Where the controller stands, for tests and figures.
+impl core::fmt::Debug for Controller {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Controller")
+            .field("mode", &self.mode)
+            .field("leg", &self.leg)
+            .field("mid", &self.mid)
+            .field("phase", &self.phase)
+            .finish()
+    }
+}

@@ -1,0 +1,258 @@
+//! Collision-free routes in image space (Section 3 of the paper): which
+//! map(s), the path in which camera's image, the mid-targets along it and,
+//! when no front camera sees both ends, the changeover point M.
+//!
+//! Works from image data only: the obstacle's region per camera (as the
+//! cameras see it), the maps and the example database.
+
+use vm_cell::{Sighting, TargetView, NUM_CAMERAS};
+use vm_planner::{
+    choose_middle, examples_for, mid_targets, solve, Examples, Mask, Potential, Problem,
+    SolveParams, Solver,
+};
+use vm_som::{InVec, Map};
+
+/// The top camera (0-based), which both maps read.
+pub const TOP: usize = 2;
+
+/// Planning settings (from the config's planner section).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RouteParams {
+    /// The obstacle's image region is grown by this, px.
+    pub margin_px: f64,
+    /// Step of the descent, px.
+    pub step_px: f64,
+    /// Relative residual of the potential.
+    pub relative_tolerance: f64,
+    /// Most V-cycles.
+    pub max_iterations: usize,
+    /// Mid-targets this far apart along the path, px.
+    pub mid_target_spacing_px: f64,
+}
+
+/// What routes need that changes rarely: the obstacle's region per camera,
+/// raw and inflated, and each map's example targets.
+pub struct RouteContext {
+    masks: [(Mask, Mask); NUM_CAMERAS],
+    examples: [Examples; 2],
+    database: Vec<TargetView>,
+    margin_px: f64,
+}
+
+impl RouteContext {
+    /// A context from the raw obstacle regions (one per camera), the maps'
+    /// cameras and the example database.
+    pub fn new(
+        raw: [Mask; NUM_CAMERAS],
+        map_cameras: [[usize; 2]; 2],
+        database: &[TargetView],
+        margin_px: f64,
+    ) -> Self {
+        let masks = raw.map(|m| {
+            let inflated = m.inflate(margin_px);
+            (m, inflated)
+        });
+        Self {
+            masks,
+            examples: map_cameras.map(|c| examples_for(database, c)),
+            database: database.to_vec(),
+            margin_px,
+        }
+    }
+
+    /// Replaces camera `cam`'s obstacle region.
+    pub fn set_mask(&mut self, cam: usize, raw: Mask) {
+        let inflated = raw.inflate(self.margin_px);
+        self.masks[cam] = (raw, inflated);
+    }
+
+    /// Camera `cam`'s obstacle region: `(raw, inflated)`.
+    pub fn masks(&self, cam: usize) -> &(Mask, Mask) {
+        &self.masks[cam]
+    }
+}
+
+/// One planned segment, driven with one map.
+#[derive(Clone, Debug)]
+pub struct Leg {
+    /// Map index (0 or 1).
+    pub map: usize,
+    /// Camera (0-based) the path was planned in.
+    pub camera: usize,
+    /// Mid-targets in the map's 4-D image space, goal last.
+    pub mids: Vec<[f64; 4]>,
+    /// The planned image path in `camera`.
+    pub path: Vec<[f64; 2]>,
+    /// The potential it was planned on.
+    pub potential: Potential,
+}
+
+/// A route: one leg, or two with a changeover at `middle`.
+#[derive(Clone, Debug)]
+pub struct Route {
+    /// The legs, in order.
+    pub legs: Vec<Leg>,
+    /// The changeover point M, when there are two legs.
+    pub middle: Option<[Sighting; NUM_CAMERAS]>,
+}
+
+/// Which map reads front camera `c` (and the top camera).
+pub fn map_for_front(maps: &[Map; 2], c: usize) -> Option<usize> {
+    (0..2).find(|&m| maps[m].cameras().contains(&c))
+}
+
+/// Plans with map `m` from `from` to `to` (both in its 4-D space), the path
+/// in camera `plan_cam`.
+fn plan_segment(
+    ctx: &RouteContext,
+    p: &RouteParams,
+    m: usize,
+    map: &Map,
+    plan_cam: usize,
+    from: &InVec,
+    to: &InVec,
+) -> Result<Leg, String> {
+    let cams = map.cameras();
+    let slot = cams
+        .iter()
+        .position(|&c| c == plan_cam)
+        .ok_or_else(|| format!("camera {} is not one of map {}'s", plan_cam + 1, m + 1))?;
+    let other = 1 - slot;
+    let xy = |u: &InVec, k: usize| [u[2 * k], u[2 * k + 1]];
+    let (raw, inflated) = ctx.masks(plan_cam);
+    let mut mask = inflated.clone();
+    // The margin band (not the obstacle's own region) is cleared around the
+    // start and the goal, so an end point near the obstacle can still be
+    // planned from or to.
+    for q in [xy(from, slot), xy(to, slot)] {
+        let r = p.margin_px + 1.5;
+        let (x0, y0) = (
+            (q[0] - r).floor().max(0.0) as usize,
+            (q[1] - r).floor().max(0.0) as usize,
+        );
+        let x1 = ((q[0] + r) as usize).min(mask.width() - 1);
+        let y1 = ((q[1] + r) as usize).min(mask.height() - 1);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let (dx, dy) = (x as f64 + 0.5 - q[0], y as f64 + 0.5 - q[1]);
+                if dx * dx + dy * dy <= r * r && !raw.get(x, y) {
+                    mask.set(x, y, false);
+                }
+            }
+        }
+    }
+    let problem =
+        Problem::new(mask, xy(to, slot)).map_err(|e| format!("camera {}: {e}", plan_cam + 1))?;
+    let params = SolveParams {
+        relative_tolerance: p.relative_tolerance,
+        max_iterations: p.max_iterations,
+        check_every: 1,
+        start_px: Some(xy(from, slot)),
+    };
+    let (potential, _) = solve(&problem, Solver::FullMultigrid, &params)
+        .map_err(|e| format!("camera {}: {e}", plan_cam + 1))?;
+    let path = potential
+        .descend(xy(from, slot), p.step_px, 100_000)
+        .map_err(|e| format!("camera {}: {e}", plan_cam + 1))?;
+    let goal = [to[0], to[1], to[2], to[3]];
+    let mids = mid_targets(
+        &path.points,
+        slot,
+        xy(from, other),
+        xy(to, other),
+        &ctx.examples[m],
+        goal,
+        p.mid_target_spacing_px,
+    );
+    Ok(Leg {
+        map: m,
+        camera: plan_cam,
+        mids,
+        path: path.points,
+        potential,
+    })
+}
+
+/// A leg with map `m` between two sets of sightings, planned in camera
+/// `first` and, if that fails, in the map's other camera.
+fn plan_leg(
+    ctx: &RouteContext,
+    p: &RouteParams,
+    maps: &[Map; 2],
+    m: usize,
+    first: usize,
+    from: &[Sighting; NUM_CAMERAS],
+    to: &[Sighting; NUM_CAMERAS],
+) -> Result<Leg, String> {
+    let cams = maps[m].cameras();
+    let unseen = || format!("map {} does not see both ends of the segment", m + 1);
+    let from = vm_som::input_from(cams, from).ok_or_else(unseen)?;
+    let to = vm_som::input_from(cams, to).ok_or_else(unseen)?;
+    let second = if cams[0] == first { cams[1] } else { cams[0] };
+    plan_segment(ctx, p, m, &maps[m], first, &from, &to).or_else(|e1| {
+        plan_segment(ctx, p, m, &maps[m], second, &from, &to).map_err(|e2| format!("{e1}; then {e2}"))
+    })
+}
+
+/// Plans a collision-free route from the end effector's sightings `s` to
+/// the goal's `g`. One map when a front camera sees both ends (planned in
+/// `plan_camera` if given, else in that front camera); otherwise two maps
+/// that hand over at a middle point M, chosen from the examples that all
+/// three cameras see clear of the obstacle.
+pub fn plan_route(
+    ctx: &RouteContext,
+    p: &RouteParams,
+    maps: &[Map; 2],
+    s: &[Sighting; NUM_CAMERAS],
+    g: &[Sighting; NUM_CAMERAS],
+    plan_camera: Option<usize>,
+) -> Result<Route, String> {
+    let front_map =
+        |c: usize| map_for_front(maps, c).ok_or_else(|| format!("no map reads camera {}", c + 1));
+    let front = [0usize, 1]
+        .into_iter()
+        .find(|&c| s[c].is_some() && g[c].is_some() && s[TOP].is_some() && g[TOP].is_some());
+    if let Some(c) = front {
+        let m = front_map(c)?;
+        let leg = plan_leg(ctx, p, maps, m, plan_camera.unwrap_or(c), s, g)?;
+        return Ok(Route {
+            legs: vec![leg],
+            middle: None,
+        });
+    }
+    let cs = [0usize, 1]
+        .into_iter()
+        .find(|&c| s[c].is_some())
+        .ok_or("no front camera sees the start")?;
+    let cg = [0usize, 1]
+        .into_iter()
+        .find(|&c| g[c].is_some())
+        .ok_or("no front camera sees the goal")?;
+    if cs == cg {
+        return Err("start and goal are seen by the same front camera only partly".into());
+    }
+    // M must lie clear of the obstacle's (inflated) region in both front
+    // cameras, where the two segments are planned.
+    let clear = |c: usize, q: Option<[f64; 2]>| {
+        q.is_some_and(|q| {
+            let m = &ctx.masks(c).1;
+            let (x, y) = (q[0] as usize, q[1] as usize);
+            x < m.width() && y < m.height() && !m.get(x, y)
+        })
+    };
+    let usable: Vec<TargetView> = ctx
+        .database
+        .iter()
+        .filter(|v| clear(cs, v.image[cs]) && clear(cg, v.image[cg]))
+        .copied()
+        .collect();
+    let mid = choose_middle(&usable, s, cs, g, cg, TOP)
+        .ok_or("no example is seen by all three cameras clear of the obstacle")?;
+    let (ms, mg) = (front_map(cs)?, front_map(cg)?);
+    let first = plan_leg(ctx, p, maps, ms, cs, s, &mid.image)?;
+    let second = plan_leg(ctx, p, maps, mg, cg, &mid.image, g)?;
+    Ok(Route {
+        legs: vec![first, second],
+        middle: Some(mid.image),
+    })
+}

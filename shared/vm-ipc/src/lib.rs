@@ -1,0 +1,412 @@
+//! [internal] The process group's plumbing, shared by every process:
+//!
+//! - [`Ipc`]: the iceoryx2 node of a process, with the prefix and root path
+//!   the supervisor hands down (environment variables [`ENV_PREFIX`] and
+//!   [`ENV_ROOT`]), so that runs and tests do not see each other;
+//! - one set of service settings per message ([`Ipc::publisher`],
+//!   [`Ipc::subscriber`], [`Ipc::notifier`], [`Ipc::listener`]), so that
+//!   every opener agrees;
+//! - the clock ([`now_ns`]) and absolute-deadline sleep ([`sleep_until_ns`]);
+//! - [`Termination`] (SIGTERM/SIGINT as a flag) and [`ParentWatch`] (exit
+//!   when the supervisor is gone, besides `PR_SET_PDEATHSIG`);
+//! - [`cleanup_dead_nodes`] and [`remove_run_files`] for the supervisor and
+//!   tests.
+//!
+//! Nothing here allocates after set-up.
+#![deny(missing_docs)]
+
+use core::time::Duration;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Environment variable with the iceoryx2 file prefix of the run.
+pub const ENV_PREFIX: &str = "VM_IPC_PREFIX";
+/// Environment variable with the iceoryx2 root path of the run.
+pub const ENV_ROOT: &str = "VM_IPC_ROOT";
+/// Default prefix when the environment names none.
+pub const DEFAULT_PREFIX: &str = "vm_";
+
+/// A publisher of message `T`.
+pub type Pub<T> = Publisher<ipc::Service, T, ()>;
+/// A subscriber of message `T`.
+pub type Sub<T> = Subscriber<ipc::Service, T, ()>;
+/// An event notifier.
+pub type Notify = Notifier<ipc::Service>;
+/// An event listener.
+pub type Listen = Listener<ipc::Service>;
+
+/// Why the plumbing failed.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    /// iceoryx2 refused (what was being done, its reason).
+    #[error("iceoryx2: {0}: {1}")]
+    Iceoryx(String, String),
+    /// A bad name, prefix or path.
+    #[error("{0}")]
+    Name(String),
+}
+
+fn ice<E: core::fmt::Debug>(what: &str) -> impl FnOnce(E) -> IpcError + '_ {
+    move |e| IpcError::Iceoryx(what.to_string(), format!("{e:?}"))
+}
+
+/// How much a subscriber buffers, and how many ports a service admits.
+#[derive(Clone, Copy, Debug)]
+pub struct Qos {
+    /// Samples a subscriber holds per publisher (the oldest is overwritten).
+    pub buffer: usize,
+    /// Publishers the service admits (a restarted process needs a second slot
+    /// until the dead one is cleaned up).
+    pub publishers: usize,
+    /// Subscribers the service admits.
+    pub subscribers: usize,
+}
+
+impl Qos {
+    /// The cycle path: the latest sample or two.
+    pub const CYCLE: Self = Self {
+        buffer: 2,
+        publishers: 4,
+        subscribers: 8,
+    };
+    /// Reports and heartbeats the supervisor drains every few milliseconds.
+    pub const REPORT: Self = Self {
+        buffer: 1024,
+        publishers: 16,
+        subscribers: 4,
+    };
+}
+
+/// The settings of each service (one place, so every opener agrees).
+pub fn qos_of(service: &str) -> Qos {
+    use vm_msgs::service::*;
+    match service {
+        CYCLE_REPORT | TRACKER_REPORT | HEARTBEAT => Qos::REPORT,
+        _ => Qos::CYCLE,
+    }
+}
+
+/// A process's iceoryx2 node, with the run's prefix and root path.
+pub struct Ipc {
+    node: Node<ipc::Service>,
+}
+
+/// The iceoryx2 config of a run: `prefix` for every file it creates, `root`
+/// for its directories (`None`: iceoryx2's default).
+pub fn run_config(prefix: &str, root: Option<&str>) -> Result<Config, IpcError> {
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(|e| IpcError::Name(format!("bad iceoryx2 prefix {prefix:?}: {e:?}")))?;
+    if let Some(root) = root {
+        let mut r = root.to_string();
+        if !r.ends_with('/') {
+            r.push('/');
+        }
+        let p = Path::new(r.as_bytes())
+            .map_err(|e| IpcError::Name(format!("bad iceoryx2 root path {root:?}: {e:?}")))?;
+        config.global.set_root_path(&p);
+    }
+    Ok(config)
+}
+
+/// The run's iceoryx2 config from the environment.
+pub fn env_config() -> Result<Config, IpcError> {
+    let prefix = std::env::var(ENV_PREFIX).unwrap_or_else(|_| DEFAULT_PREFIX.to_string());
+    let root = std::env::var(ENV_ROOT).ok();
+    run_config(&prefix, root.as_deref())
+}
+
+impl Ipc {
+    /// The node `name` of this process, configured from the environment.
+    pub fn from_env(name: &str) -> Result<Self, IpcError> {
+        Self::with_config(name, &env_config()?)
+    }
+
+    /// The node `name` with an explicit config.
+    pub fn with_config(name: &str, config: &Config) -> Result<Self, IpcError> {
+        let node_name = NodeName::new(name)
+            .map_err(|e| IpcError::Name(format!("bad node name {name:?}: {e:?}")))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(config)
+            // Termination is ours to handle (see `Termination`).
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(ice("create node"))?;
+        Ok(Self { node })
+    }
+
+    /// The node.
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+        ServiceName::new(name).map_err(|e| IpcError::Name(format!("bad service {name:?}: {e:?}")))
+    }
+
+    fn pubsub<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
+        &self,
+        name: &str,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError>
+    {
+        let q = qos_of(name);
+        self.node
+            .service_builder(&Self::service_name(name)?)
+            .publish_subscribe::<T>()
+            .subscriber_max_buffer_size(q.buffer)
+            .history_size(0)
+            .max_publishers(q.publishers)
+            .max_subscribers(q.subscribers)
+            .max_nodes(q.publishers + q.subscribers + 4)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(ice(name))
+    }
+
+    /// A publisher on service `name`.
+    pub fn publisher<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
+        &self,
+        name: &str,
+    ) -> Result<Pub<T>, IpcError> {
+        self.pubsub::<T>(name)?
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(ice(name))
+    }
+
+    /// A subscriber on service `name`.
+    pub fn subscriber<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
+        &self,
+        name: &str,
+    ) -> Result<Sub<T>, IpcError> {
+        self.pubsub::<T>(name)?
+            .subscriber_builder()
+            .create()
+            .map_err(ice(name))
+    }
+
+    fn event(
+        &self,
+        name: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+        self.node
+            .service_builder(&Self::service_name(name)?)
+            .event()
+            .max_notifiers(8)
+            .max_listeners(8)
+            .max_nodes(16)
+            .event_id_max_value(16)
+            .open_or_create()
+            .map_err(ice(name))
+    }
+
+    /// A notifier on event service `name`.
+    pub fn notifier(&self, name: &str) -> Result<Notify, IpcError> {
+        self.event(name)?.notifier_builder().create().map_err(ice(name))
+    }
+
+    /// A listener on event service `name`.
+    pub fn listener(&self, name: &str) -> Result<Listen, IpcError> {
+        self.event(name)?.listener_builder().create().map_err(ice(name))
+    }
+}
+
+/// Waits up to `timeout` for an event; true when one (or more) came. The
+/// events themselves are drained: the data is in the samples.
+pub fn wait_event(listener: &Listen, timeout: Duration) -> bool {
+    let mut any = false;
+    match listener.timed_wait(|_| any = true, timeout) {
+        Ok(_) => any,
+        Err(_) => false,
+    }
+}
+
+/// Drains a subscriber and returns the newest sample's payload, if any.
+pub fn latest<T: Copy + core::fmt::Debug + ZeroCopySend>(sub: &Sub<T>) -> Option<T> {
+    let mut last = None;
+    while let Ok(Some(s)) = sub.receive() {
+        last = Some(*s.payload());
+    }
+    last
+}
+
+/// Publishes one value (a copy into a loaned sample).
+pub fn send<T: Copy + core::fmt::Debug + ZeroCopySend>(p: &Pub<T>, value: T) -> bool {
+    match p.loan_uninit() {
+        Ok(s) => s.write_payload(value).send().is_ok(),
+        Err(_) => false,
+    }
+}
+
+/// `CLOCK_MONOTONIC` now, ns.
+#[inline]
+pub fn now_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid out-pointer; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleeps until `CLOCK_MONOTONIC` reads `deadline_ns` (an absolute deadline,
+/// so lateness does not accumulate); returns at once if it has passed.
+pub fn sleep_until_ns(deadline_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    loop {
+        // SAFETY: valid pointers; TIMER_ABSTIME sleeps to the given instant.
+        let r = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                core::ptr::null_mut(),
+            )
+        };
+        if r != libc::EINTR {
+            return;
+        }
+        if TERMINATE.load(Ordering::Relaxed) {
+            return;
+        }
+    }
+}
+
+static TERMINATE: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_terminate(_: libc::c_int) {
+    TERMINATE.store(true, Ordering::Relaxed);
+}
+
+/// SIGTERM and SIGINT, turned into a flag the cycle loop polls.
+pub struct Termination;
+
+impl Termination {
+    /// Installs the handlers.
+    pub fn install() -> Self {
+        // SAFETY: the handler only stores to an atomic, which is
+        // async-signal-safe.
+        unsafe {
+            let mut sa: libc::sigaction = core::mem::zeroed();
+            sa.sa_sigaction = on_terminate as *const () as usize;
+            libc::sigemptyset(&mut sa.sa_mask);
+            libc::sigaction(libc::SIGTERM, &sa, core::ptr::null_mut());
+            libc::sigaction(libc::SIGINT, &sa, core::ptr::null_mut());
+        }
+        Self
+    }
+
+    /// True once a termination signal has come.
+    #[inline]
+    pub fn requested(&self) -> bool {
+        TERMINATE.load(Ordering::Relaxed)
+    }
+}
+
+/// Notices when the process that started us is gone (the supervisor was
+/// killed), as a second line behind `PR_SET_PDEATHSIG`.
+pub struct ParentWatch {
+    parent: libc::pid_t,
+}
+
+impl ParentWatch {
+    /// Remembers the current parent.
+    pub fn new() -> Self {
+        // SAFETY: getppid cannot fail.
+        Self {
+            parent: unsafe { libc::getppid() },
+        }
+    }
+
+    /// True when our parent is no longer the one we started with.
+    #[inline]
+    pub fn orphaned(&self) -> bool {
+        // SAFETY: getppid cannot fail.
+        unsafe { libc::getppid() != self.parent }
+    }
+}
+
+impl Default for ParentWatch {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// For a child about to `exec`: its own process group (so a stop signal
+/// reaches all it runs) and SIGKILL when the parent dies. To be called
+/// between fork and exec only.
+///
+/// # Safety
+/// Only async-signal-safe calls are made; call it from `pre_exec`.
+pub unsafe fn child_pre_exec() -> std::io::Result<()> {
+    // SAFETY: both calls are async-signal-safe.
+    unsafe {
+        if libc::setpgid(0, 0) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(())
+}
+
+/// Removes the resources of every dead node of a run; returns how many
+/// nodes were cleaned.
+pub fn cleanup_dead_nodes(config: &Config) -> usize {
+    let mut cleaned = 0;
+    let _ = Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::<ipc::Service>::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                cleaned += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    cleaned
+}
+
+/// Counts the nodes of a run that are alive.
+pub fn alive_nodes(config: &Config) -> usize {
+    let mut n = 0;
+    let _ = Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::<ipc::Service>::Alive(_) = state {
+            n += 1;
+        }
+        CallbackProgression::Continue
+    });
+    n
+}
+
+/// Files in `/dev/shm` that belong to a run with this prefix.
+pub fn shm_files(prefix: &str) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir("/dev/shm") {
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy().starts_with(prefix) {
+                out.push(e.path());
+            }
+        }
+    }
+    out
+}
+
+/// Removes every file of a run: its shared memory and its root directory.
+pub fn remove_run_files(prefix: &str, root: Option<&str>) {
+    for f in shm_files(prefix) {
+        let _ = std::fs::remove_file(f);
+    }
+    if let Some(r) = root {
+        let _ = std::fs::remove_dir_all(r);
+    }
+}

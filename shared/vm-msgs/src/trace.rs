@@ -1,0 +1,89 @@
+//! Cycle stamps carried along the chain, and the per-cycle reports the
+//! supervisor collects (polled, no wake-up).
+
+use super::Header;
+use iceoryx2::prelude::*;
+use vm_cell::{MAX_JOINTS, NUM_CAMERAS};
+
+/// The `CLOCK_MONOTONIC` stamps of one cycle, ns, filled in stage by stage
+/// and carried forward in [`crate::Observation`] and [`crate::JointCommand`],
+/// so that the servo, which closes the loop, knows every hop of the cycle. A
+/// stamp of 0 means "did not happen" (a stale camera, say).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("VmTraceV1")]
+#[repr(C)]
+pub struct Trace {
+    /// `servo_sim` sent the `JointState`.
+    pub state_sent_ns: u64,
+    /// Each camera received the `JointState`.
+    pub camera_in_ns: [u64; NUM_CAMERAS],
+    /// Each camera sent its frame.
+    pub camera_sent_ns: [u64; NUM_CAMERAS],
+    /// Each camera's rendering time.
+    pub camera_exec_ns: [u64; NUM_CAMERAS],
+    /// The tracker had the last frame it waited for.
+    pub tracker_in_ns: u64,
+    /// The tracker sent the `Observation`.
+    pub tracker_sent_ns: u64,
+    /// The tracker's work time.
+    pub tracker_exec_ns: u64,
+    /// The controller received the `Observation`.
+    pub controller_in_ns: u64,
+    /// The controller sent the `JointCommand`.
+    pub controller_sent_ns: u64,
+    /// The controller's work time.
+    pub controller_exec_ns: u64,
+    /// `servo_sim` received the `JointCommand`.
+    pub command_in_ns: u64,
+    /// `servo_sim`'s work time for the tick (dynamics, ground truth).
+    pub servo_exec_ns: u64,
+}
+
+/// One finished cycle, from `servo_sim` to the supervisor: the stamps, the
+/// ground truth and the counters.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("VmCycleReportV1")]
+#[repr(C)]
+pub struct CycleReport {
+    /// Common header; `seq` is the tick.
+    pub header: Header,
+    /// The cycle's stamps (`command_in_ns` 0: the command did not come).
+    pub trace: Trace,
+    /// Joint angles at the tick, rad.
+    pub joint_rad: [f64; MAX_JOINTS],
+    /// Smallest link clearance at the tick, m.
+    pub min_clearance_m: f64,
+    /// The goal marker, world m.
+    pub goal_m: [f64; 3],
+    /// The goal's number.
+    pub goal_id: u64,
+    /// Commands refused so far.
+    pub rejected_commands: u64,
+    /// Deadline misses so far.
+    pub deadline_misses: u64,
+    /// 1 when a link touches an obstacle.
+    pub collision: u32,
+    /// 1 when this tick's command missed its deadline.
+    pub missed: u32,
+    /// Number of joints.
+    pub n_joints: u32,
+    /// The map the command came from (0: holding, or no command).
+    pub map: u32,
+}
+
+/// The tracker's error against ground truth for one cycle, to the
+/// supervisor.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("VmTrackerReportV1")]
+#[repr(C)]
+pub struct TrackerReport {
+    /// Common header; `seq` is the tick.
+    pub header: Header,
+    /// Centroid error, px, end effector in cameras 1–3 then target in
+    /// cameras 1–3; NaN where the marker was not seen whole.
+    pub error_px: [f64; 2 * NUM_CAMERAS],
+    /// Markers found but flagged partial this cycle.
+    pub partial: u32,
+    /// Bit c set: camera c+1 was stale.
+    pub stale_mask: u32,
+}
