@@ -18,7 +18,9 @@
 mod raw;
 mod validate;
 
-pub use validate::{Config, EvalConfig, GroupConfig, PlannerConfig, Scenario, SomConfig, TrainingConfig};
+pub use validate::{
+    Config, EvalConfig, GroupConfig, PlannerConfig, Scenario, SomConfig, TrainingConfig,
+};
 
 /// Why a configuration could not be loaded.
 #[derive(Debug, thiserror::Error, PartialEq)]

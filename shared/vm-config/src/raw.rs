@@ -51,7 +51,7 @@ impl Default for RawGroup {
             servo_range_tolerance_deg: 1.0,
             marker_radius_m: 0.01,
             frame_deadline_us: 600,
-            tracker_search_radius_px: 40.0,
+            tracker_search_radius_px: 8.0,
             tracker_partial_ratio: 1.12,
             controller_max_joint_speed_degps: 60.0,
             controller_settle_deg: 0.02,

@@ -50,7 +50,7 @@ pub struct GroupConfig {
     /// A frame that has not reached the tracker this long after the
     /// `JointState` was sent makes its camera stale for the cycle, µs.
     pub frame_deadline_us: u64,
-    /// The tracker looks for a marker this far around where it last was, px.
+    /// The tracker looks for a marker within its last extent plus this, px.
     pub tracker_search_radius_px: f64,
     /// A blob whose second moment exceeds a disc's of the same area by this
     /// ratio is flagged partial.
@@ -337,8 +337,12 @@ pub(crate) fn validate(raw: RawConfig) -> VResult<Config> {
 
 fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
     let period_us = range("group.period_us", g.period_us as f64, 100.0, 100_000.0)? as u64;
-    let frame_deadline_us =
-        range("group.frame_deadline_us", g.frame_deadline_us as f64, 10.0, 1e6)? as u64;
+    let frame_deadline_us = range(
+        "group.frame_deadline_us",
+        g.frame_deadline_us as f64,
+        10.0,
+        1e6,
+    )? as u64;
     if frame_deadline_us >= period_us {
         return err(
             "group.frame_deadline_us",
@@ -373,7 +377,7 @@ fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
         tracker_search_radius_px: range(
             "group.tracker_search_radius_px",
             g.tracker_search_radius_px,
-            4.0,
+            1.0,
             512.0,
         )?,
         tracker_partial_ratio: range(
@@ -404,8 +408,7 @@ fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
             60_000.0,
         )? as u64,
         ready_timeout_s: range("group.ready_timeout_s", g.ready_timeout_s, 0.1, 600.0)?,
-        stop_grace_ms: range("group.stop_grace_ms", g.stop_grace_ms as f64, 0.0, 60_000.0)?
-            as u64,
+        stop_grace_ms: range("group.stop_grace_ms", g.stop_grace_ms as f64, 0.0, 60_000.0)? as u64,
         restart_backoff_ms: [b0, b1],
         max_restarts: range("group.max_restarts", g.max_restarts as f64, 0.0, 1000.0)? as u32,
         restart_window_s: range("group.restart_window_s", g.restart_window_s, 0.1, 86_400.0)?,

@@ -237,7 +237,10 @@ impl Controller {
         let mut request = None;
         if self.pending.is_none() && self.goal_moved(&s.target) {
             // Plan from where the end effector is seen now.
-            let seen_by_a_map = self.maps.iter().any(|m| m.input_from(&s.end_effector).is_some());
+            let seen_by_a_map = self
+                .maps
+                .iter()
+                .any(|m| m.input_from(&s.end_effector).is_some());
             if seen_by_a_map {
                 let id = self.next_id;
                 self.next_id += 1;
@@ -319,7 +322,8 @@ impl Controller {
         if more {
             let mut t0 = JointVec::zeros();
             t0.as_mut_slice()[..self.n_joints].copy_from_slice(&s.joint_rad[..self.n_joints]);
-            let t1 = self.maps[m].feedback_step(&u, &t0, &v, &self.params.output, &mut self.ranking);
+            let t1 =
+                self.maps[m].feedback_step(&u, &t0, &v, &self.params.output, &mut self.ranking);
             self.aim[..self.n_joints].copy_from_slice(&t1.as_slice()[..self.n_joints]);
             self.phase = Phase::Correcting(done + 1);
             return;

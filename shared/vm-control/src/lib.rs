@@ -13,4 +13,4 @@ mod worker;
 
 pub use controller::{ControlParams, Controller, Mode, RouteRequest, Sensed, Step};
 pub use route::{plan_route, Leg, Route, RouteContext, RouteParams};
-pub use worker::{mask_from_codes, PlanDone, PlanJob, PlannerThread};
+pub use worker::{mask_from_codes, Frames, PlanDone, PlanJob, PlannerThread};

@@ -190,7 +190,8 @@ fn plan_leg(
     let to = vm_som::input_from(cams, to).ok_or_else(unseen)?;
     let second = if cams[0] == first { cams[1] } else { cams[0] };
     plan_segment(ctx, p, m, &maps[m], first, &from, &to).or_else(|e1| {
-        plan_segment(ctx, p, m, &maps[m], second, &from, &to).map_err(|e2| format!("{e1}; then {e2}"))
+        plan_segment(ctx, p, m, &maps[m], second, &from, &to)
+            .map_err(|e2| format!("{e1}; then {e2}"))
     })
 }
 

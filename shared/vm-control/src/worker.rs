@@ -101,8 +101,14 @@ impl PlannerThread {
                                 }
                                 back = Some(f);
                             }
-                            let result =
-                                plan_route(&ctx, &params, &maps, &request.from, &request.to, plan_camera);
+                            let result = plan_route(
+                                &ctx,
+                                &params,
+                                &maps,
+                                &request.from,
+                                &request.to,
+                                plan_camera,
+                            );
                             let reply = PlanDone {
                                 id: request.id,
                                 result,

@@ -152,8 +152,10 @@ impl Ipc {
     fn pubsub<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
         &self,
         name: &str,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError>
-    {
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        IpcError,
+    > {
         let q = qos_of(name);
         self.node
             .service_builder(&Self::service_name(name)?)
@@ -208,13 +210,24 @@ impl Ipc {
 
     /// A notifier on event service `name`.
     pub fn notifier(&self, name: &str) -> Result<Notify, IpcError> {
-        self.event(name)?.notifier_builder().create().map_err(ice(name))
+        self.event(name)?
+            .notifier_builder()
+            .create()
+            .map_err(ice(name))
     }
 
     /// A listener on event service `name`.
     pub fn listener(&self, name: &str) -> Result<Listen, IpcError> {
-        self.event(name)?.listener_builder().create().map_err(ice(name))
+        self.event(name)?
+            .listener_builder()
+            .create()
+            .map_err(ice(name))
     }
+}
+
+/// The event id of camera `k` (1–3) on the frame event.
+pub fn camera_event(k: usize) -> EventId {
+    EventId::new(k)
 }
 
 /// Waits up to `timeout` for an event; true when one (or more) came. The
@@ -354,7 +367,14 @@ pub unsafe fn child_pre_exec() -> std::io::Result<()> {
         if libc::setpgid(0, 0) != 0 {
             return Err(std::io::Error::last_os_error());
         }
-        if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0) != 0 {
+        if libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGKILL as libc::c_ulong,
+            0,
+            0,
+            0,
+        ) != 0
+        {
             return Err(std::io::Error::last_os_error());
         }
     }
@@ -409,4 +429,129 @@ pub fn remove_run_files(prefix: &str, root: Option<&str>) {
     if let Some(r) = root {
         let _ = std::fs::remove_dir_all(r);
     }
+}
+
+/// Publishes a process's [`vm_msgs::Heartbeat`]s.
+pub struct Heartbeater {
+    publisher: Pub<vm_msgs::Heartbeat>,
+    sender: vm_msgs::Sender,
+    cycles: u64,
+    last_ns: u64,
+}
+
+impl Heartbeater {
+    /// A heartbeat publisher for `sender`.
+    pub fn new(ipc: &Ipc, sender: vm_msgs::Sender) -> Result<Self, IpcError> {
+        Ok(Self {
+            publisher: ipc.publisher(vm_msgs::service::HEARTBEAT)?,
+            sender,
+            cycles: 0,
+            last_ns: 0,
+        })
+    }
+
+    /// Counts one handled cycle.
+    #[inline]
+    pub fn cycle(&mut self) {
+        self.cycles += 1;
+    }
+
+    /// Sends a heartbeat.
+    pub fn beat(&mut self, seq: u64, execution_ns: u64, state: u32, detail: u32, values: [f64; 4]) {
+        let now = now_ns();
+        self.last_ns = now;
+        let hb = vm_msgs::Heartbeat {
+            header: vm_msgs::Header::new(self.sender, seq, now),
+            execution_ns,
+            cycles: self.cycles,
+            state,
+            detail,
+            values,
+        };
+        send(&self.publisher, hb);
+    }
+
+    /// Sends a plain heartbeat if none went out for `every_ns`.
+    pub fn keep_alive(&mut self, seq: u64, every_ns: u64) {
+        if now_ns().saturating_sub(self.last_ns) >= every_ns {
+            self.beat(seq, 0, 0, 0, [0.0; 4]);
+        }
+    }
+}
+
+/// An error caused by bad input (a config, a map file, a command-line
+/// value): the process exits with code 2 instead of 1.
+#[derive(Debug)]
+pub struct BadInput(pub String);
+
+impl core::fmt::Display for BadInput {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for BadInput {}
+
+/// Runs a process's `main` body: prints an error on one line, prefixed by
+/// the program's name, and exits 2 for [`BadInput`], 1 otherwise.
+pub fn run_main(program: &str, body: impl FnOnce() -> anyhow::Result<()>) -> ! {
+    match body() {
+        Ok(()) => std::process::exit(0),
+        Err(e) => {
+            let msg = format!("{e:#}").replace('\n', " ");
+            eprintln!("{program}: error: {msg}");
+            let bad = e.chain().any(|c| c.is::<BadInput>());
+            std::process::exit(if bad { 2 } else { 1 });
+        }
+    }
+}
+
+/// Loads and validates a config file, as bad input on failure.
+/// The supervisor may override the cycle period for a run with the
+/// environment variable [`ENV_PERIOD_US`].
+pub fn load_config(path: &std::path::Path) -> anyhow::Result<vm_config::Config> {
+    let mut cfg =
+        vm_config::Config::load(path).map_err(|e| anyhow::Error::new(BadInput(e.to_string())))?;
+    if let Ok(v) = std::env::var(ENV_PERIOD_US) {
+        let p: u64 = v
+            .parse()
+            .map_err(|_| BadInput(format!("{ENV_PERIOD_US}={v:?} is not a whole number of µs")))?;
+        if !(100..=100_000).contains(&p) || cfg.group.frame_deadline_us >= p {
+            return Err(BadInput(format!(
+                "{ENV_PERIOD_US}={p}: must be in [100, 100000] and above group.frame_deadline_us"
+            ))
+            .into());
+        }
+        cfg.group.period_us = p;
+    }
+    Ok(cfg)
+}
+
+/// Environment variable overriding `group.period_us` for a run.
+pub const ENV_PERIOD_US: &str = "VM_PERIOD_US";
+
+/// Logging to stderr, filtered by `RUST_LOG` (default: info).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+/// Parses the command line; a bad value is [`BadInput`] (exit 2) with
+/// clap's first line, `--help` and `--version` print and exit 0.
+pub fn parse_args<A: clap::Parser>() -> anyhow::Result<A> {
+    A::try_parse().map_err(|e| {
+        if e.use_stderr() {
+            let text = e.to_string();
+            let first = text.lines().next().unwrap_or("bad command line");
+            anyhow::Error::new(BadInput(first.trim_start_matches("error: ").to_string()))
+        } else {
+            let _ = e.print();
+            std::process::exit(0);
+        }
+    })
 }

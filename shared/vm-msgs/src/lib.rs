@@ -20,7 +20,7 @@
 #![deny(missing_docs)]
 
 use iceoryx2::prelude::*;
-use vm_cell::{MAX_JOINTS, NUM_CAMERAS};
+pub use vm_cell::{MAX_JOINTS, NUM_CAMERAS};
 
 mod trace;
 pub use trace::{CycleReport, Trace, TrackerReport};
@@ -58,11 +58,12 @@ pub mod pixel {
     /// to show.
     #[inline]
     pub fn marker(base: u8, coverage: f32) -> Option<u8> {
-        let level = (coverage * COVERAGE_LEVELS as f32).round();
-        if level < 1.0 {
+        // Round half up without a libm call.
+        let level = (coverage * COVERAGE_LEVELS as f32 + 0.5) as i32;
+        if level < 1 {
             return None;
         }
-        Some(base + (level.min(COVERAGE_LEVELS as f32) as u8 - 1))
+        Some(base + (level.min(COVERAGE_LEVELS as i32) as u8 - 1))
     }
 
     /// Coverage in (0, 1] of a marker pixel code (its base is given by the
@@ -289,6 +290,16 @@ pub struct CameraFrame {
     pub truth: FrameTruth,
     /// 8-bit pixel codes (see [`pixel`]), row-major, top-left first.
     pub pixels: [u8; FRAME_PIXELS],
+}
+
+impl core::fmt::Debug for CameraFrame {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("CameraFrame")
+            .field("header", &self.header)
+            .field("camera", &self.camera)
+            .field("truth", &self.truth)
+            .finish_non_exhaustive()
+    }
 }
 
 /// One marker sighting in one camera.
@@ -519,7 +530,7 @@ mod tests {
             assert!((pixel::coverage(half) - 0.5).abs() < 1.0 / 64.0);
             assert!(half >= 128, "markers have the top bit set");
         }
-        assert!(pixel::OBSTACLE < 128 && pixel::ARM < 128);
+        const { assert!(pixel::OBSTACLE < 128 && pixel::ARM < 128) };
     }
 
     #[test]

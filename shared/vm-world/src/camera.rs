@@ -93,11 +93,44 @@ impl Camera {
     pub fn position_m(&self) -> Vec3 {
         self.spec.position_m
     }
+
+    /// The viewing ray through image point `(u, v)`: a world direction `d`
+    /// scaled so that its depth along the optical axis is 1 (a point at
+    /// depth z on the ray is `position + z·d`).
+    pub fn pixel_ray(&self, u: f64, v: f64) -> Vec3 {
+        let c = Vec3::new(
+            (u - self.spec.principal_px[0]) / self.spec.focal_px[0],
+            (v - self.spec.principal_px[1]) / self.spec.focal_px[1],
+            1.0,
+        );
+        self.camera_from_world.transpose() * c
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pixel_rays_project_back_to_their_pixel() {
+        let cam = Camera::new(CameraSpec {
+            position_m: Vec3::new(1.5, -0.7, 0.3),
+            look_at_m: Vec3::new(0.5, 0.0, 0.2),
+            up: Vec3::Z,
+            focal_px: [1300.0, 1250.0],
+            principal_px: [256.0, 250.0],
+            resolution_px: [512, 512],
+        });
+        for (u, v) in [(10.5, 20.25), (256.0, 250.0), (500.0, 3.0)] {
+            let p = cam.position_m() + cam.pixel_ray(u, v) * 1.7;
+            let uv = cam.project_point(p).unwrap();
+            assert!(
+                (uv[0] - u).abs() < 1e-9 && (uv[1] - v).abs() < 1e-9,
+                "{uv:?}"
+            );
+            assert!((cam.depth_m(p) - 1.7).abs() < 1e-12);
+        }
+    }
 
     fn top_camera() -> Camera {
         // Two metres above the origin, looking straight down, image-up = +x.

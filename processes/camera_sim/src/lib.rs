@@ -1,0 +1,409 @@
+//! The camera simulator's renderer: one frame of pixel codes
+//! ([`vm_msgs::pixel`]) from the arm's joint angles and the goal marker.
+//!
+//! The obstacles are static, so their image and their depth per pixel are
+//! ray-cast once ([`Renderer::new`]); every frame then starts as a copy of
+//! that background. The links are drawn far to near as capsules, row span by
+//! row span, and hidden per pixel where an obstacle lies in front. The two
+//! markers (lamps at the tool tip and at the goal) are anti-aliased discs
+//! whose pixel codes carry their coverage, hidden per pixel by obstacles in
+//! front of them, and drawn over the links. Rendering allocates nothing.
+//!
+//! A frame buffer that is reused (iceoryx2 hands out the same few samples
+//! in turn) still holds the frame drawn into it last time. With a [`Dirty`]
+//! record of what was drawn there, only those row spans are restored from
+//! the background instead of copying all 256 KiB: the cost of a frame
+//! follows what is drawn, not the image size.
+
+/// The row spans drawn into one frame buffer: what must be restored from
+/// the background before the buffer is drawn into again.
+#[derive(Clone)]
+pub struct Dirty {
+    rows: [(u16, u16); SIDE],
+    valid: bool,
+}
+
+impl Default for Dirty {
+    fn default() -> Self {
+        Self {
+            rows: [(u16::MAX, 0); SIDE],
+            valid: false,
+        }
+    }
+}
+
+impl Dirty {
+    #[inline]
+    fn mark(&mut self, y: usize, x0: usize, x1: usize) {
+        let r = &mut self.rows[y];
+        r.0 = r.0.min(x0 as u16);
+        r.1 = r.1.max(x1 as u16);
+    }
+}
+
+/// Dirty records for the few frame buffers a publisher hands out in turn,
+/// keyed by the buffer's address.
+pub struct DirtyTable {
+    slots: Vec<(usize, Dirty)>,
+    next: usize,
+}
+
+impl DirtyTable {
+    /// Room for `n` buffers (made once, before the cycle starts).
+    pub fn new(n: usize) -> Self {
+        Self {
+            slots: vec![(0, Dirty::default()); n],
+            next: 0,
+        }
+    }
+
+    /// The record of the buffer at `addr` (a fresh, invalid one if unknown:
+    /// the frame is then copied whole).
+    pub fn get(&mut self, addr: usize) -> &mut Dirty {
+        if let Some(i) = self.slots.iter().position(|(a, _)| *a == addr) {
+            return &mut self.slots[i].1;
+        }
+        let i = self.next;
+        self.next = (self.next + 1) % self.slots.len();
+        self.slots[i] = (addr, Dirty::default());
+        &mut self.slots[i].1
+    }
+}
+
+use vm_cell::{FRAME_SIDE_PX, MAX_JOINTS};
+use vm_msgs::{pixel, FrameTruth};
+use vm_world::{Arm, Camera, Scene, Vec3};
+
+/// Renders one camera's frames.
+pub struct Renderer {
+    camera: Camera,
+    arm: Arm,
+    marker_radius_m: f64,
+    background: Vec<u8>,
+    obstacle_depth: Vec<f32>,
+    /// Image box of the obstacles `[x0, y0, x1, y1]` (inclusive); empty when
+    /// x0 > x1.
+    obstacle_box: [usize; 4],
+}
+
+const SIDE: usize = FRAME_SIDE_PX;
+
+/// `floor` without a libm call (the baseline x86-64 target has no SSE4.1
+/// rounding instruction); exact for |x| < 2⁶³.
+#[inline]
+fn floor(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x {
+        t - 1
+    } else {
+        t
+    }
+}
+
+/// `ceil` without a libm call.
+#[inline]
+fn ceil(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) < x {
+        t + 1
+    } else {
+        t
+    }
+}
+
+impl Renderer {
+    /// Ray-casts the static scene once.
+    pub fn new(camera: Camera, arm: Arm, scene: &Scene, marker_radius_m: f64) -> Self {
+        let mut background = vec![pixel::BACKGROUND; SIDE * SIDE];
+        let mut obstacle_depth = vec![f32::INFINITY; SIDE * SIDE];
+        let mut bx = [usize::MAX, usize::MAX, 0, 0];
+        for y in 0..SIDE {
+            for x in 0..SIDE {
+                let d = camera.pixel_ray(x as f64 + 0.5, y as f64 + 0.5);
+                let len = d.length();
+                if let Some(t) = scene.cast_ray_m(camera.position_m(), d / len, 100.0) {
+                    let i = y * SIDE + x;
+                    background[i] = pixel::OBSTACLE;
+                    obstacle_depth[i] = (t / len) as f32;
+                    bx = [bx[0].min(x), bx[1].min(y), bx[2].max(x), bx[3].max(y)];
+                }
+            }
+        }
+        if bx[0] == usize::MAX {
+            bx = [1, 1, 0, 0];
+        }
+        Self {
+            camera,
+            arm,
+            marker_radius_m,
+            background,
+            obstacle_depth,
+            obstacle_box: bx,
+        }
+    }
+
+    /// The static background (obstacles only).
+    pub fn background(&self) -> &[u8] {
+        &self.background
+    }
+
+    #[inline]
+    fn in_obstacle_box(&self, x: usize, y: usize) -> bool {
+        let b = &self.obstacle_box;
+        x >= b[0] && x <= b[2] && y >= b[1] && y <= b[3]
+    }
+
+    /// Renders the arm at `joint_rad` and, if given, the goal marker at
+    /// `goal_m` into `pixels` (`SIDE²` codes); returns the ground truth.
+    pub fn render(&self, joint_rad: &[f64], goal_m: Option<Vec3>, pixels: &mut [u8]) -> FrameTruth {
+        let mut dirty = Dirty::default();
+        self.render_reusing(joint_rad, goal_m, pixels, &mut dirty)
+    }
+
+    /// [`Renderer::render`] into a buffer whose last drawing `dirty`
+    /// records; updates the record.
+    pub fn render_reusing(
+        &self,
+        joint_rad: &[f64],
+        goal_m: Option<Vec3>,
+        pixels: &mut [u8],
+        dirty: &mut Dirty,
+    ) -> FrameTruth {
+        if dirty.valid {
+            for (y, r) in dirty.rows.iter_mut().enumerate() {
+                if r.0 <= r.1 {
+                    let (a, b) = (y * SIDE + r.0 as usize, y * SIDE + r.1 as usize + 1);
+                    pixels[a..b].copy_from_slice(&self.background[a..b]);
+                    *r = (u16::MAX, 0);
+                }
+            }
+        } else {
+            pixels[..SIDE * SIDE].copy_from_slice(&self.background);
+            dirty.rows = [(u16::MAX, 0); SIDE];
+            dirty.valid = true;
+        }
+        let n = self.arm.n_joints();
+        let mut pts = [Vec3::ZERO; MAX_JOINTS + 1];
+        self.arm.forward_kinematics(&joint_rad[..n], &mut pts);
+        // Links, far to near.
+        let mut order = [0usize; MAX_JOINTS];
+        let mut depth = [0.0f64; MAX_JOINTS];
+        for i in 0..n {
+            order[i] = i;
+            depth[i] = 0.5 * (self.camera.depth_m(pts[i]) + self.camera.depth_m(pts[i + 1]));
+        }
+        for i in 1..n {
+            let mut j = i;
+            while j > 0 && depth[order[j - 1]] < depth[order[j]] {
+                order.swap(j - 1, j);
+                j -= 1;
+            }
+        }
+        for &i in &order[..n] {
+            let r = self.arm.spec().joints[i].link_radius_m;
+            self.draw_capsule(pts[i], pts[i + 1], r, pixels, dirty);
+        }
+        let mut truth = FrameTruth {
+            end_effector_uv_px: [f64::NAN; 2],
+            target_uv_px: [f64::NAN; 2],
+            end_effector_whole: 0,
+            target_whole: 0,
+        };
+        let mut target_r = None;
+        if let Some(g) = goal_m {
+            if let Some((uv, whole, r)) = self.draw_marker(g, pixel::TARGET_BASE, pixels, dirty) {
+                truth.target_uv_px = uv;
+                truth.target_whole = whole as u32;
+                target_r = Some(r);
+            }
+        }
+        if let Some((uv, whole, r)) =
+            self.draw_marker(pts[n], pixel::END_EFFECTOR_BASE, pixels, dirty)
+        {
+            truth.end_effector_uv_px = uv;
+            truth.end_effector_whole = whole as u32;
+            // The end-effector marker is drawn over the target's.
+            if let Some(rt) = target_r {
+                let t = truth.target_uv_px;
+                if (uv[0] - t[0]).hypot(uv[1] - t[1]) < r + rt + 1.0 {
+                    truth.target_whole = 0;
+                }
+            }
+        }
+        truth
+    }
+
+    /// A capsule from `a` to `b` of radius `r_m`, as a stadium in the image
+    /// with the mean projected radius, filled span by span.
+    fn draw_capsule(&self, a: Vec3, b: Vec3, r_m: f64, pixels: &mut [u8], dirty: &mut Dirty) {
+        let (Some(pa), Some(pb)) = (
+            self.camera.project_point_unbounded(a),
+            self.camera.project_point_unbounded(b),
+        ) else {
+            return;
+        };
+        let (da, db) = (self.camera.depth_m(a), self.camera.depth_m(b));
+        let f = self.camera.spec().focal_px[0];
+        let r = 0.5 * (f * r_m / da + f * r_m / db);
+        let (dx, dy) = (pb[0] - pa[0], pb[1] - pa[1]);
+        let len = dx.hypot(dy);
+        let (ux, uy) = if len > 1e-9 {
+            (dx / len, dy / len)
+        } else {
+            (1.0, 0.0)
+        };
+        let y_lo = floor(pa[1].min(pb[1]) - r).max(0) as usize;
+        let y_hi = (ceil(pa[1].max(pb[1]) + r) as isize).min(SIDE as isize - 1);
+        if y_hi < 0 {
+            return;
+        }
+        // The band is the intersection of two slabs, each an x-interval
+        // per row that moves linearly with the row: precompute the slopes.
+        //   slab A: 0 <= (x - ax)·ux + ey·uy <= len
+        //   slab B: -r <= (x - ax)·uy - ey·ux <= r      (ey = yc - ay)
+        const EPS: f64 = 1e-9;
+        let slab_a = (ux.abs() > EPS).then(|| (uy / ux, len / ux));
+        let slab_b = (uy.abs() > EPS).then(|| (ux / uy, r / uy));
+        for y in y_lo..=y_hi as usize {
+            let yc = y as f64 + 0.5;
+            let ey = yc - pa[1];
+            let (mut blo, mut bhi) = (f64::NEG_INFINITY, f64::INFINITY);
+            match slab_a {
+                Some((q, l)) => {
+                    let t0 = -ey * q;
+                    let t1 = l + t0;
+                    blo = blo.max(t0.min(t1));
+                    bhi = bhi.min(t0.max(t1));
+                }
+                // ux = 0: the condition does not depend on x.
+                None => {
+                    let c = ey * uy;
+                    if !(0.0..=len).contains(&c) {
+                        blo = f64::INFINITY;
+                    }
+                }
+            }
+            match slab_b {
+                Some((q, rr)) => {
+                    let c = ey * q;
+                    let (t0, t1) = (c - rr, c + rr);
+                    blo = blo.max(t0.min(t1));
+                    bhi = bhi.min(t0.max(t1));
+                }
+                None => {
+                    if (ey * ux).abs() > r {
+                        blo = f64::INFINITY;
+                    }
+                }
+            }
+            let (mut lo, mut hi) = if blo <= bhi {
+                (blo + pa[0], bhi + pa[0])
+            } else {
+                (f64::INFINITY, f64::NEG_INFINITY)
+            };
+            // The end caps, only on the rows they reach.
+            for p in [pa, pb] {
+                let e = yc - p[1];
+                if e.abs() <= r {
+                    let s = (r * r - e * e).sqrt();
+                    lo = lo.min(p[0] - s);
+                    hi = hi.max(p[0] + s);
+                }
+            }
+            if lo > hi {
+                continue;
+            }
+            let x0 = ceil(lo - 0.5).max(0) as usize;
+            let x1 = (floor(hi - 0.5) as isize).min(SIDE as isize - 1);
+            if x1 < x0 as isize {
+                continue;
+            }
+            let row = &mut pixels[y * SIDE..(y + 1) * SIDE];
+            dirty.mark(y, x0, x1 as usize);
+            let x1 = x1 as usize;
+            let b = &self.obstacle_box;
+            if y < b[1] || y > b[3] || x1 < b[0] || x0 > b[2] {
+                row[x0..=x1].fill(pixel::ARM);
+                continue;
+            }
+            // Outside the obstacle's columns nothing can hide the link.
+            let (bx0, bx1) = (b[0].max(x0), b[2].min(x1));
+            row[x0..bx0].fill(pixel::ARM);
+            if bx1 < x1 {
+                row[bx1 + 1..=x1].fill(pixel::ARM);
+            }
+            let depth_row = &self.obstacle_depth[y * SIDE..(y + 1) * SIDE];
+            let k = if len > 1e-9 { ux / len } else { 0.0 };
+            let t0 = if len > 1e-9 {
+                (-pa[0] * ux + ey * uy) / len
+            } else {
+                0.0
+            };
+            for x in bx0..=bx1 {
+                let t = (t0 + (x as f64 + 0.5) * k).clamp(0.0, 1.0);
+                let d = da + t * (db - da) - r_m;
+                if (depth_row[x] as f64) >= d {
+                    row[x] = pixel::ARM;
+                }
+            }
+        }
+    }
+
+    /// A marker at `p`; returns its true projection and whether it was drawn
+    /// whole (inside the image, nothing in front of it).
+    fn draw_marker(
+        &self,
+        p: Vec3,
+        base: u8,
+        pixels: &mut [u8],
+        dirty: &mut Dirty,
+    ) -> Option<([f64; 2], bool, f64)> {
+        let c = self.camera.project_point_unbounded(p)?;
+        let depth = self.camera.depth_m(p);
+        let r = self.camera.spec().focal_px[0] * self.marker_radius_m / depth;
+        let front = depth - self.marker_radius_m;
+        let mut whole = c[0] - r >= 0.0
+            && c[1] - r >= 0.0
+            && c[0] + r <= SIDE as f64
+            && c[1] + r <= SIDE as f64;
+        let x0 = floor(c[0] - r - 1.0).max(0) as usize;
+        let y0 = floor(c[1] - r - 1.0).max(0) as usize;
+        let x1 = (ceil(c[0] + r + 1.0) as isize).min(SIDE as isize - 1);
+        let y1 = (ceil(c[1] + r + 1.0) as isize).min(SIDE as isize - 1);
+        if x1 < 0 || y1 < 0 {
+            return Some((c, false, r));
+        }
+        let (inner, outer) = ((r - 0.5).max(0.0).powi(2), (r + 0.5).powi(2));
+        let full = pixel::marker(base, 1.0).expect("full coverage shows");
+        for y in y0..=y1 as usize {
+            let dy = y as f64 + 0.5 - c[1];
+            let mut drawn = false;
+            for x in x0..=x1 as usize {
+                let dx = x as f64 + 0.5 - c[0];
+                let d2 = dx * dx + dy * dy;
+                let code = if d2 <= inner {
+                    full
+                } else if d2 >= outer {
+                    continue;
+                } else {
+                    let cover = (r + 0.5 - d2.sqrt()).clamp(0.0, 1.0) as f32;
+                    match pixel::marker(base, cover) {
+                        Some(code) => code,
+                        None => continue,
+                    }
+                };
+                drawn = true;
+                let i = y * SIDE + x;
+                if self.in_obstacle_box(x, y) && (self.obstacle_depth[i] as f64) < front {
+                    whole = false;
+                    continue;
+                }
+                pixels[i] = code;
+            }
+            if drawn {
+                dirty.mark(y, x0, x1 as usize);
+            }
+        }
+        Some((c, whole, r))
+    }
+}

@@ -1,0 +1,516 @@
+//! The supervisor: starts the process group, watches it, runs a scenario
+//! and measures the cycle. The binary (`supervisor run …`) is a thin CLI
+//! over [`run`].
+
+pub mod figure;
+pub mod group;
+pub mod metrics;
+
+use group::{Group, Policy, MEMBERS};
+use metrics::{Metrics, Percentiles};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+use vm_cell::MAX_JOINTS;
+use vm_config::Config;
+use vm_ipc::{Ipc, Termination};
+use vm_mapfile::MapFile;
+use vm_msgs::{
+    controller_state as cs, service, CycleReport, Header, Heartbeat, SceneGoal, Sender,
+    TrackerReport,
+};
+use vm_world::Vec3;
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// The config file (handed to every process).
+    pub config_path: PathBuf,
+    /// Scenario name: one of the config's, `random`, or `idle`.
+    pub scenario: String,
+    /// Run this long; `None`: until the goal is reached (named scenarios).
+    pub duration_s: Option<f64>,
+    /// Give up on a named scenario after this long.
+    pub timeout_s: f64,
+    /// The map file (trained first if missing and not `bare`).
+    pub maps: PathBuf,
+    /// Where the process binaries are.
+    pub bin_dir: PathBuf,
+    /// iceoryx2 prefix of the run.
+    pub ipc_prefix: String,
+    /// iceoryx2 root path of the run.
+    pub ipc_root: Option<String>,
+    /// Every stage does no work (the bare hop chain).
+    pub bare: bool,
+    /// Seed of the random scenario's goals (and of training).
+    pub seed: u64,
+    /// Override of the config's cycle period, µs.
+    pub period_us: Option<u64>,
+    /// Print progress.
+    pub verbose: bool,
+    /// Write the trajectory figures here.
+    pub figures: Option<PathBuf>,
+}
+
+/// The JSON report of a run.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunReport {
+    /// Scenario.
+    pub scenario: String,
+    /// The bare hop chain (no work in any stage).
+    pub bare: bool,
+    /// Cycles since the loop closed.
+    pub cycles: u64,
+    /// The cycle period, µs.
+    pub period_us: u64,
+    /// Cycles whose command came after the next tick.
+    pub deadline_misses: u64,
+    /// `deadline_misses / cycles`.
+    pub deadline_miss_rate: f64,
+    /// JointState stamp → matching JointCommand's arrival at the servo.
+    pub e2e_latency_us: Percentiles,
+    /// Per hop (the latest camera for the camera hops).
+    pub hops: BTreeMap<String, Percentiles>,
+    /// Per stage's work (each camera's rendering counted under `camera`).
+    pub execution_us: BTreeMap<String, Percentiles>,
+    /// Restarts per process.
+    pub restarts: BTreeMap<String, u32>,
+    /// Exits, hangs and restarts, in order.
+    pub events: Vec<group::Event>,
+    /// Ticks with a link in an obstacle.
+    pub collisions: u64,
+    /// Smallest link clearance, m.
+    pub min_clearance_m: f64,
+    /// The (last) goal was reached.
+    pub goal_reached: bool,
+    /// Goals reached (the random scenario counts them).
+    pub goals_reached: u32,
+    /// Ground-truth image error at the end, in the last map's cameras, px.
+    pub final_error_px: f64,
+    /// Map changeovers while following a route.
+    pub changeovers: u32,
+    /// Largest joint jump at a changeover, degrees.
+    pub max_joint_jump_deg_at_changeover: f64,
+    /// Tracker centroid error against ground truth, whole markers, px.
+    pub tracker_error_px: TrackerError,
+    /// Camera-cycles marked stale, cameras 1–3.
+    pub stale_frames: [u64; 3],
+    /// Commands the servo refused.
+    pub rejected_commands: u64,
+    /// Wall time of the run (after start-up), s.
+    pub wall_s: f64,
+    /// Why the run ended.
+    pub ended: String,
+}
+
+/// Tracker accuracy.
+#[derive(Clone, Debug, Serialize, Default)]
+pub struct TrackerError {
+    /// Samples (markers × cameras × cycles).
+    pub count: u64,
+    /// Mean, px.
+    pub mean: f64,
+    /// Median, px.
+    pub p50: f64,
+    /// 99th percentile, px.
+    pub p99: f64,
+    /// Largest, px.
+    pub max: f64,
+    /// Markers flagged partial.
+    pub partial: u64,
+}
+
+/// The arm pose that puts the end effector at `start_m` through the maps
+/// (their output plus feedback, measured with the simulator): how a scenario
+/// sets the cell up before the group starts.
+pub fn start_pose(
+    cfg: &Config,
+    file: &MapFile,
+    start_m: Vec3,
+) -> anyhow::Result<[f64; MAX_JOINTS]> {
+    let cell = visuomotor::setup::build_cell(cfg);
+    let view = vm_cell::TargetView {
+        image: cell.see_point(start_m),
+    };
+    let (m, u) = visuomotor::eval::choose_map(&file.maps, &view)
+        .ok_or_else(|| anyhow::anyhow!("no map sees the scenario's start {start_m:?}"))?;
+    let out = vm_som::OutputParams { ..cfg.som.output };
+    let mut ranking = vm_som::Ranking::with_capacity(file.maps[m].len());
+    let mut theta = file.maps[m].output(&u, &out, &mut ranking).theta_rad;
+    let n = cfg.arm.joints.len();
+    for _ in 0..3 {
+        let meas = cell.measure(&theta.as_slice()[..n]);
+        let Some(v) = file.maps[m].input_from(&meas.end_effector) else {
+            break;
+        };
+        theta = file.maps[m].feedback_step(&u, &theta, &v, &out, &mut ranking);
+    }
+    let mut pose = [0.0; MAX_JOINTS];
+    pose.copy_from_slice(theta.as_slice());
+    let clamped = cell.arm().clamped(&pose[..n]);
+    pose[..n].copy_from_slice(&clamped[..n]);
+    Ok(pose)
+}
+
+fn pose_arg(p: &[f64]) -> String {
+    p.iter()
+        .map(|v| format!("{v:.9}"))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// Loads the map file, training it first if it does not exist.
+pub fn ensure_maps(cfg: &Config, path: &Path, seed: u64, verbose: bool) -> anyhow::Result<MapFile> {
+    if !path.exists() {
+        eprintln!(
+            "no map file at {}: training {} targets (seed {seed}) first",
+            path.display(),
+            cfg.training.targets
+        );
+        let bar = indicatif::ProgressBar::new(cfg.training.targets as u64);
+        if !verbose {
+            bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+        }
+        let (file, report) = visuomotor::train::train(cfg, seed, cfg.training.targets, 30, |d| {
+            bar.set_position(d as u64)
+        })?;
+        bar.finish_and_clear();
+        if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
+        file.save(path)
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+        eprintln!("trained in {:.2} s -> {}", report.wall_s, path.display());
+    }
+    MapFile::load(path).map_err(|e| {
+        anyhow::Error::new(vm_ipc::BadInput(format!(
+            "map file {}: {e}",
+            path.display()
+        )))
+    })
+}
+
+struct Goals {
+    list: Vec<Vec3>,
+    next: usize,
+    id: u64,
+    /// The controller has been seen working on the current goal.
+    engaged: bool,
+}
+
+/// Runs the group through a scenario and returns its report. The group is
+/// stopped on return, whatever happened.
+pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Result<RunReport> {
+    if let Some(p) = opts.period_us {
+        cfg.group.period_us = p;
+        anyhow::ensure!(
+            (100..=100_000).contains(&p) && cfg.group.frame_deadline_us < p,
+            "--period-us {p}: must be in [100, 100000] and above group.frame_deadline_us ({})",
+            cfg.group.frame_deadline_us
+        );
+    }
+    let named = cfg
+        .scenarios
+        .iter()
+        .find(|s| s.name == opts.scenario)
+        .cloned();
+    let (start, goals, plan_camera) = match (opts.scenario.as_str(), &named) {
+        (_, Some(s)) => (Some(s.start_m), vec![s.goal_m], s.plan_camera),
+        ("random", None) => {
+            let n = 200;
+            let (t, _) = visuomotor::train::sample_targets(
+                &cfg,
+                visuomotor::streams::derive(opts.seed, visuomotor::streams::EVAL_TARGETS),
+                n + 1,
+            )?;
+            let pts: Vec<Vec3> = t.iter().map(|t| t.position_m).collect();
+            (Some(pts[0]), pts[1..].to_vec(), None)
+        }
+        ("idle", None) => (None, vec![], None),
+        (other, None) => {
+            let names: Vec<&str> = cfg.scenarios.iter().map(|s| s.name.as_str()).collect();
+            return Err(anyhow::Error::new(vm_ipc::BadInput(format!(
+                "unknown scenario {other:?}; the config has {}, and there are \"random\" and \"idle\"",
+                names.join(", ")
+            ))));
+        }
+    };
+    let n = cfg.arm.joints.len();
+    let mut start_rad = [0.0; MAX_JOINTS];
+    if !opts.bare {
+        let file = ensure_maps(&cfg, &opts.maps, opts.seed, opts.verbose)?;
+        if let Some(s) = start {
+            start_rad = start_pose(&cfg, &file, s)?;
+        }
+    }
+    // A config with the period override for the children.
+    let config_arg = opts.config_path.display().to_string();
+    let ipc_config = vm_ipc::run_config(&opts.ipc_prefix, opts.ipc_root.as_deref())?;
+    let cleaned = vm_ipc::cleanup_dead_nodes(&ipc_config);
+    if cleaned > 0 {
+        tracing::info!("removed the resources of {cleaned} dead node(s) of an earlier run");
+    }
+    let mut env = vec![(vm_ipc::ENV_PREFIX.to_string(), opts.ipc_prefix.clone())];
+    if let Some(r) = &opts.ipc_root {
+        env.push((vm_ipc::ENV_ROOT.to_string(), r.clone()));
+    }
+    if let Some(p) = opts.period_us {
+        env.push((vm_ipc::ENV_PERIOD_US.to_string(), p.to_string()));
+    }
+    let maps_arg = opts.maps.display().to_string();
+    let bare = opts.bare;
+    let member_args = |name: &str| -> Vec<String> {
+        let mut a = vec!["--config".to_string(), config_arg.clone()];
+        match name {
+            "servo" => {
+                a.push("--start-rad".into());
+                a.push(pose_arg(&start_rad[..n]));
+            }
+            "camera1" | "camera2" | "camera3" => {
+                a.push("--camera".into());
+                a.push(name[6..].to_string());
+            }
+            "controller" => {
+                a.push("--maps".into());
+                a.push(maps_arg.clone());
+                if let Some(c) = plan_camera {
+                    a.push("--plan-camera".into());
+                    a.push((c + 1).to_string());
+                }
+            }
+            _ => {}
+        }
+        if bare {
+            a.push("--bare".into());
+        }
+        a
+    };
+    let g = &cfg.group;
+    let policy = Policy {
+        first: Duration::from_millis(g.restart_backoff_ms[0]),
+        cap: Duration::from_millis(g.restart_backoff_ms[1]),
+        max: g.max_restarts,
+        window: Duration::from_secs_f64(g.restart_window_s),
+        heartbeat_deadline: Duration::from_millis(g.heartbeat_deadline_ms),
+        ready_timeout: Duration::from_secs_f64(g.ready_timeout_s),
+        grace: Duration::from_millis(g.stop_grace_ms),
+    };
+    let ipc = Ipc::with_config("supervisor", &ipc_config)?;
+    let cycle_reports = ipc.subscriber::<CycleReport>(service::CYCLE_REPORT)?;
+    let tracker_reports = ipc.subscriber::<TrackerReport>(service::TRACKER_REPORT)?;
+    let heartbeats = ipc.subscriber::<Heartbeat>(service::HEARTBEAT)?;
+    let goal_pub = ipc.publisher::<SceneGoal>(service::SCENE_GOAL)?;
+    let mut group = Group::new(&opts.bin_dir, member_args, env, policy)?;
+    let mut metrics = Metrics::new();
+    let mut ctrl = (cs::IDLE, 0u32, [f64::NAN; 4]);
+    let drain = |group: &mut Group, metrics: &mut Metrics, ctrl: &mut (u32, u32, [f64; 4])| {
+        while let Ok(Some(h)) = heartbeats.receive() {
+            if let Some(i) = group.index_of(h.header.sender) {
+                group.heartbeat(i);
+            }
+            if h.header.sender == Sender::Controller as u32 {
+                *ctrl = (h.state, h.detail, h.values);
+            }
+        }
+        while let Ok(Some(r)) = cycle_reports.receive() {
+            metrics.cycle(&r);
+        }
+        while let Ok(Some(r)) = tracker_reports.receive() {
+            metrics.tracker(&r);
+        }
+    };
+    let mut goals = Goals {
+        list: goals,
+        next: 0,
+        id: 0,
+        engaged: false,
+    };
+    let mut goals_reached = 0u32;
+    let mut goal_reached = false;
+    let mut changeovers = (0u32, 0.0f64);
+    let mut last_map_seen = 0u32;
+    let mut current: Option<Vec3> = None;
+    let t_run = Instant::now();
+    let result = (|| -> anyhow::Result<String> {
+        for i in 0..MEMBERS.len() {
+            group.spawn(i)?;
+            group.wait_ready(i, |g| drain(g, &mut metrics, &mut ctrl))?;
+        }
+        if opts.verbose {
+            eprintln!(
+                "group up in {:.2} s: {}",
+                group.elapsed_s(),
+                MEMBERS.map(|m| m.0).join(", ")
+            );
+        }
+        let t_run = Instant::now();
+        let mut reached_at: Option<Instant> = None;
+        let mut last_goal_send = Instant::now() - Duration::from_secs(1);
+        loop {
+            drain(&mut group, &mut metrics, &mut ctrl);
+            let last_pose = metrics.last_joint_rad.clone();
+            group.watch(|m| {
+                vm_ipc::cleanup_dead_nodes(&ipc_config);
+                if m.name == "servo" {
+                    if let Some(p) = &last_pose {
+                        // A restarted servo comes back where the arm was.
+                        if let Some(k) = m.args.iter().position(|a| a == "--start-rad") {
+                            m.args[k + 1] = pose_arg(p);
+                        }
+                    }
+                }
+            })?;
+            if term.requested() {
+                return Ok("stopped by signal".into());
+            }
+            let elapsed = t_run.elapsed().as_secs_f64();
+            if let Some(d) = opts.duration_s {
+                if elapsed >= d {
+                    return Ok("duration elapsed".into());
+                }
+            } else if elapsed >= opts.timeout_s {
+                return Ok(format!("timeout after {:.0} s", opts.timeout_s));
+            }
+            // The scenario: place the next goal; notice it being reached.
+            if current.is_none() && goals.next < goals.list.len() {
+                current = Some(goals.list[goals.next]);
+                goals.next += 1;
+                goals.id += 1;
+                goals.engaged = false;
+                goal_reached = false;
+                reached_at = None;
+                last_goal_send = Instant::now() - Duration::from_secs(1);
+            }
+            if let Some(p) = current {
+                // Sent again every 100 ms, so a restarted servo gets it too.
+                if last_goal_send.elapsed() > Duration::from_millis(100) {
+                    let g = SceneGoal {
+                        header: Header::new(Sender::Supervisor, goals.id, vm_ipc::now_ns()),
+                        goal_m: [p.x, p.y, p.z],
+                        goal_id: goals.id,
+                    };
+                    vm_ipc::send(&goal_pub, g);
+                    last_goal_send = Instant::now();
+                }
+                let (state, map, values) = ctrl;
+                if state == cs::PLANNING || state == cs::FOLLOWING {
+                    goals.engaged = true;
+                }
+                if state == cs::FOLLOWING && map != 0 {
+                    if last_map_seen != 0 && map != last_map_seen {
+                        changeovers.0 += 1;
+                        changeovers.1 = changeovers.1.max(values[2].to_degrees());
+                    }
+                    last_map_seen = map;
+                }
+                if goals.engaged && state == cs::REACHED && reached_at.is_none() {
+                    reached_at = Some(Instant::now());
+                    goal_reached = true;
+                    goals_reached += 1;
+                    if opts.verbose {
+                        eprintln!(
+                            "goal {} reached at {:.2} s (image error {:.3} px)",
+                            goals.id, elapsed, values[0]
+                        );
+                    }
+                }
+                if let Some(t) = reached_at {
+                    // Hold a moment so the report sees the settled pose.
+                    if t.elapsed() > Duration::from_millis(200) {
+                        if goals.next < goals.list.len() {
+                            current = None; // the next goal
+                            last_map_seen = 0;
+                        } else if opts.duration_s.is_none() {
+                            return Ok("goal reached".into());
+                        }
+                    }
+                }
+                if state == cs::FAILED && opts.duration_s.is_none() {
+                    return Ok("the controller could not plan a route".into());
+                }
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    })();
+    let wall_s = t_run.elapsed().as_secs_f64();
+    group.stop();
+    std::thread::sleep(Duration::from_millis(5));
+    drain(&mut group, &mut metrics, &mut ctrl);
+    let restarts: BTreeMap<String, u32> = group
+        .members
+        .iter()
+        .map(|m| (m.name.to_string(), m.restarts))
+        .collect();
+    let events = std::mem::take(&mut group.events);
+    drop(group);
+    vm_ipc::cleanup_dead_nodes(&ipc_config);
+    let ended = result?;
+    // Ground truth at the end: the end effector against the goal.
+    let final_error_px = match (&metrics.last_joint_rad, current) {
+        (Some(theta), Some(goal)) => {
+            let cell = visuomotor::setup::build_cell(&cfg);
+            let map = if last_map_seen == 0 { 1 } else { last_map_seen };
+            let cams = cfg.som.map_cameras[map as usize - 1];
+            visuomotor::eval::true_error_px(&cell, theta, goal, cams)
+        }
+        _ => f64::NAN,
+    };
+    let te = &metrics.tracker_error;
+    let tp = te.percentiles();
+    let hops = [
+        ("servo_to_camera", &metrics.servo_to_camera),
+        ("camera_to_tracker", &metrics.camera_to_tracker),
+        ("tracker_to_controller", &metrics.tracker_to_controller),
+        ("controller_to_servo", &metrics.controller_to_servo),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.percentiles()))
+    .collect();
+    let execution_us = [
+        ("servo", &metrics.exec_servo),
+        ("camera", &metrics.exec_camera),
+        ("tracker", &metrics.exec_tracker),
+        ("controller", &metrics.exec_controller),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.percentiles()))
+    .collect();
+    let report = RunReport {
+        scenario: opts.scenario.clone(),
+        bare: opts.bare,
+        cycles: metrics.cycles,
+        period_us: cfg.group.period_us,
+        deadline_misses: metrics.deadline_misses,
+        deadline_miss_rate: metrics.deadline_misses as f64 / metrics.cycles.max(1) as f64,
+        e2e_latency_us: metrics.e2e.percentiles(),
+        hops,
+        execution_us,
+        restarts,
+        events,
+        collisions: metrics.collisions,
+        min_clearance_m: metrics.min_clearance_m,
+        goal_reached,
+        goals_reached,
+        final_error_px,
+        changeovers: changeovers.0,
+        max_joint_jump_deg_at_changeover: changeovers.1,
+        tracker_error_px: TrackerError {
+            count: metrics.tracker_error_count,
+            mean: metrics.tracker_error_sum / metrics.tracker_error_count.max(1) as f64,
+            // The histogram holds 1/1000 px (+1), read back as "µs".
+            p50: tp.p50,
+            p99: tp.p99,
+            max: metrics.tracker_error_max,
+            partial: metrics.tracker_partial,
+        },
+        stale_frames: metrics.stale,
+        rejected_commands: metrics.rejected_commands,
+        wall_s,
+        ended,
+    };
+    if let Some(dir) = &opts.figures {
+        figure::trajectories(&cfg, &metrics.poses, current, dir)?;
+    }
+    Ok(report)
+}

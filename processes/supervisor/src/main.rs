@@ -1,0 +1,176 @@
+//! `supervisor`: starts the visuo-motor process group, watches and restarts
+//! its members, runs a scenario and writes the cycle-latency report.
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use supervisor::{run, RunOptions};
+use vm_ipc::{BadInput, Termination};
+
+/// Supervisor of the visuo-motor process group: servo_sim, camera_sim ×3,
+/// tracker and som_controller on iceoryx2 shared memory.
+#[derive(Parser, Debug)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Start the group, run a scenario, stop the group, report.
+    ///
+    /// Trains the maps first if the map file does not exist. Without
+    /// --duration-s a named scenario runs until its goal is reached.
+    Run {
+        /// The cell's config.
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// A scenario of the config (one-map, one-map-top, two-map, …),
+        /// `random` (a new random goal each time the last one is reached) or
+        /// `idle` (no goal).
+        #[arg(long, default_value = "two-map")]
+        scenario: String,
+        /// Run this many seconds (default: until the goal is reached).
+        #[arg(long)]
+        duration_s: Option<f64>,
+        /// Give up on reaching the goal after this many seconds.
+        #[arg(long, default_value_t = 120.0)]
+        timeout_s: f64,
+        /// Write the JSON report here.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// The map file (trained first if missing).
+        #[arg(long, default_value = "out/maps.vmmap")]
+        maps: PathBuf,
+        /// Write each camera's view with the end effector's path here.
+        #[arg(long, default_value = "out/figures")]
+        figures: PathBuf,
+        /// Do not write figures.
+        #[arg(long)]
+        no_figures: bool,
+        /// Directory of the process binaries (default: next to this one).
+        #[arg(long)]
+        bin_dir: Option<PathBuf>,
+        /// iceoryx2 file prefix of the run (runs with different prefixes do
+        /// not see each other).
+        #[arg(long, default_value = vm_ipc::DEFAULT_PREFIX)]
+        ipc_prefix: String,
+        /// iceoryx2 root directory of the run.
+        #[arg(long)]
+        ipc_root: Option<String>,
+        /// The bare hop chain: every stage answers at once without work.
+        #[arg(long)]
+        bare: bool,
+        /// Seed of the random scenario's goals and of training.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Cycle period, µs (overrides group.period_us).
+        #[arg(long)]
+        period_us: Option<u64>,
+        /// Print only the report's summary line.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+}
+
+fn main() {
+    vm_ipc::init_logging();
+    vm_ipc::run_main("supervisor", || {
+        let cli: Cli = vm_ipc::parse_args()?;
+        let term = Termination::install();
+        match cli.cmd {
+            Cmd::Run {
+                config,
+                scenario,
+                duration_s,
+                timeout_s,
+                report,
+                maps,
+                figures,
+                no_figures,
+                bin_dir,
+                ipc_prefix,
+                ipc_root,
+                bare,
+                seed,
+                period_us,
+                quiet,
+            } => {
+                if let Some(d) = duration_s {
+                    if !(d > 0.0 && d.is_finite()) {
+                        return Err(BadInput(format!(
+                            "--duration-s {d}: must be a positive number of seconds"
+                        ))
+                        .into());
+                    }
+                }
+                let cfg = vm_ipc::load_config(&config)?;
+                let bin_dir = match bin_dir {
+                    Some(d) => d,
+                    None => std::env::current_exe()?
+                        .parent()
+                        .map(|p| p.to_path_buf())
+                        .unwrap_or_default(),
+                };
+                let opts = RunOptions {
+                    config_path: config,
+                    scenario,
+                    duration_s,
+                    timeout_s,
+                    maps,
+                    bin_dir,
+                    ipc_prefix,
+                    ipc_root,
+                    bare,
+                    seed,
+                    period_us,
+                    verbose: !quiet,
+                    figures: (!no_figures && !bare).then_some(figures),
+                };
+                let r = run(cfg, &opts, &term)?;
+                if let Some(path) = &report {
+                    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+                        std::fs::create_dir_all(dir)?;
+                    }
+                    std::fs::write(path, serde_json::to_string_pretty(&r)?)
+                        .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+                }
+                let e = &r.e2e_latency_us;
+                println!(
+                    "{}{}: {} ({:.1} s), {} cycles at {} µs, {} deadline misses ({:.3} %), e2e p50 {:.0} µs p99 {:.0} µs max {:.0} µs, {} collisions, min clearance {:.1} mm, goal reached: {} ({} goals), final error {:.3} px, restarts {}",
+                    r.scenario,
+                    if r.bare { " (bare chain)" } else { "" },
+                    r.ended,
+                    r.wall_s,
+                    r.cycles,
+                    r.period_us,
+                    r.deadline_misses,
+                    100.0 * r.deadline_miss_rate,
+                    e.p50,
+                    e.p99,
+                    e.max,
+                    r.collisions,
+                    r.min_clearance_m * 1e3,
+                    r.goal_reached,
+                    r.goals_reached,
+                    r.final_error_px,
+                    r.restarts.values().sum::<u32>(),
+                );
+                if !quiet && !r.bare {
+                    println!(
+                        "tracker error {:.4} px mean, {:.4} px max over {} markers; changeovers {} (largest jump {:.2}°)",
+                        r.tracker_error_px.mean,
+                        r.tracker_error_px.max,
+                        r.tracker_error_px.count,
+                        r.changeovers,
+                        r.max_joint_jump_deg_at_changeover
+                    );
+                    if let Some(f) = &opts.figures {
+                        println!("figures: {}/camera{{1,2,3}}-run.png", f.display());
+                    }
+                }
+                Ok(())
+            }
+        }
+    })
+}

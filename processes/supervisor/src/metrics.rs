@@ -1,0 +1,186 @@
+//! Cycle latency and the run's figures, from the servo's cycle reports and
+//! the tracker's reports.
+
+use hdrhistogram::Histogram;
+use serde::Serialize;
+use vm_msgs::{CycleReport, TrackerReport, NUM_CAMERAS};
+
+/// Percentiles of one latency, µs.
+#[derive(Clone, Debug, Serialize, Default)]
+pub struct Percentiles {
+    /// Samples.
+    pub count: u64,
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Largest.
+    pub max: f64,
+    /// Mean.
+    pub mean: f64,
+}
+
+/// A latency histogram in ns (1 ns to 10 s, 3 significant digits).
+pub struct Latency(Histogram<u64>);
+
+impl Default for Latency {
+    fn default() -> Self {
+        Self(Histogram::new_with_bounds(1, 10_000_000_000, 3).expect("valid bounds"))
+    }
+}
+
+impl Latency {
+    /// Records `later − earlier` if both stamps exist and are ordered.
+    pub fn span(&mut self, earlier: u64, later: u64) {
+        if earlier > 0 && later >= earlier {
+            let _ = self.0.record((later - earlier).max(1));
+        }
+    }
+
+    /// Records a duration, ns.
+    pub fn value(&mut self, ns: u64) {
+        if ns > 0 {
+            let _ = self.0.record(ns);
+        }
+    }
+
+    /// The percentiles in µs.
+    pub fn percentiles(&self) -> Percentiles {
+        let h = &self.0;
+        if h.is_empty() {
+            return Percentiles::default();
+        }
+        let us = |v: u64| v as f64 / 1e3;
+        Percentiles {
+            count: h.len(),
+            p50: us(h.value_at_quantile(0.5)),
+            p90: us(h.value_at_quantile(0.9)),
+            p99: us(h.value_at_quantile(0.99)),
+            p999: us(h.value_at_quantile(0.999)),
+            max: us(h.max()),
+            mean: h.mean() / 1e3,
+        }
+    }
+}
+
+/// Everything measured over the run.
+#[derive(Default)]
+pub struct Metrics {
+    /// Cycles since the loop closed.
+    pub cycles: u64,
+    /// Cycles whose command missed its deadline.
+    pub deadline_misses: u64,
+    /// JointState stamp → JointCommand arrival.
+    pub e2e: Latency,
+    /// servo → camera (the latest of the three).
+    pub servo_to_camera: Latency,
+    /// camera (the latest) → tracker.
+    pub camera_to_tracker: Latency,
+    /// tracker → controller.
+    pub tracker_to_controller: Latency,
+    /// controller → servo.
+    pub controller_to_servo: Latency,
+    /// Execution time per stage.
+    pub exec_servo: Latency,
+    /// Camera rendering (each camera's).
+    pub exec_camera: Latency,
+    /// Tracker.
+    pub exec_tracker: Latency,
+    /// Controller.
+    pub exec_controller: Latency,
+    /// Ticks in collision.
+    pub collisions: u64,
+    /// Smallest link clearance, m.
+    pub min_clearance_m: f64,
+    /// Commands refused by the servo (the latest count it reported).
+    pub rejected_commands: u64,
+    /// Tracker error against ground truth, whole markers, px.
+    pub tracker_error_sum: f64,
+    /// Number of error samples.
+    pub tracker_error_count: u64,
+    /// Largest tracker error, px.
+    pub tracker_error_max: f64,
+    /// Tracker error histogram, in 1/1000 px.
+    pub tracker_error: Latency,
+    /// Partial markers flagged.
+    pub tracker_partial: u64,
+    /// Camera-cycles marked stale, per camera.
+    pub stale: [u64; NUM_CAMERAS],
+    /// The last reported joint angles.
+    pub last_joint_rad: Option<Vec<f64>>,
+    /// The end-effector path: joint angles every few cycles.
+    pub poses: Vec<Vec<f64>>,
+    started: bool,
+}
+
+impl Metrics {
+    /// A fresh set.
+    pub fn new() -> Self {
+        Self {
+            min_clearance_m: f64::INFINITY,
+            ..Default::default()
+        }
+    }
+
+    /// Takes one cycle report.
+    pub fn cycle(&mut self, r: &CycleReport) {
+        let n = (r.n_joints as usize).min(vm_msgs::MAX_JOINTS);
+        let t = &r.trace;
+        self.collisions += r.collision as u64;
+        self.min_clearance_m = self.min_clearance_m.min(r.min_clearance_m);
+        self.rejected_commands = r.rejected_commands;
+        let pose = r.joint_rad[..n].to_vec();
+        if r.header.seq.is_multiple_of(10) {
+            self.poses.push(pose.clone());
+        }
+        self.last_joint_rad = Some(pose);
+        if t.command_in_ns > 0 {
+            self.started = true;
+        }
+        if !self.started {
+            return;
+        }
+        self.cycles += 1;
+        self.deadline_misses += r.missed as u64;
+        self.exec_servo.value(t.servo_exec_ns);
+        if t.command_in_ns == 0 {
+            return;
+        }
+        self.e2e.span(t.state_sent_ns, t.command_in_ns);
+        let cam_in = t.camera_in_ns.iter().copied().max().unwrap_or(0);
+        let cam_sent = t.camera_sent_ns.iter().copied().max().unwrap_or(0);
+        if t.camera_in_ns.iter().all(|&v| v > 0) {
+            self.servo_to_camera.span(t.state_sent_ns, cam_in);
+            self.camera_to_tracker.span(cam_sent, t.tracker_in_ns);
+        }
+        self.tracker_to_controller
+            .span(t.tracker_sent_ns, t.controller_in_ns);
+        self.controller_to_servo
+            .span(t.controller_sent_ns, t.command_in_ns);
+        for &e in &t.camera_exec_ns {
+            self.exec_camera.value(e);
+        }
+        self.exec_tracker.value(t.tracker_exec_ns);
+        self.exec_controller.value(t.controller_exec_ns);
+    }
+
+    /// Takes one tracker report.
+    pub fn tracker(&mut self, r: &TrackerReport) {
+        for &e in &r.error_px {
+            if e.is_finite() {
+                self.tracker_error_sum += e;
+                self.tracker_error_count += 1;
+                self.tracker_error_max = self.tracker_error_max.max(e);
+                self.tracker_error.value((e * 1e3) as u64 + 1);
+            }
+        }
+        self.tracker_partial += r.partial as u64;
+        for c in 0..NUM_CAMERAS {
+            self.stale[c] += ((r.stale_mask >> c) & 1) as u64;
+        }
+    }
+}

@@ -1,0 +1,226 @@
+//! The tracker's step: find the two markers in one frame of pixel codes
+//! ([`vm_msgs::pixel`]), without IPC and without allocating.
+//!
+//! Each marker is searched in a window around where it was last found,
+//! eight pixels at a time (marker codes have the top bit set). A marker
+//! that is not there is searched for in one eighth of the frame per cycle,
+//! in turn, so a lost marker costs a bounded slice of the frame per cycle;
+//! where that scan finds it, the next cycle's window measures it. The centroid weighs each pixel by
+//! the coverage its code carries, which makes it sub-pixel. A marker cut by
+//! the image border, or whose second moment exceeds that of a whole disc of
+//! the same area by more than `partial_ratio`, is flagged partial (an
+//! obstacle hides part of it).
+
+use vm_msgs::{pixel, MarkerSighting, FRAME_SIDE_PX};
+
+const SIDE: usize = FRAME_SIDE_PX;
+
+/// Tracker settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrackParams {
+    /// Margin of the search window around the marker's last extent, px
+    /// (the most it can move in one cycle, with room to spare).
+    pub search_radius_px: f64,
+    /// Second-moment ratio above which a blob is partial.
+    pub partial_ratio: f64,
+}
+
+/// Coverage-weighted pixel sums of one marker, in integers: a pixel's
+/// weight is its coverage level (1–64), coordinates are pixel indices.
+#[derive(Clone, Copy, Default)]
+struct Acc {
+    w: u64,
+    x: u64,
+    y: u64,
+    xx: u64,
+    yy: u64,
+    border: bool,
+}
+
+impl Acc {
+    #[inline]
+    fn add(&mut self, x: usize, y: usize, code: u8) {
+        let c = (code & 0x3f) as u64 + 1;
+        let (x, y) = (x as u64, y as u64);
+        self.w += c;
+        self.x += c * x;
+        self.y += c * y;
+        self.xx += c * x * x;
+        self.yy += c * y * y;
+        self.border |= x == 0 || y == 0 || x == SIDE as u64 - 1 || y == SIDE as u64 - 1;
+    }
+
+    /// Area in pixels.
+    fn area(&self) -> f64 {
+        self.w as f64 / pixel::COVERAGE_LEVELS as f64
+    }
+
+    fn sighting(&self, partial_ratio: f64) -> MarkerSighting {
+        let area = self.area();
+        if area < 1.0 {
+            return MarkerSighting::NONE;
+        }
+        let w = self.w as f64;
+        // Pixel centres are at index + 0.5.
+        let (mx, my) = (self.x as f64 / w, self.y as f64 / w);
+        // Polar second moment about the centroid, in px⁴ (weights scaled to
+        // area), each pixel's own 1/6 added; a whole disc of area A has A²/2π.
+        let var = (self.xx as f64 / w - mx * mx) + (self.yy as f64 / w - my * my);
+        let moment = area * var + area / 6.0;
+        let disc = area * area / (2.0 * std::f64::consts::PI);
+        let partial = self.border || moment > partial_ratio * disc;
+        MarkerSighting {
+            uv_px: [mx + 0.5, my + 0.5],
+            seen: 1,
+            partial: partial as u32,
+        }
+    }
+}
+
+/// Which marker a code belongs to: 0 end effector, 1 target.
+#[inline]
+fn kind(code: u8) -> usize {
+    (code >= pixel::TARGET_BASE) as usize
+}
+
+/// Finds the markers in the frames of one camera, remembering where they
+/// were.
+#[derive(Clone, Copy, Debug)]
+pub struct MarkerTracker {
+    params: TrackParams,
+    last: [Option<[f64; 2]>; 2],
+    radius: [f64; 2],
+    stripe: usize,
+}
+
+/// Rows per search stripe of a lost marker.
+const STRIPE_ROWS: usize = SIDE / 8;
+
+const TOP_BITS: u64 = 0x8080_8080_8080_8080;
+
+/// Accumulates the marker pixels of one row segment, eight at a time.
+#[inline]
+fn scan_row(row: &[u8], y: usize, x0: usize, x1: usize, acc: &mut [Acc; 2]) {
+    let mut x = x0;
+    while x <= x1 {
+        if x.is_multiple_of(8) && x + 8 <= x1 + 1 {
+            let word = u64::from_ne_bytes(row[x..x + 8].try_into().expect("8 bytes"));
+            if word & TOP_BITS == 0 {
+                x += 8;
+                continue;
+            }
+        }
+        let code = row[x];
+        if code >= pixel::END_EFFECTOR_BASE {
+            acc[kind(code)].add(x, y, code);
+        }
+        x += 1;
+    }
+}
+
+impl MarkerTracker {
+    /// A tracker with no history.
+    pub fn new(params: TrackParams) -> Self {
+        Self {
+            params,
+            last: [None; 2],
+            radius: [16.0; 2],
+            stripe: 0,
+        }
+    }
+
+    /// Finds `[end effector, target]` in `pixels` (`SIDE²` codes).
+    pub fn find(&mut self, pixels: &[u8]) -> [MarkerSighting; 2] {
+        let mut out = [MarkerSighting::NONE; 2];
+        let mut lost = [false; 2];
+        for m in 0..2 {
+            let Some(p) = self.last[m] else {
+                lost[m] = true;
+                continue;
+            };
+            // The window: the marker's radius (from its last area) plus the
+            // configured margin for motion.
+            let r = self.radius[m] + self.params.search_radius_px;
+            let x0 = (p[0] - r).max(0.0) as usize;
+            let y0 = (p[1] - r).max(0.0) as usize;
+            let x1 = ((p[0] + r) as usize).min(SIDE - 1);
+            let y1 = ((p[1] + r) as usize).min(SIDE - 1);
+            let mut a = [Acc::default(); 2];
+            for y in y0..=y1 {
+                scan_row(&pixels[y * SIDE..(y + 1) * SIDE], y, x0, x1, &mut a);
+            }
+            let a = a[m];
+            // Trust the window only if the blob does not reach its edge.
+            let s = a.sighting(f64::INFINITY);
+            if s.seen == 0 {
+                lost[m] = true;
+                continue;
+            }
+            let c = s.uv_px;
+            let reach = (a.area() / std::f64::consts::PI).sqrt() + 2.0;
+            let inside = (c[0] - reach >= x0 as f64 || x0 == 0)
+                && (c[0] + reach <= (x1 + 1) as f64 || x1 == SIDE - 1)
+                && (c[1] - reach >= y0 as f64 || y0 == 0)
+                && (c[1] + reach <= (y1 + 1) as f64 || y1 == SIDE - 1);
+            if inside {
+                out[m] = a.sighting(self.params.partial_ratio);
+                self.radius[m] = (a.area() / std::f64::consts::PI).sqrt();
+                self.last[m] = Some(out[m].uv_px);
+            } else {
+                // Moved too far for the window: look there next cycle.
+                self.last[m] = Some(c);
+            }
+        }
+        if lost[0] || lost[1] {
+            let mut a = [Acc::default(); 2];
+            let y0 = self.stripe * STRIPE_ROWS;
+            scan_block(
+                &pixels[y0 * SIDE..(y0 + STRIPE_ROWS) * SIDE],
+                y0 * SIDE,
+                &mut a,
+            );
+            self.stripe = (self.stripe + 1) % (SIDE / STRIPE_ROWS);
+            for m in 0..2 {
+                if lost[m] {
+                    // Where to look next cycle (or nowhere).
+                    self.last[m] = a[m].sighting(f64::INFINITY).any();
+                    self.radius[m] = 16.0;
+                }
+            }
+        }
+        out
+    }
+
+    /// Finds the markers with a full scan, for a first frame or tests.
+    pub fn find_full(&mut self, pixels: &[u8]) -> [MarkerSighting; 2] {
+        let mut a = [Acc::default(); 2];
+        scan_all(pixels, &mut a);
+        let out = [0, 1].map(|m| a[m].sighting(self.params.partial_ratio));
+        for m in 0..2 {
+            self.last[m] = out[m].any();
+        }
+        out
+    }
+}
+
+/// Accumulates every marker pixel of a run of whole rows starting at pixel
+/// index `start`, 32 pixels at a time.
+fn scan_block(block: &[u8], start: usize, acc: &mut [Acc; 2]) {
+    for (w, chunk) in block.chunks_exact(32).enumerate() {
+        let word = |k: usize| u64::from_ne_bytes(chunk[8 * k..8 * k + 8].try_into().expect("8"));
+        if (word(0) | word(1) | word(2) | word(3)) & TOP_BITS == 0 {
+            continue;
+        }
+        for (b, &code) in chunk.iter().enumerate() {
+            if code >= pixel::END_EFFECTOR_BASE {
+                let i = start + w * 32 + b;
+                acc[kind(code)].add(i % SIDE, i / SIDE, code);
+            }
+        }
+    }
+}
+
+/// Accumulates every marker pixel of the frame.
+fn scan_all(pixels: &[u8], acc: &mut [Acc; 2]) {
+    scan_block(&pixels[..SIDE * SIDE], 0, acc);
+}

@@ -1,0 +1,160 @@
+//! `tracker`: finds the markers in each cycle's three frames and publishes
+//! the `Observation`. A camera whose frame for the cycle has not arrived
+//! `frame_deadline_us` after the servo sent the `JointState` is marked stale
+//! for that cycle.
+
+use clap::Parser;
+use std::path::PathBuf;
+use std::time::Duration;
+use tracker::{MarkerTracker, TrackParams};
+use vm_ipc::{now_ns, Heartbeater, Ipc, ParentWatch, Termination};
+use vm_msgs::{
+    service, CameraFrame, Header, MarkerSighting, Observation, Sender, Trace, TrackerReport,
+    NUM_CAMERAS,
+};
+
+/// The marker tracker of the visuo-motor cell (started by the supervisor).
+#[derive(Parser, Debug)]
+#[command(version, about)]
+struct Args {
+    /// The cell's config file.
+    #[arg(long, default_value = "config/default.toml")]
+    config: PathBuf,
+    /// Forward frames without looking at them (the bare-chain benchmark).
+    #[arg(long)]
+    bare: bool,
+}
+
+fn main() {
+    vm_ipc::init_logging();
+    vm_ipc::run_main("tracker", || {
+        let args: Args = vm_ipc::parse_args()?;
+        run(&args)
+    })
+}
+
+struct Cycle {
+    seq: u64,
+    deadline_ns: u64,
+    have: [bool; NUM_CAMERAS],
+    obs: Observation,
+    report: TrackerReport,
+    exec_ns: u64,
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
+    let cfg = vm_ipc::load_config(&args.config)?;
+    let term = Termination::install();
+    let parent = ParentWatch::new();
+    let params = TrackParams {
+        search_radius_px: cfg.group.tracker_search_radius_px,
+        partial_ratio: cfg.group.tracker_partial_ratio,
+    };
+    let ipc = Ipc::from_env("tracker")?;
+    let frames: Vec<_> = (0..NUM_CAMERAS)
+        .map(|c| ipc.subscriber::<CameraFrame>(service::CAMERA_FRAME[c]))
+        .collect::<Result<_, _>>()?;
+    let wake = ipc.listener(service::event::CAMERA_FRAME)?;
+    let observations = ipc.publisher::<Observation>(service::OBSERVATION)?;
+    let reports = ipc.publisher::<TrackerReport>(service::TRACKER_REPORT)?;
+    let done = ipc.notifier(service::event::OBSERVATION)?;
+    let mut hb = Heartbeater::new(&ipc, Sender::Tracker)?;
+    let mut trackers = [MarkerTracker::new(params); NUM_CAMERAS];
+    let deadline_ns = cfg.group.frame_deadline_us * 1000;
+    let empty = Observation {
+        header: Header::new(Sender::Tracker, 0, 0),
+        trace: Trace::default(),
+        end_effector: [MarkerSighting::NONE; NUM_CAMERAS],
+        target: [MarkerSighting::NONE; NUM_CAMERAS],
+        stale: [1; NUM_CAMERAS],
+        reserved: 0,
+    };
+    let empty_report = TrackerReport {
+        header: Header::new(Sender::Tracker, 0, 0),
+        error_px: [f64::NAN; 2 * NUM_CAMERAS],
+        partial: 0,
+        stale_mask: 0,
+    };
+    let mut cur: Option<Cycle> = None;
+    let mut published = 0u64;
+    hb.beat(0, 0, 0, 0, [0.0; 4]);
+    while !term.requested() && !parent.orphaned() {
+        let timeout = match &cur {
+            Some(c) => Duration::from_nanos(c.deadline_ns.saturating_sub(now_ns()).max(1_000)),
+            None => Duration::from_millis(5),
+        };
+        vm_ipc::wait_event(&wake, timeout);
+        for c in 0..NUM_CAMERAS {
+            while let Ok(Some(sample)) = frames[c].receive() {
+                let f = sample.payload();
+                let seq = f.header.seq;
+                if seq <= published || f.header.protocol != vm_msgs::PROTOCOL_VERSION {
+                    continue;
+                }
+                if cur.as_ref().is_none_or(|k| seq > k.seq) {
+                    // A newer cycle began; an unfinished older one is dropped.
+                    cur = Some(Cycle {
+                        seq,
+                        deadline_ns: f.state_sent_ns + deadline_ns,
+                        have: [false; NUM_CAMERAS],
+                        obs: empty,
+                        report: empty_report,
+                        exec_ns: 0,
+                    });
+                }
+                let k = cur.as_mut().expect("set above");
+                if seq != k.seq || k.have[c] {
+                    continue;
+                }
+                let t0 = now_ns();
+                k.have[c] = true;
+                k.obs.stale[c] = 0;
+                k.obs.trace.state_sent_ns = f.state_sent_ns;
+                k.obs.trace.camera_in_ns[c] = f.header.input_ns;
+                k.obs.trace.camera_sent_ns[c] = f.header.stamp_ns;
+                k.obs.trace.camera_exec_ns[c] = f.exec_ns;
+                k.obs.trace.tracker_in_ns = t0;
+                if !args.bare {
+                    let [ee, tg] = trackers[c].find(&f.pixels);
+                    k.obs.end_effector[c] = ee;
+                    k.obs.target[c] = tg;
+                    let t = &f.truth;
+                    let err = |s: &MarkerSighting, truth: [f64; 2], whole: u32| match s.whole() {
+                        Some(uv) if whole == 1 => (uv[0] - truth[0]).hypot(uv[1] - truth[1]),
+                        _ => f64::NAN,
+                    };
+                    k.report.error_px[c] = err(&ee, t.end_effector_uv_px, t.end_effector_whole);
+                    k.report.error_px[NUM_CAMERAS + c] = err(&tg, t.target_uv_px, t.target_whole);
+                    k.report.partial += ee.partial + tg.partial;
+                }
+                k.exec_ns += now_ns() - t0;
+            }
+        }
+        let ready = match &cur {
+            Some(k) => k.have.iter().all(|&h| h) || now_ns() >= k.deadline_ns,
+            None => false,
+        };
+        if ready {
+            let mut k = cur.take().expect("ready");
+            let t_out = now_ns();
+            k.obs.header = Header::new(Sender::Tracker, k.seq, t_out);
+            k.obs.header.input_ns = k.obs.trace.tracker_in_ns;
+            k.obs.trace.tracker_sent_ns = t_out;
+            k.obs.trace.tracker_exec_ns = k.exec_ns;
+            if vm_ipc::send(&observations, k.obs) {
+                let _ = done.notify();
+            }
+            published = k.seq;
+            k.report.header = Header::new(Sender::Tracker, k.seq, t_out);
+            k.report.stale_mask = (0..NUM_CAMERAS)
+                .filter(|&c| !k.have[c])
+                .fold(0, |m, c| m | (1 << c));
+            vm_ipc::send(&reports, k.report);
+            hb.cycle();
+            hb.beat(k.seq, k.exec_ns, k.report.stale_mask, 0, [0.0; 4]);
+        } else {
+            hb.keep_alive(published, 5_000_000);
+        }
+    }
+    Ok(())
+}
