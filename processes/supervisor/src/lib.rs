@@ -444,7 +444,9 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         .collect();
     let events = std::mem::take(&mut group.events);
     drop(group);
+    drop((cycle_reports, tracker_reports, heartbeats, goal_pub, ipc));
     vm_ipc::cleanup_dead_nodes(&ipc_config);
+    vm_ipc::remove_global_segment(&ipc_config, &opts.ipc_prefix);
     let ended = result?;
     // Ground truth at the end: the end effector against the goal.
     let final_error_px = match (&metrics.last_joint_rad, current) {

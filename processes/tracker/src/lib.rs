@@ -7,9 +7,10 @@
 //! in turn, so a lost marker costs a bounded slice of the frame per cycle;
 //! where that scan finds it, the next cycle's window measures it. The centroid weighs each pixel by
 //! the coverage its code carries, which makes it sub-pixel. A marker cut by
-//! the image border, or whose second moment exceeds that of a whole disc of
-//! the same area by more than `partial_ratio`, is flagged partial (an
-//! obstacle hides part of it).
+//! the image border, with a hard edge against an obstacle (a fully covered
+//! pixel next to an obstacle pixel, where a whole disc fades out), or whose
+//! second moment exceeds that of a whole disc of the same area by more than
+//! `partial_ratio`, is flagged partial.
 
 use vm_msgs::{pixel, MarkerSighting, FRAME_SIDE_PX};
 
@@ -25,6 +26,8 @@ pub struct TrackParams {
     pub partial_ratio: f64,
 }
 
+const EDGE_SLOTS: usize = 24;
+
 /// Coverage-weighted pixel sums of one marker, in integers: a pixel's
 /// weight is its coverage level (1–64), coordinates are pixel indices.
 #[derive(Clone, Copy, Default)]
@@ -35,6 +38,11 @@ struct Acc {
     xx: u64,
     yy: u64,
     border: bool,
+    /// Obstacle pixels next to fully covered marker pixels (a hard edge,
+    /// where a whole disc fades out instead), first few: they are checked
+    /// against the disc once its centre is known.
+    edge: [(u16, u16); EDGE_SLOTS],
+    edges: usize,
 }
 
 impl Acc {
@@ -48,6 +56,35 @@ impl Acc {
         self.xx += c * x * x;
         self.yy += c * y * y;
         self.border |= x == 0 || y == 0 || x == SIDE as u64 - 1 || y == SIDE as u64 - 1;
+    }
+
+    /// Marks a cut if the fully covered pixel at `i` has an obstacle pixel
+    /// as a 4-neighbour.
+    #[inline]
+    fn check_cut(&mut self, pixels: &[u8], i: usize, code: u8) {
+        if code & 0x3f != 0x3f {
+            return;
+        }
+        let (x, y) = (i % SIDE, i / SIDE);
+        let o = pixel::OBSTACLE;
+        let mut note = |nx: usize, ny: usize| {
+            if pixels[ny * SIDE + nx] == o && self.edges < EDGE_SLOTS {
+                self.edge[self.edges] = (nx as u16, ny as u16);
+                self.edges += 1;
+            }
+        };
+        if x > 0 {
+            note(x - 1, y);
+        }
+        if x + 1 < SIDE {
+            note(x + 1, y);
+        }
+        if y > 0 {
+            note(x, y - 1);
+        }
+        if y + 1 < SIDE {
+            note(x, y + 1);
+        }
     }
 
     /// Area in pixels.
@@ -68,7 +105,20 @@ impl Acc {
         let var = (self.xx as f64 / w - mx * mx) + (self.yy as f64 / w - my * my);
         let moment = area * var + area / 6.0;
         let disc = area * area / (2.0 * std::f64::consts::PI);
-        let partial = self.border || moment > partial_ratio * disc;
+        // An obstacle pixel well inside the disc the area implies means the
+        // obstacle hides part of the marker. (Next to a whole disc in front
+        // of an obstacle, a fully covered pixel can touch an obstacle pixel
+        // just outside the rim, where the coverage rounds to nothing.)
+        let r = (area / std::f64::consts::PI).sqrt();
+        let (cx, cy) = (mx + 0.5, my + 0.5);
+        let inside = self.edge[..self.edges]
+            .iter()
+            .filter(|&&(x, y)| {
+                let (dx, dy) = (x as f64 + 0.5 - cx, y as f64 + 0.5 - cy);
+                dx * dx + dy * dy < (r - 0.25) * (r - 0.25)
+            })
+            .count();
+        let partial = self.border || inside >= 2 || moment > partial_ratio * disc;
         MarkerSighting {
             uv_px: [mx + 0.5, my + 0.5],
             seen: 1,
@@ -100,7 +150,8 @@ const TOP_BITS: u64 = 0x8080_8080_8080_8080;
 
 /// Accumulates the marker pixels of one row segment, eight at a time.
 #[inline]
-fn scan_row(row: &[u8], y: usize, x0: usize, x1: usize, acc: &mut [Acc; 2]) {
+fn scan_row(pixels: &[u8], y: usize, x0: usize, x1: usize, acc: &mut [Acc; 2]) {
+    let row = &pixels[y * SIDE..(y + 1) * SIDE];
     let mut x = x0;
     while x <= x1 {
         if x.is_multiple_of(8) && x + 8 <= x1 + 1 {
@@ -112,7 +163,9 @@ fn scan_row(row: &[u8], y: usize, x0: usize, x1: usize, acc: &mut [Acc; 2]) {
         }
         let code = row[x];
         if code >= pixel::END_EFFECTOR_BASE {
-            acc[kind(code)].add(x, y, code);
+            let a = &mut acc[kind(code)];
+            a.add(x, y, code);
+            a.check_cut(pixels, y * SIDE + x, code);
         }
         x += 1;
     }
@@ -147,7 +200,7 @@ impl MarkerTracker {
             let y1 = ((p[1] + r) as usize).min(SIDE - 1);
             let mut a = [Acc::default(); 2];
             for y in y0..=y1 {
-                scan_row(&pixels[y * SIDE..(y + 1) * SIDE], y, x0, x1, &mut a);
+                scan_row(pixels, y, x0, x1, &mut a);
             }
             let a = a[m];
             // Trust the window only if the blob does not reach its edge.
@@ -174,11 +227,7 @@ impl MarkerTracker {
         if lost[0] || lost[1] {
             let mut a = [Acc::default(); 2];
             let y0 = self.stripe * STRIPE_ROWS;
-            scan_block(
-                &pixels[y0 * SIDE..(y0 + STRIPE_ROWS) * SIDE],
-                y0 * SIDE,
-                &mut a,
-            );
+            scan_block(pixels, y0 * SIDE, STRIPE_ROWS * SIDE, &mut a);
             self.stripe = (self.stripe + 1) % (SIDE / STRIPE_ROWS);
             for m in 0..2 {
                 if lost[m] {
@@ -205,7 +254,8 @@ impl MarkerTracker {
 
 /// Accumulates every marker pixel of a run of whole rows starting at pixel
 /// index `start`, 32 pixels at a time.
-fn scan_block(block: &[u8], start: usize, acc: &mut [Acc; 2]) {
+fn scan_block(pixels: &[u8], start: usize, len: usize, acc: &mut [Acc; 2]) {
+    let block = &pixels[start..start + len];
     for (w, chunk) in block.chunks_exact(32).enumerate() {
         let word = |k: usize| u64::from_ne_bytes(chunk[8 * k..8 * k + 8].try_into().expect("8"));
         if (word(0) | word(1) | word(2) | word(3)) & TOP_BITS == 0 {
@@ -214,7 +264,9 @@ fn scan_block(block: &[u8], start: usize, acc: &mut [Acc; 2]) {
         for (b, &code) in chunk.iter().enumerate() {
             if code >= pixel::END_EFFECTOR_BASE {
                 let i = start + w * 32 + b;
-                acc[kind(code)].add(i % SIDE, i / SIDE, code);
+                let a = &mut acc[kind(code)];
+                a.add(i % SIDE, i / SIDE, code);
+                a.check_cut(pixels, i, code);
             }
         }
     }
@@ -222,5 +274,5 @@ fn scan_block(block: &[u8], start: usize, acc: &mut [Acc; 2]) {
 
 /// Accumulates every marker pixel of the frame.
 fn scan_all(pixels: &[u8], acc: &mut [Acc; 2]) {
-    scan_block(&pixels[..SIDE * SIDE], 0, acc);
+    scan_block(pixels, 0, SIDE * SIDE, acc);
 }

@@ -38,6 +38,8 @@ pub type Sub<T> = Subscriber<ipc::Service, T, ()>;
 pub type Notify = Notifier<ipc::Service>;
 /// An event listener.
 pub type Listen = Listener<ipc::Service>;
+/// iceoryx2's config (prefix, root path, …).
+pub type IceoryxConfig = Config;
 
 /// Why the plumbing failed.
 #[derive(Debug, thiserror::Error)]
@@ -419,6 +421,22 @@ pub fn shm_files(prefix: &str) -> Vec<std::path::PathBuf> {
         }
     }
     out
+}
+
+/// Removes the run's small global management segment once no node of the
+/// run is alive (iceoryx2 leaves it for the next node to reuse). Returns
+/// whether it was removed.
+pub fn remove_global_segment(config: &Config, prefix: &str) -> bool {
+    if alive_nodes(config) > 0 {
+        return false;
+    }
+    let mut removed = false;
+    for f in shm_files(prefix) {
+        if f.to_string_lossy().ends_with(".global_mgmt") {
+            removed |= std::fs::remove_file(f).is_ok();
+        }
+    }
+    removed
 }
 
 /// Removes every file of a run: its shared memory and its root directory.

@@ -1,0 +1,272 @@
+//! The stages of the process group without IPC: the tracker's step on
+//! rendered frames, and the controller's step closing the loop through the
+//! simulated cell.
+
+use rand::{Rng, SeedableRng};
+use std::sync::Arc;
+use vm_control::{ControlParams, Controller, Mode, PlanJob, PlannerThread, RouteContext, Sensed};
+use vm_msgs::{pixel, FRAME_PIXELS};
+use vm_world::{Arm, Camera, Scene, Servo, Vec3};
+
+fn cfg() -> vm_config::Config {
+    vm_config::Config::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../config/default.toml"
+    ))
+    .unwrap()
+}
+
+fn renderers(cfg: &vm_config::Config) -> Vec<camera_sim::Renderer> {
+    let arm = Arm::new(cfg.arm.clone());
+    let scene = Scene::new(cfg.obstacles.clone());
+    (0..3)
+        .map(|k| {
+            camera_sim::Renderer::new(
+                Camera::new(cfg.cameras[k].clone()),
+                arm.clone(),
+                &scene,
+                cfg.group.marker_radius_m,
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn tracker_centroids_are_subpixel_and_partial_markers_are_flagged() {
+    let cfg = cfg();
+    let params = tracker::TrackParams {
+        search_radius_px: cfg.group.tracker_search_radius_px,
+        partial_ratio: cfg.group.tracker_partial_ratio,
+    };
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+    let mut frame = vec![0u8; FRAME_PIXELS];
+    let (mut sum, mut count, mut max) = (0.0, 0usize, 0.0f64);
+    for (k, r) in renderers(&cfg).iter().enumerate() {
+        let mut t = tracker::MarkerTracker::new(params);
+        // A slow random walk, as the arm moves, through the workspace.
+        let mut theta = [0.0, 0.8, 1.4, 0.5];
+        for i in 0..400 {
+            for v in theta.iter_mut() {
+                *v += rng.random_range(-0.004..0.004);
+            }
+            let goal = Vec3::new(0.45 + 0.1 * (i as f64 * 0.01).sin(), 0.08, 0.16);
+            let truth = r.render(&theta, Some(goal), &mut frame);
+            let [ee, tg] = if i == 0 {
+                t.find_full(&frame)
+            } else {
+                t.find(&frame)
+            };
+            for (s, uv, whole) in [
+                (ee, truth.end_effector_uv_px, truth.end_effector_whole),
+                (tg, truth.target_uv_px, truth.target_whole),
+            ] {
+                if whole == 1 && i > 10 {
+                    let found = s.whole().unwrap_or_else(|| {
+                        panic!(
+                            "camera {}: a whole marker was missed at step {i}: {s:?}",
+                            k + 1
+                        )
+                    });
+                    let e = (found[0] - uv[0]).hypot(found[1] - uv[1]);
+                    sum += e;
+                    count += 1;
+                    max = max.max(e);
+                }
+            }
+        }
+    }
+    let mean = sum / count as f64;
+    assert!(count > 1000, "{count} samples");
+    assert!(mean <= 0.05, "mean centroid error {mean:.4} px");
+    assert!(max <= 0.1, "largest centroid error {max:.4} px");
+
+    // A target marker moved behind the pillar's edge in camera 1: wherever
+    // it is cut, the tracker flags it partial (or the cut is too small to
+    // move its centroid).
+    let r1 = &renderers(&cfg)[0];
+    let mut flagged = 0;
+    let away = [0.0, 0.2, 0.3, 0.2]; // the arm out of the way
+    for i in 0..200 {
+        let goal = Vec3::new(0.46, -0.10 + 0.001 * i as f64, 0.12);
+        let truth = r1.render(&away, Some(goal), &mut frame);
+        let mut t = tracker::MarkerTracker::new(params);
+        let [_, tg] = t.find_full(&frame);
+        if truth.target_whole == 0 && tg.seen == 1 {
+            if tg.partial == 1 {
+                flagged += 1;
+            } else {
+                let uv = truth.target_uv_px;
+                let e = (tg.uv_px[0] - uv[0]).hypot(tg.uv_px[1] - uv[1]);
+                assert!(e < 0.3, "an unflagged cut marker is {e:.3} px off");
+            }
+        }
+    }
+    assert!(flagged > 0, "no partial marker was flagged");
+    let _ = pixel::OBSTACLE;
+}
+
+#[test]
+fn the_controller_step_follows_the_two_map_route_without_collision() {
+    let cfg = cfg();
+    let file = vm_mapfile::MapFile::load(&crate::shared_map_file()).unwrap();
+    let sc = cfg
+        .scenarios
+        .iter()
+        .find(|s| s.name == "two-map")
+        .unwrap()
+        .clone();
+    let cell = visuomotor::setup::build_cell(&cfg);
+    let start = supervisor::start_pose(&cfg, &file, sc.start_m).unwrap();
+    let n = cfg.arm.joints.len();
+    let period_s = cfg.group.period_us as f64 * 1e-6;
+    let params = ControlParams {
+        output: cfg.som.output,
+        feedback_steps: cfg.planner.feedback_steps,
+        reach_tolerance_px: cfg.planner.reach_tolerance_px,
+        max_step_rad: cfg.group.controller_max_joint_speed_radps * period_s,
+        settle_rad: cfg.group.controller_settle_rad,
+        goal_change_px: cfg.group.goal_change_px,
+    };
+    let raw = [0, 1, 2].map(|c| visuomotor::plan::obstacle_mask(&cell, c));
+    let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
+    let ctx = RouteContext::new(raw, cams, &file.database, cfg.planner.margin_px);
+    let maps = Arc::new(file.maps.clone());
+    let planner = PlannerThread::spawn(
+        maps.clone(),
+        ctx,
+        visuomotor::plan::route_params(&cfg.planner),
+        512,
+        pixel::OBSTACLE,
+        None,
+    );
+    let mut ctl = Controller::new(maps, n, params);
+    let mut vmax = [0.0; vm_cell::MAX_JOINTS];
+    vmax[..n].fill(cfg.group.servo_max_velocity_radps);
+    let mut servo = Servo::new(cell.arm().clone(), vmax, 0.02, &start[..n]);
+    let (mut collisions, mut min_clear) = (0, f64::INFINITY);
+    let mut mode = Mode::Idle;
+    let mut maps_used = Vec::new();
+    for _cycle in 0..30_000 {
+        let theta = servo.joint_rad().to_vec();
+        let ee = cell.arm().end_effector(&theta);
+        let mut joint_rad = [0.0; vm_cell::MAX_JOINTS];
+        joint_rad[..n].copy_from_slice(&theta);
+        let step = ctl.step(&Sensed {
+            end_effector: cell.see_point(ee),
+            target: cell.see_point(sc.goal_m),
+            joint_rad,
+        });
+        if let Some(request) = step.request {
+            planner
+                .jobs
+                .send(PlanJob::Plan {
+                    request,
+                    frames: None,
+                })
+                .unwrap();
+            let done = planner.done.recv().unwrap();
+            assert!(
+                done.result.is_ok(),
+                "planning failed: {:?}",
+                done.result.err()
+            );
+            ctl.on_route(done.id, done.result.map_err(|_| ()));
+        }
+        if step.map != 0 && maps_used.last() != Some(&step.map) {
+            maps_used.push(step.map);
+        }
+        servo.step(Some(&step.joint_rad[..n]), period_s);
+        let c = cell.min_clearance_m(servo.joint_rad());
+        min_clear = min_clear.min(c);
+        collisions += usize::from(c <= 0.0);
+        mode = step.mode;
+        if mode == Mode::Reached {
+            break;
+        }
+    }
+    assert_eq!(mode, Mode::Reached, "the goal was not reached: {ctl:?}");
+    assert_eq!(collisions, 0, "min clearance {min_clear}");
+    assert_eq!(maps_used, vec![2, 1], "two-map goes from map 2 to map 1");
+    let err = visuomotor::eval::true_error_px(&cell, servo.joint_rad(), sc.goal_m, cams[0]);
+    assert!(err <= 0.5, "final error {err:.3} px");
+    assert!(ctl.last_changeover_jump_rad().to_degrees() <= 2.0);
+}
+
+#[test]
+fn the_controller_holds_when_its_map_cannot_see() {
+    let cfg = cfg();
+    let file = vm_mapfile::MapFile::load(&crate::shared_map_file()).unwrap();
+    let sc = cfg
+        .scenarios
+        .iter()
+        .find(|s| s.name == "one-map")
+        .unwrap()
+        .clone();
+    let cell = visuomotor::setup::build_cell(&cfg);
+    let start = supervisor::start_pose(&cfg, &file, sc.start_m).unwrap();
+    let n = cfg.arm.joints.len();
+    let params = ControlParams {
+        output: cfg.som.output,
+        feedback_steps: 2,
+        reach_tolerance_px: 0.5,
+        max_step_rad: 1e-3,
+        settle_rad: 3e-4,
+        goal_change_px: 3.0,
+    };
+    let raw = [0, 1, 2].map(|c| visuomotor::plan::obstacle_mask(&cell, c));
+    let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
+    let ctx = RouteContext::new(raw, cams, &file.database, cfg.planner.margin_px);
+    let maps = Arc::new(file.maps.clone());
+    let planner = PlannerThread::spawn(
+        maps.clone(),
+        ctx,
+        visuomotor::plan::route_params(&cfg.planner),
+        512,
+        pixel::OBSTACLE,
+        None,
+    );
+    let mut ctl = Controller::new(maps, n, params);
+    let mut theta = [0.0; vm_cell::MAX_JOINTS];
+    theta[..n].copy_from_slice(&start[..n]);
+    let sense = |theta: &[f64; vm_cell::MAX_JOINTS], hide_top: bool| {
+        let mut ee = cell.see_point(cell.arm().end_effector(&theta[..n]));
+        let mut target = cell.see_point(sc.goal_m);
+        if hide_top {
+            ee[2] = None; // camera 3 stale: both maps need it
+            target[2] = None;
+        }
+        Sensed {
+            end_effector: ee,
+            target,
+            joint_rad: *theta,
+        }
+    };
+    // Plan and start moving.
+    for _ in 0..200 {
+        let step = ctl.step(&sense(&theta, false));
+        if let Some(request) = step.request {
+            planner
+                .jobs
+                .send(PlanJob::Plan {
+                    request,
+                    frames: None,
+                })
+                .unwrap();
+            let done = planner.done.recv().unwrap();
+            ctl.on_route(done.id, done.result.map_err(|_| ()));
+        }
+        theta = step.joint_rad;
+    }
+    assert_eq!(ctl.mode(), Mode::Following);
+    // Camera 3 goes stale: the command freezes at once.
+    let held = ctl.step(&sense(&theta, true));
+    assert_eq!(held.mode, Mode::Holding);
+    for _ in 0..100 {
+        let s = ctl.step(&sense(&theta, true));
+        assert_eq!(s.joint_rad, held.joint_rad, "no motion from stale data");
+        assert!(s.request.is_none(), "no replanning from stale data");
+    }
+    // It comes back: the controller resumes.
+    let s = ctl.step(&sense(&theta, false));
+    assert_eq!(s.mode, Mode::Following);
+}
