@@ -219,3 +219,151 @@ fn the_two_map_scenario_through_the_group_reaches_the_goal_without_collision() {
     assert!(t["mean"].as_f64().unwrap() <= 0.05, "tracker error {t}");
     run.assert_clean();
 }
+
+#[test]
+fn the_maps_learn_online_through_the_group() {
+    // A short run from scratch: the loop works end to end (targets shown by
+    // the supervisor, moves measured in the images, maps saved and
+    // evaluated). The accuracy of a full run is measured by hand (README).
+    let run = Isolated::new("learn");
+    let save = run.root.with_extension("learned.vmmap");
+    let (code, out, err, r) = run.supervisor(
+        &[
+            "--scenario",
+            "learn",
+            "--learn-targets",
+            "300",
+            "--learn-save",
+            save.to_str().unwrap(),
+            "--timeout-s",
+            "120",
+        ],
+        Duration::from_secs(180),
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    assert_eq!(r["ended"], "learned", "{r}");
+    let file = vm_mapfile::MapFile::load(&save).expect("the learned maps are saved");
+    assert_eq!(file.training_targets, 300);
+    assert_eq!(file.database.len(), 300);
+    let l = &r["learned"];
+    assert!(l["mean_error_px"].as_f64().unwrap().is_finite(), "{l}");
+    assert_eq!(r["restarts"]["controller"], 0);
+    let _ = std::fs::remove_file(&save);
+    run.assert_clean();
+}
+
+/// Starts `supervisor run --scenario idle` in the background; returns the
+/// child once all six members run.
+fn start_idle(run: &Isolated, maps: &Path, seconds: &str) -> std::process::Child {
+    let report = run.root.with_extension("report.json");
+    let child = Command::new(bin_dir().join("supervisor"))
+        .arg("run")
+        .args(["--scenario", "idle", "--duration-s", seconds])
+        .args(["--maps", maps.to_str().unwrap()])
+        .args([
+            "--ipc-prefix",
+            &run.prefix,
+            "--ipc-root",
+            run.root.to_str().unwrap(),
+        ])
+        .args([
+            "--report",
+            report.to_str().unwrap(),
+            "--quiet",
+            "--no-figures",
+        ])
+        .current_dir(repo())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    while run.leftover_processes().len() < 6 {
+        assert!(
+            t.elapsed() < Duration::from_secs(30),
+            "the group did not come up"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // All six have registered; give them a moment to report ready.
+    std::thread::sleep(Duration::from_millis(500));
+    child
+}
+
+#[test]
+fn no_member_outlives_a_killed_supervisor() {
+    let maps = crate::shared_map_file();
+    let run = Isolated::new("orphans");
+    let mut sup = start_idle(&run, &maps, "60");
+    sup.kill().unwrap(); // SIGKILL: no clean-up code runs
+    sup.wait().unwrap();
+    let t = Instant::now();
+    while !run.leftover_processes().is_empty() {
+        assert!(
+            t.elapsed() < Duration::from_secs(1),
+            "members outlived the supervisor by 1 s: {:?}",
+            run.leftover_processes()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // The next start is not stopped by what the killed run left.
+    let (code, out, err, r) = run.supervisor(
+        &[
+            "--scenario",
+            "idle",
+            "--duration-s",
+            "0.5",
+            "--maps",
+            maps.to_str().unwrap(),
+        ],
+        Duration::from_secs(60),
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(r["cycles"].as_u64().unwrap() > 300);
+    run.assert_clean();
+}
+
+#[test]
+fn a_hung_member_is_detected_by_its_heartbeat_and_restarted() {
+    let maps = crate::shared_map_file();
+    let run = Isolated::new("hang");
+    let sup = start_idle(&run, &maps, "3");
+    // The tracker: the process whose environment carries the prefix and
+    // whose command line names it.
+    let pid = run
+        .leftover_processes()
+        .into_iter()
+        .find(|p| {
+            std::fs::read(format!("/proc/{p}/cmdline"))
+                .map(|c| String::from_utf8_lossy(&c).contains("tracker"))
+                .unwrap_or(false)
+        })
+        .expect("a tracker process");
+    // SAFETY: plain syscall.
+    unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
+    let out = sup.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let report = run.root.with_extension("report.json");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let events = r["events"].as_array().unwrap();
+    let hung = events
+        .iter()
+        .find(|e| e["process"] == "tracker" && e["what"] == "hung")
+        .unwrap_or_else(|| panic!("no hang detected: {events:?}"));
+    let silent_ms: f64 = hung["detail"]
+        .as_str()
+        .unwrap()
+        .split_whitespace()
+        .nth(2)
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(
+        silent_ms <= 50.0,
+        "detected after {silent_ms} ms of silence"
+    );
+    assert_eq!(r["restarts"]["tracker"], 1, "{events:?}");
+    assert_eq!(r["collisions"], 0);
+    run.assert_clean();
+}

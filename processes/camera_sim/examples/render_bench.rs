@@ -19,8 +19,13 @@ fn main() {
         let theta = [0.3, 0.9, 1.2, 0.6];
         let goal = Some(Vec3::new(0.45, 0.05, 0.15));
         let mut times = Vec::new();
-        for i in 0..2000 {
-            let t = [theta[0] + 1e-4 * i as f64, theta[1], theta[2], theta[3]];
+        for i in 0..20000 {
+            let t = [
+                theta[0] + 0.05 * (i as f64 * 1e-3).sin(),
+                theta[1],
+                theta[2],
+                theta[3],
+            ];
             let t0 = Instant::now();
             let d = dirty.get(px.as_ptr() as usize);
             r.render_reusing(&t, goal, &mut px, d);
@@ -47,8 +52,8 @@ fn main() {
         println!(
             "camera {}: reusing p50 {:.1} µs p99 {:.1} µs; whole copy p50 {:.1} µs; {} non-background px",
             k + 1,
-            times[1000],
-            times[1980],
+            times[10000],
+            times[19800],
             full[100],
             drawn
         );

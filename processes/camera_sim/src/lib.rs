@@ -92,22 +92,65 @@ const SIDE: usize = FRAME_SIDE_PX;
 /// rounding instruction); exact for |x| < 2⁶³.
 #[inline]
 fn floor(x: f64) -> i64 {
-    let t = x as i64;
-    if (t as f64) > x {
-        t - 1
+    let t = trunc(x);
+    t - ((t as f64) > x) as i64 // branch-free: the outcome is a coin toss
+}
+
+/// Truncation towards zero; 0 for NaN and values beyond ±1e9 (pixel
+/// coordinates never are).
+#[inline]
+fn trunc(x: f64) -> i64 {
+    if x.abs() < 1e9 {
+        // SAFETY: finite and well within i64.
+        unsafe { x.to_int_unchecked::<i64>() }
     } else {
-        t
+        0
     }
+}
+
+/// Fills `row[x0..=x1]` with `v`: eight bytes per store (the spans are a
+/// few dozen pixels, too short for a `memset` call to pay off).
+#[inline]
+fn fill_span(row: &mut [u8], x0: usize, x1: usize, v: u8) {
+    let span = &mut row[x0..=x1];
+    let n = span.len();
+    if n < 8 {
+        span.fill(v);
+        return;
+    }
+    let word = u64::from_ne_bytes([v; 8]).to_ne_bytes();
+    let mut i = 0;
+    while i + 8 <= n {
+        span[i..i + 8].copy_from_slice(&word);
+        i += 8;
+    }
+    span[n - 8..].copy_from_slice(&word);
 }
 
 /// `ceil` without a libm call.
 #[inline]
 fn ceil(x: f64) -> i64 {
-    let t = x as i64;
-    if (t as f64) < x {
-        t + 1
+    let t = trunc(x);
+    t + ((t as f64) < x) as i64
+}
+
+/// `min` and `max` for numbers known not to be NaN (one instruction each,
+/// where `f64::min` must also handle NaN).
+#[inline]
+fn fmin(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
     } else {
-        t
+        b
+    }
+}
+
+#[inline]
+fn fmax(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
     }
 }
 
@@ -272,8 +315,8 @@ impl Renderer {
                 Some((q, l)) => {
                     let t0 = -ey * q;
                     let t1 = l + t0;
-                    blo = blo.max(t0.min(t1));
-                    bhi = bhi.min(t0.max(t1));
+                    blo = fmax(blo, fmin(t0, t1));
+                    bhi = fmin(bhi, fmax(t0, t1));
                 }
                 // ux = 0: the condition does not depend on x.
                 None => {
@@ -287,8 +330,8 @@ impl Renderer {
                 Some((q, rr)) => {
                     let c = ey * q;
                     let (t0, t1) = (c - rr, c + rr);
-                    blo = blo.max(t0.min(t1));
-                    bhi = bhi.min(t0.max(t1));
+                    blo = fmax(blo, fmin(t0, t1));
+                    bhi = fmin(bhi, fmax(t0, t1));
                 }
                 None => {
                     if (ey * ux).abs() > r {
@@ -306,8 +349,8 @@ impl Renderer {
                 let e = yc - p[1];
                 if e.abs() <= r {
                     let s = (r * r - e * e).sqrt();
-                    lo = lo.min(p[0] - s);
-                    hi = hi.max(p[0] + s);
+                    lo = fmin(lo, p[0] - s);
+                    hi = fmax(hi, p[0] + s);
                 }
             }
             if lo > hi {
@@ -323,14 +366,16 @@ impl Renderer {
             let x1 = x1 as usize;
             let b = &self.obstacle_box;
             if y < b[1] || y > b[3] || x1 < b[0] || x0 > b[2] {
-                row[x0..=x1].fill(pixel::ARM);
+                fill_span(row, x0, x1, pixel::ARM);
                 continue;
             }
             // Outside the obstacle's columns nothing can hide the link.
             let (bx0, bx1) = (b[0].max(x0), b[2].min(x1));
-            row[x0..bx0].fill(pixel::ARM);
+            if x0 < bx0 {
+                fill_span(row, x0, bx0 - 1, pixel::ARM);
+            }
             if bx1 < x1 {
-                row[bx1 + 1..=x1].fill(pixel::ARM);
+                fill_span(row, bx1 + 1, x1, pixel::ARM);
             }
             let depth_row = &self.obstacle_depth[y * SIDE..(y + 1) * SIDE];
             let k = if len > 1e-9 { ux / len } else { 0.0 };

@@ -15,6 +15,7 @@ pub struct Hardware {
     dt_s: f64,
     goal_m: [f64; 3],
     goal_id: u64,
+    clamp: bool,
 }
 
 /// The start pose from a comma-separated list of radians.
@@ -56,12 +57,18 @@ impl Hardware {
             dt_s: cfg.group.period_us as f64 * 1e-6,
             goal_m: [f64::NAN; 3],
             goal_id: 0,
+            clamp: false,
         }
     }
 
     /// Joint angles now.
     pub fn joint_rad(&self) -> &[f64] {
         self.servo.joint_rad()
+    }
+
+    /// Clamp out-of-range commands to the limits instead of refusing them.
+    pub fn set_clamp(&mut self, clamp: bool) {
+        self.clamp = clamp;
     }
 
     /// The goal marker and its number.
@@ -90,6 +97,9 @@ impl Hardware {
                     // Counted as refused; NaN never reaches the servo.
                     let bad = [f64::NAN; MAX_JOINTS];
                     self.servo.step(Some(&bad[..self.n]), self.dt_s)
+                } else if self.clamp {
+                    let t = self.cell.arm().clamped(&c.joint_rad[..self.n]);
+                    self.servo.step(Some(&t[..self.n]), self.dt_s)
                 } else {
                     self.servo.step(Some(&c.joint_rad[..self.n]), self.dt_s)
                 }

@@ -28,6 +28,14 @@ struct Args {
     /// benchmark).
     #[arg(long)]
     bare: bool,
+    /// Clamp out-of-range commands to the joint limits instead of refusing
+    /// them (online learning: the learner may ask beyond the limits and
+    /// learns from where the arm went; NaN is still refused).
+    #[arg(long)]
+    clamp_commands: bool,
+    /// Joint speed limit, deg/s (default: group.servo_max_velocity_degps).
+    #[arg(long)]
+    max_velocity_degps: Option<f64>,
 }
 
 fn main() {
@@ -48,7 +56,17 @@ fn run(args: &Args) -> anyhow::Result<()> {
     };
     let term = Termination::install();
     let parent = ParentWatch::new();
+    let mut cfg = cfg;
+    if let Some(v) = args.max_velocity_degps {
+        if !(v > 0.0 && v <= 36_000.0) {
+            return Err(
+                BadInput(format!("--max-velocity-degps {v}: must be in (0, 36000]")).into(),
+            );
+        }
+        cfg.group.servo_max_velocity_radps = v.to_radians();
+    }
     let mut hw = servo_sim::Hardware::new(&cfg, &start[..n]);
+    hw.set_clamp(args.clamp_commands);
     let ipc = Ipc::from_env("servo")?;
     let states = ipc.publisher::<JointState>(service::JOINT_STATE)?;
     let wake = ipc.notifier(service::event::JOINT_STATE)?;

@@ -35,7 +35,22 @@ struct Args {
     /// benchmark).
     #[arg(long)]
     bare: bool,
+    /// Learn online through the loop from this many targets (the supervisor
+    /// shows them one by one), instead of following routes.
+    #[arg(long)]
+    learn: Option<usize>,
+    /// With --learn: start from the maps of --maps instead of fresh ones.
+    #[arg(long)]
+    learn_from_maps: bool,
+    /// With --learn: write the learned maps here.
+    #[arg(long, default_value = "out/learned.vmmap")]
+    save: PathBuf,
+    /// With --learn: the learner's seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
 }
+
+mod learn;
 
 fn main() {
     vm_ipc::init_logging();
@@ -58,6 +73,9 @@ fn mode_code(m: Mode) -> u32 {
 
 fn run(args: &Args) -> anyhow::Result<()> {
     let cfg = vm_ipc::load_config(&args.config)?;
+    if let Some(total) = args.learn {
+        return run_learning(args, &cfg, total);
+    }
     let file = vm_mapfile::MapFile::load(&args.maps).map_err(|e| {
         anyhow::Error::new(BadInput(format!("map file {}: {e}", args.maps.display())))
     })?;
@@ -228,6 +246,93 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 controller.last_changeover_jump_rad(),
                 0.0,
             ],
+        );
+    }
+    Ok(())
+}
+
+/// `--learn`: the cycle thread answers every observation with the pose the
+/// learner thread asked for.
+fn run_learning(args: &Args, cfg: &vm_config::Config, total: usize) -> anyhow::Result<()> {
+    if total == 0 {
+        return Err(BadInput("--learn needs at least one target".into()).into());
+    }
+    let n = cfg.arm.joints.len();
+    let start = if args.learn_from_maps {
+        let file = vm_mapfile::MapFile::load(&args.maps).map_err(|e| {
+            anyhow::Error::new(BadInput(format!("map file {}: {e}", args.maps.display())))
+        })?;
+        Some(file.maps)
+    } else {
+        None
+    };
+    let setup = vm_control::LearnSetup {
+        neurons: cfg.som.neurons,
+        map_cameras: cfg.som.map_cameras,
+        init: cfg.som.init.clone(),
+        learn: cfg.som.learn,
+    };
+    let term = Termination::install();
+    let parent = ParentWatch::new();
+    let (to, from) = learn::spawn(setup, n, start, total, args.seed, args.save.clone());
+    let mut lp = learn::LearnLoop::new(to, from, n);
+    let ipc = Ipc::from_env("controller")?;
+    let observations = ipc.subscriber::<Observation>(service::OBSERVATION)?;
+    let wake = ipc.listener(service::event::OBSERVATION)?;
+    let states = ipc.subscriber::<JointState>(service::JOINT_STATE)?;
+    let commands = ipc.publisher::<JointCommand>(service::JOINT_COMMAND)?;
+    let done = ipc.notifier(service::event::JOINT_COMMAND)?;
+    let mut hb = Heartbeater::new(&ipc, Sender::Controller)?;
+    let mut joint_state: Option<JointState> = None;
+    let mut seq = 0u64;
+    hb.beat(0, 0, cs::LEARNING, 0, [0.0; 4]);
+    while !term.requested() && !parent.orphaned() {
+        if !vm_ipc::wait_event(&wake, Duration::from_millis(5)) {
+            hb.keep_alive(seq, 5_000_000);
+            continue;
+        }
+        let Some(obs) = vm_ipc::latest(&observations) else {
+            continue;
+        };
+        let t_in = now_ns();
+        if let Some(js) = vm_ipc::latest(&states) {
+            joint_state = Some(js);
+        }
+        if obs.validate().is_err() || obs.header.seq <= seq {
+            continue;
+        }
+        seq = obs.header.seq;
+        let Some(js) = joint_state.filter(|js| js.n_joints as usize == n) else {
+            continue;
+        };
+        let mut cmd = JointCommand::zeroed();
+        cmd.trace = obs.trace;
+        cmd.trace.controller_in_ns = t_in;
+        cmd.n_joints = n as u32;
+        cmd.joint_rad = lp.step(&obs, &js);
+        let t_out = now_ns();
+        cmd.trace.controller_sent_ns = t_out;
+        cmd.trace.controller_exec_ns = t_out - t_in;
+        cmd.header = Header::new(Sender::Controller, seq, t_out);
+        cmd.header.input_ns = t_in;
+        if vm_ipc::send(&commands, cmd) {
+            let _ = done.notify();
+        }
+        let state = match &lp.finished {
+            None => cs::LEARNING,
+            Some(Ok(_)) => cs::LEARNED,
+            Some(Err(_)) => cs::FAILED,
+        };
+        if let Some(Err(e)) = &lp.finished {
+            tracing::error!("online learning failed: {e}");
+        }
+        hb.cycle();
+        hb.beat(
+            seq,
+            t_out - t_in,
+            state,
+            0,
+            [lp.moves as f64, 0.0, 0.0, lp.wanted() as f64],
         );
     }
     Ok(())

@@ -36,6 +36,8 @@ pub struct Policy {
     pub ready_timeout: Duration,
     /// SIGTERM → SIGKILL grace.
     pub grace: Duration,
+    /// `SCHED_FIFO` priority of the members (0: normal scheduling).
+    pub realtime_priority: i32,
 }
 
 /// What happened to a member, for the report.
@@ -167,7 +169,8 @@ impl Group {
         }
         // SAFETY: child_pre_exec makes only async-signal-safe calls.
         unsafe {
-            cmd.pre_exec(|| vm_ipc::child_pre_exec());
+            let rt = self.policy.realtime_priority;
+            cmd.pre_exec(move || vm_ipc::child_pre_exec(rt));
         }
         let child = cmd
             .spawn()

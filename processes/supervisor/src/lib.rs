@@ -51,6 +51,14 @@ pub struct RunOptions {
     pub verbose: bool,
     /// Write the trajectory figures here.
     pub figures: Option<PathBuf>,
+    /// The `learn` scenario: targets to learn from (0: the config's
+    /// training.targets).
+    pub learn_targets: usize,
+    /// The `learn` scenario: start from the maps of `maps` instead of
+    /// fresh ones.
+    pub learn_from_maps: bool,
+    /// The `learn` scenario: where the learned maps go.
+    pub learn_save: PathBuf,
 }
 
 /// The JSON report of a run.
@@ -102,6 +110,14 @@ pub struct RunReport {
     pub wall_s: f64,
     /// Why the run ended.
     pub ended: String,
+    /// `SCHED_FIFO` priority the members ran at (0: normal scheduling).
+    pub realtime_priority: u32,
+    /// Dead iceoryx2 nodes whose resources were removed (a killed earlier
+    /// run's, a killed member's).
+    pub dead_nodes_cleaned: usize,
+    /// The `learn` scenario: the learned maps evaluated on test targets
+    /// (ground truth), as `visuomotor eval` reports it.
+    pub learned: Option<serde_json::Value>,
 }
 
 /// Tracker accuracy.
@@ -204,19 +220,34 @@ struct Goals {
 pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Result<RunReport> {
     if let Some(p) = opts.period_us {
         cfg.group.period_us = p;
-        anyhow::ensure!(
-            (100..=100_000).contains(&p) && cfg.group.frame_deadline_us < p,
-            "--period-us {p}: must be in [100, 100000] and above group.frame_deadline_us ({})",
-            cfg.group.frame_deadline_us
-        );
+        if !(100..=100_000).contains(&p) {
+            return Err(anyhow::Error::new(vm_ipc::BadInput(format!(
+                "--period-us {p}: must be in [100, 100000]"
+            ))));
+        }
     }
     let named = cfg
         .scenarios
         .iter()
         .find(|s| s.name == opts.scenario)
         .cloned();
+    let learning = opts.scenario == "learn" && named.is_none();
+    let learn_targets = if opts.learn_targets == 0 {
+        cfg.training.targets
+    } else {
+        opts.learn_targets
+    };
     let (start, goals, plan_camera) = match (opts.scenario.as_str(), &named) {
         (_, Some(s)) => (Some(s.start_m), vec![s.goal_m], s.plan_camera),
+        ("learn", None) => {
+            // The targets offline training would draw for this seed.
+            let (t, _) = visuomotor::train::sample_targets(
+                &cfg,
+                visuomotor::streams::derive(opts.seed, visuomotor::streams::TRAIN_TARGETS),
+                learn_targets,
+            )?;
+            (None, t.iter().map(|t| t.position_m).collect(), None)
+        }
         ("random", None) => {
             let n = 200;
             let (t, _) = visuomotor::train::sample_targets(
@@ -231,14 +262,14 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         (other, None) => {
             let names: Vec<&str> = cfg.scenarios.iter().map(|s| s.name.as_str()).collect();
             return Err(anyhow::Error::new(vm_ipc::BadInput(format!(
-                "unknown scenario {other:?}; the config has {}, and there are \"random\" and \"idle\"",
+                "unknown scenario {other:?}; the config has {}, and there are \"random\", \"learn\" and \"idle\"",
                 names.join(", ")
             ))));
         }
     };
     let n = cfg.arm.joints.len();
     let mut start_rad = [0.0; MAX_JOINTS];
-    if !opts.bare {
+    if !opts.bare && (!learning || opts.learn_from_maps) {
         let file = ensure_maps(&cfg, &opts.maps, opts.seed, opts.verbose)?;
         if let Some(s) = start {
             start_rad = start_pose(&cfg, &file, s)?;
@@ -260,12 +291,21 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
     }
     let maps_arg = opts.maps.display().to_string();
     let bare = opts.bare;
+    let learn_speed = cfg.group.learn_servo_max_velocity_radps.to_degrees();
+    let save_arg = opts.learn_save.display().to_string();
+    let seed = opts.seed;
+    let from_maps = opts.learn_from_maps;
     let member_args = |name: &str| -> Vec<String> {
         let mut a = vec!["--config".to_string(), config_arg.clone()];
         match name {
             "servo" => {
                 a.push("--start-rad".into());
                 a.push(pose_arg(&start_rad[..n]));
+                if learning {
+                    a.push("--clamp-commands".into());
+                    a.push("--max-velocity-degps".into());
+                    a.push(format!("{learn_speed}"));
+                }
             }
             "camera1" | "camera2" | "camera3" => {
                 a.push("--camera".into());
@@ -278,6 +318,18 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                     a.push("--plan-camera".into());
                     a.push((c + 1).to_string());
                 }
+                if learning {
+                    a.extend(["--learn".into(), learn_targets.to_string()]);
+                    a.extend([
+                        "--save".into(),
+                        save_arg.clone(),
+                        "--seed".into(),
+                        seed.to_string(),
+                    ]);
+                    if from_maps {
+                        a.push("--learn-from-maps".into());
+                    }
+                }
             }
             _ => {}
         }
@@ -287,6 +339,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         a
     };
     let g = &cfg.group;
+    let g_rt = g.realtime_priority;
     let policy = Policy {
         first: Duration::from_millis(g.restart_backoff_ms[0]),
         cap: Duration::from_millis(g.restart_backoff_ms[1]),
@@ -295,7 +348,15 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         heartbeat_deadline: Duration::from_millis(g.heartbeat_deadline_ms),
         ready_timeout: Duration::from_secs_f64(g.ready_timeout_s),
         grace: Duration::from_millis(g.stop_grace_ms),
+        realtime_priority: g.realtime_priority as i32,
     };
+    let realtime = g.realtime_priority > 0 && vm_ipc::realtime_allowed(g.realtime_priority as i32);
+    if g.realtime_priority > 0 && !realtime && opts.verbose {
+        eprintln!(
+            "note: SCHED_FIFO priority {} is not allowed here; the members run with normal scheduling",
+            g.realtime_priority
+        );
+    }
     let ipc = Ipc::with_config("supervisor", &ipc_config)?;
     let cycle_reports = ipc.subscriber::<CycleReport>(service::CYCLE_REPORT)?;
     let tracker_reports = ipc.subscriber::<TrackerReport>(service::TRACKER_REPORT)?;
@@ -331,6 +392,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
     let mut changeovers = (0u32, 0.0f64);
     let mut last_map_seen = 0u32;
     let mut current: Option<Vec3> = None;
+    let mut dead_nodes = cleaned;
     let t_run = Instant::now();
     let result = (|| -> anyhow::Result<String> {
         for i in 0..MEMBERS.len() {
@@ -347,6 +409,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         let t_run = Instant::now();
         let mut reached_at: Option<Instant> = None;
         let mut last_goal_send = Instant::now() - Duration::from_secs(1);
+        let mut last_node_check = Instant::now();
         loop {
             drain(&mut group, &mut metrics, &mut ctrl);
             let last_pose = metrics.last_joint_rad.clone();
@@ -364,6 +427,12 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
             if term.requested() {
                 return Ok("stopped by signal".into());
             }
+            // Node liveness: a node whose process is gone leaves its shared
+            // memory behind; remove it.
+            if last_node_check.elapsed() > Duration::from_millis(250) {
+                dead_nodes += vm_ipc::cleanup_dead_nodes(&ipc_config);
+                last_node_check = Instant::now();
+            }
             let elapsed = t_run.elapsed().as_secs_f64();
             if let Some(d) = opts.duration_s {
                 if elapsed >= d {
@@ -371,6 +440,38 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                 }
             } else if elapsed >= opts.timeout_s {
                 return Ok(format!("timeout after {:.0} s", opts.timeout_s));
+            }
+            if learning {
+                let (state, _, values) = ctrl;
+                if state == cs::LEARNED {
+                    return Ok("learned".into());
+                }
+                if state == cs::FAILED {
+                    anyhow::bail!("online learning failed in the controller (see its log)");
+                }
+                let k = values[3] as u64;
+                if k >= 1
+                    && k as usize <= goals.list.len()
+                    && (k != goals.id || last_goal_send.elapsed() > Duration::from_millis(100))
+                {
+                    let p = goals.list[k as usize - 1];
+                    let g = SceneGoal {
+                        header: Header::new(Sender::Supervisor, k, vm_ipc::now_ns()),
+                        goal_m: [p.x, p.y, p.z],
+                        goal_id: k,
+                    };
+                    vm_ipc::send(&goal_pub, g);
+                    if opts.verbose && k != goals.id && k.is_multiple_of(1000) {
+                        eprintln!(
+                            "learning: target {k} of {} at {elapsed:.0} s",
+                            goals.list.len()
+                        );
+                    }
+                    goals.id = k;
+                    last_goal_send = Instant::now();
+                }
+                std::thread::sleep(Duration::from_micros(500));
+                continue;
             }
             // The scenario: place the next goal; notice it being reached.
             if current.is_none() && goals.next < goals.list.len() {
@@ -510,9 +611,25 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         rejected_commands: metrics.rejected_commands,
         wall_s,
         ended,
+        learned: None,
+        dead_nodes_cleaned: dead_nodes,
+        realtime_priority: if realtime { g_rt } else { 0 },
     };
+    let mut report = report;
+    if learning && report.ended == "learned" {
+        let file = MapFile::load(&opts.learn_save).map_err(|e| {
+            anyhow::anyhow!(
+                "reading the learned maps {}: {e}",
+                opts.learn_save.display()
+            )
+        })?;
+        let (eval, _) = visuomotor::eval::evaluate(&cfg, &file, cfg.eval.targets, 2)?;
+        report.learned = Some(serde_json::to_value(&eval)?);
+    }
     if let Some(dir) = &opts.figures {
-        figure::trajectories(&cfg, &metrics.poses, current, dir)?;
+        if !learning {
+            figure::trajectories(&cfg, &metrics.poses, current, dir)?;
+        }
     }
     Ok(report)
 }

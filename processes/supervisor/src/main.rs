@@ -26,8 +26,9 @@ enum Cmd {
         #[arg(long, default_value = "config/default.toml")]
         config: PathBuf,
         /// A scenario of the config (one-map, one-map-top, two-map, …),
-        /// `random` (a new random goal each time the last one is reached) or
-        /// `idle` (no goal).
+        /// `random` (a new random goal each time the last one is reached),
+        /// `learn` (learn the maps online through the group) or `idle` (no
+        /// goal).
         #[arg(long, default_value = "two-map")]
         scenario: String,
         /// Run this many seconds (default: until the goal is reached).
@@ -70,6 +71,16 @@ enum Cmd {
         /// Print only the report's summary line.
         #[arg(long, short)]
         quiet: bool,
+        /// The `learn` scenario: learn online through the group from this
+        /// many targets (default: training.targets of the config).
+        #[arg(long, default_value_t = 0)]
+        learn_targets: usize,
+        /// The `learn` scenario: start from the maps of --maps, not fresh ones.
+        #[arg(long)]
+        learn_from_maps: bool,
+        /// The `learn` scenario: write the learned maps here.
+        #[arg(long, default_value = "out/learned.vmmap")]
+        learn_save: PathBuf,
     },
 }
 
@@ -95,6 +106,9 @@ fn main() {
                 seed,
                 period_us,
                 quiet,
+                learn_targets,
+                learn_from_maps,
+                learn_save,
             } => {
                 if let Some(d) = duration_s {
                     if !(d > 0.0 && d.is_finite()) {
@@ -126,6 +140,9 @@ fn main() {
                     period_us,
                     verbose: !quiet,
                     figures: (!no_figures && !bare).then_some(figures),
+                    learn_targets,
+                    learn_from_maps,
+                    learn_save,
                 };
                 let r = run(cfg, &opts, &term)?;
                 if let Some(path) = &report {
@@ -156,6 +173,14 @@ fn main() {
                     r.final_error_px,
                     r.restarts.values().sum::<u32>(),
                 );
+                if let Some(l) = &r.learned {
+                    println!(
+                        "learned online: mean error {:.3} px over {} test targets, {} colliding poses",
+                        l["mean_error_px"].as_f64().unwrap_or(f64::NAN),
+                        l["targets"],
+                        l["colliding_poses"]
+                    );
+                }
                 if !quiet && !r.bare {
                     println!(
                         "tracker error {:.4} px mean, {:.4} px max over {} markers; changeovers {} (largest jump {:.2}°)",

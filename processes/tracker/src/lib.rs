@@ -3,9 +3,11 @@
 //!
 //! Each marker is searched in a window around where it was last found,
 //! eight pixels at a time (marker codes have the top bit set). A marker
-//! that is not there is searched for in one eighth of the frame per cycle,
-//! in turn, so a lost marker costs a bounded slice of the frame per cycle;
-//! where that scan finds it, the next cycle's window measures it. The centroid weighs each pixel by
+//! that has just left its window (a new target, a jump of the arm) is
+//! searched for in the whole frame, 32 pixels at a time; one that stays
+//! lost (hidden, out of view) in one eighth of the frame per cycle, in
+//! turn, so it costs a bounded slice per cycle, and where that finds it the
+//! next cycle's window measures it. The centroid weighs each pixel by
 //! the coverage its code carries, which makes it sub-pixel. A marker cut by
 //! the image border, with a hard edge against an obstacle (a fully covered
 //! pixel next to an obstacle pixel, where a whole disc fades out), or whose
@@ -141,7 +143,12 @@ pub struct MarkerTracker {
     last: [Option<[f64; 2]>; 2],
     radius: [f64; 2],
     stripe: usize,
+    lost_for: [u32; 2],
 }
+
+/// Cycles a lost marker is searched for in the whole frame before the
+/// search falls back to one stripe per cycle.
+const FULL_SCANS: u32 = 2;
 
 /// Rows per search stripe of a lost marker.
 const STRIPE_ROWS: usize = SIDE / 8;
@@ -179,6 +186,7 @@ impl MarkerTracker {
             last: [None; 2],
             radius: [16.0; 2],
             stripe: 0,
+            lost_for: [0; 2],
         }
     }
 
@@ -225,16 +233,37 @@ impl MarkerTracker {
             }
         }
         if lost[0] || lost[1] {
+            // Just lost (a target moved, the arm jumped): scan the whole frame
+            // and measure there. Lost for longer (hidden, out of view): one
+            // stripe per cycle, and measure in the window next cycle.
+            let fresh = (0..2).any(|m| lost[m] && self.lost_for[m] < FULL_SCANS);
             let mut a = [Acc::default(); 2];
-            let y0 = self.stripe * STRIPE_ROWS;
-            scan_block(pixels, y0 * SIDE, STRIPE_ROWS * SIDE, &mut a);
-            self.stripe = (self.stripe + 1) % (SIDE / STRIPE_ROWS);
+            if fresh {
+                scan_all(pixels, &mut a);
+            } else {
+                let y0 = self.stripe * STRIPE_ROWS;
+                scan_block(pixels, y0 * SIDE, STRIPE_ROWS * SIDE, &mut a);
+                self.stripe = (self.stripe + 1) % (SIDE / STRIPE_ROWS);
+            }
             for m in 0..2 {
                 if lost[m] {
-                    // Where to look next cycle (or nowhere).
-                    self.last[m] = a[m].sighting(f64::INFINITY).any();
-                    self.radius[m] = 16.0;
+                    let s = a[m].sighting(self.params.partial_ratio);
+                    self.last[m] = s.any();
+                    self.radius[m] = if s.seen == 1 {
+                        (a[m].area() / std::f64::consts::PI).sqrt()
+                    } else {
+                        16.0
+                    };
+                    if fresh {
+                        out[m] = s;
+                    }
+                    self.lost_for[m] = if s.seen == 1 { 0 } else { self.lost_for[m] + 1 };
                 }
+            }
+        }
+        for m in 0..2 {
+            if !lost[m] {
+                self.lost_for[m] = 0;
             }
         }
         out

@@ -1,6 +1,6 @@
 //! `tracker`: finds the markers in each cycle's three frames and publishes
 //! the `Observation`. A camera whose frame for the cycle has not arrived
-//! `frame_deadline_us` after the servo sent the `JointState` is marked stale
+//! `frame_deadline_ratio` of the period after the servo sent the `JointState` is marked stale
 //! for that cycle.
 
 use clap::Parser;
@@ -60,7 +60,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let done = ipc.notifier(service::event::OBSERVATION)?;
     let mut hb = Heartbeater::new(&ipc, Sender::Tracker)?;
     let mut trackers = [MarkerTracker::new(params); NUM_CAMERAS];
-    let deadline_ns = cfg.group.frame_deadline_us * 1000;
+    let deadline_ns = (cfg.group.frame_deadline_ratio * cfg.group.period_us as f64 * 1e3) as u64;
     let empty = Observation {
         header: Header::new(Sender::Tracker, 0, 0),
         trace: Trace::default(),

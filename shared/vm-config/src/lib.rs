@@ -123,8 +123,8 @@ mod tests {
     fn group_values_are_checked() {
         let zero = with("period_us = 1000", "period_us = 0");
         assert_eq!(invalid_field(&zero), "group.period_us");
-        let late = with("frame_deadline_us = 600", "frame_deadline_us = 1000");
-        assert_eq!(invalid_field(&late), "group.frame_deadline_us");
+        let late = with("frame_deadline_ratio = 0.6", "frame_deadline_ratio = 1.0");
+        assert_eq!(invalid_field(&late), "group.frame_deadline_ratio");
         let c = Config::from_toml_str(DEFAULT, "default.toml").unwrap();
         assert_eq!(c.group.period_us, 1000);
         let res = with("resolution_px = [512, 512]", "resolution_px = [640, 480]");

@@ -29,7 +29,8 @@ pub struct RawGroup {
     pub servo_max_velocity_degps: f64,
     pub servo_range_tolerance_deg: f64,
     pub marker_radius_m: f64,
-    pub frame_deadline_us: u64,
+    pub frame_deadline_ratio: f64,
+    pub learn_servo_max_velocity_degps: f64,
     pub tracker_search_radius_px: f64,
     pub tracker_partial_ratio: f64,
     pub controller_max_joint_speed_degps: f64,
@@ -41,6 +42,7 @@ pub struct RawGroup {
     pub restart_backoff_ms: [u64; 2],
     pub max_restarts: u32,
     pub restart_window_s: f64,
+    pub realtime_priority: u32,
 }
 
 impl Default for RawGroup {
@@ -50,7 +52,8 @@ impl Default for RawGroup {
             servo_max_velocity_degps: 180.0,
             servo_range_tolerance_deg: 1.0,
             marker_radius_m: 0.01,
-            frame_deadline_us: 600,
+            frame_deadline_ratio: 0.6,
+            learn_servo_max_velocity_degps: 36000.0,
             tracker_search_radius_px: 8.0,
             tracker_partial_ratio: 1.12,
             controller_max_joint_speed_degps: 60.0,
@@ -62,6 +65,7 @@ impl Default for RawGroup {
             restart_backoff_ms: [20, 1000],
             max_restarts: 5,
             restart_window_s: 10.0,
+            realtime_priority: 10,
         }
     }
 }

@@ -47,9 +47,12 @@ pub struct GroupConfig {
     pub servo_range_tolerance_rad: f64,
     /// Radius of the end-effector and target markers (lamps), m.
     pub marker_radius_m: f64,
-    /// A frame that has not reached the tracker this long after the
-    /// `JointState` was sent makes its camera stale for the cycle, µs.
-    pub frame_deadline_us: u64,
+    /// A frame that has not reached the tracker this share of the period
+    /// after the `JointState` was sent makes its camera stale for the cycle.
+    pub frame_deadline_ratio: f64,
+    /// The servo's joint speed limit while the maps learn online (the
+    /// learner commands poses directly, not paths), rad/s.
+    pub learn_servo_max_velocity_radps: f64,
     /// The tracker looks for a marker within its last extent plus this, px.
     pub tracker_search_radius_px: f64,
     /// A blob whose second moment exceeds a disc's of the same area by this
@@ -73,6 +76,9 @@ pub struct GroupConfig {
     pub max_restarts: u32,
     /// ... within this window, s; past that the group stops.
     pub restart_window_s: f64,
+    /// `SCHED_FIFO` priority of the members where allowed (0: normal
+    /// scheduling).
+    pub realtime_priority: u32,
 }
 
 /// Image-space planning settings.
@@ -337,18 +343,12 @@ pub(crate) fn validate(raw: RawConfig) -> VResult<Config> {
 
 fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
     let period_us = range("group.period_us", g.period_us as f64, 100.0, 100_000.0)? as u64;
-    let frame_deadline_us = range(
-        "group.frame_deadline_us",
-        g.frame_deadline_us as f64,
-        10.0,
-        1e6,
-    )? as u64;
-    if frame_deadline_us >= period_us {
-        return err(
-            "group.frame_deadline_us",
-            format!("must be below group.period_us ({period_us}), got {frame_deadline_us}"),
-        );
-    }
+    let frame_deadline_ratio = range(
+        "group.frame_deadline_ratio",
+        g.frame_deadline_ratio,
+        0.05,
+        0.95,
+    )?;
     let [b0, b1] = g.restart_backoff_ms;
     if b0 == 0 || b0 > b1 || b1 > 60_000 {
         return err(
@@ -373,7 +373,14 @@ fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
         )?
         .to_radians(),
         marker_radius_m: range("group.marker_radius_m", g.marker_radius_m, 1e-4, 0.2)?,
-        frame_deadline_us,
+        frame_deadline_ratio,
+        learn_servo_max_velocity_radps: range(
+            "group.learn_servo_max_velocity_degps",
+            g.learn_servo_max_velocity_degps,
+            1.0,
+            36_000.0,
+        )?
+        .to_radians(),
         tracker_search_radius_px: range(
             "group.tracker_search_radius_px",
             g.tracker_search_radius_px,
@@ -412,6 +419,12 @@ fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
         restart_backoff_ms: [b0, b1],
         max_restarts: range("group.max_restarts", g.max_restarts as f64, 0.0, 1000.0)? as u32,
         restart_window_s: range("group.restart_window_s", g.restart_window_s, 0.1, 86_400.0)?,
+        realtime_priority: range(
+            "group.realtime_priority",
+            g.realtime_priority as f64,
+            0.0,
+            99.0,
+        )? as u32,
     })
 }
 

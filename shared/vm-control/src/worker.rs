@@ -83,6 +83,7 @@ impl PlannerThread {
         let handle = std::thread::Builder::new()
             .name("planner".into())
             .spawn(move || {
+                normal_scheduling();
                 let mut seen_mask = [false; NUM_CAMERAS];
                 for job in rx {
                     match job {
@@ -138,5 +139,16 @@ impl Drop for PlannerThread {
         if let Some(h) = self.handle.take() {
             let _ = h.join();
         }
+    }
+}
+
+/// Puts the calling thread under normal scheduling: a member of the group
+/// may run `SCHED_FIFO`, and a planning job of tens of milliseconds must not
+/// hold a core against the cycle.
+pub fn normal_scheduling() {
+    let p = libc::sched_param { sched_priority: 0 };
+    // SAFETY: plain syscall on the calling thread.
+    unsafe {
+        libc::sched_setscheduler(0, libc::SCHED_OTHER, &p);
     }
 }

@@ -358,14 +358,23 @@ impl Default for ParentWatch {
 }
 
 /// For a child about to `exec`: its own process group (so a stop signal
-/// reaches all it runs) and SIGKILL when the parent dies. To be called
+/// reaches all it runs), SIGKILL when the parent dies, and `SCHED_FIFO` at
+/// `realtime_priority` if that is above 0 and allowed. To be called
 /// between fork and exec only.
 ///
 /// # Safety
 /// Only async-signal-safe calls are made; call it from `pre_exec`.
-pub unsafe fn child_pre_exec() -> std::io::Result<()> {
-    // SAFETY: both calls are async-signal-safe.
+pub unsafe fn child_pre_exec(realtime_priority: i32) -> std::io::Result<()> {
+    // SAFETY: all calls are async-signal-safe syscalls.
     unsafe {
+        if realtime_priority > 0 {
+            // Best effort: without the privilege the member runs as a normal
+            // process (the report says which).
+            let p = libc::sched_param {
+                sched_priority: realtime_priority,
+            };
+            libc::sched_setscheduler(0, libc::SCHED_FIFO, &p);
+        }
         if libc::setpgid(0, 0) != 0 {
             return Err(std::io::Error::last_os_error());
         }
@@ -534,11 +543,8 @@ pub fn load_config(path: &std::path::Path) -> anyhow::Result<vm_config::Config> 
         let p: u64 = v
             .parse()
             .map_err(|_| BadInput(format!("{ENV_PERIOD_US}={v:?} is not a whole number of µs")))?;
-        if !(100..=100_000).contains(&p) || cfg.group.frame_deadline_us >= p {
-            return Err(BadInput(format!(
-                "{ENV_PERIOD_US}={p}: must be in [100, 100000] and above group.frame_deadline_us"
-            ))
-            .into());
+        if !(100..=100_000).contains(&p) {
+            return Err(BadInput(format!("{ENV_PERIOD_US}={p}: must be in [100, 100000]")).into());
         }
         cfg.group.period_us = p;
     }
@@ -572,4 +578,25 @@ pub fn parse_args<A: clap::Parser>() -> anyhow::Result<A> {
             std::process::exit(0);
         }
     })
+}
+
+/// Whether this process runs under a real-time scheduling policy.
+pub fn is_realtime() -> bool {
+    // SAFETY: plain syscall.
+    let policy = unsafe { libc::sched_getscheduler(0) };
+    policy == libc::SCHED_FIFO || policy == libc::SCHED_RR
+}
+
+/// Whether this process may use `SCHED_FIFO` at `priority` (tried on a
+/// short-lived thread, so the caller's own policy is unchanged).
+pub fn realtime_allowed(priority: i32) -> bool {
+    std::thread::spawn(move || {
+        let p = libc::sched_param {
+            sched_priority: priority,
+        };
+        // SAFETY: plain syscall on the calling thread (0 = self).
+        unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) == 0 }
+    })
+    .join()
+    .unwrap_or(false)
 }

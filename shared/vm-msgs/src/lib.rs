@@ -383,8 +383,11 @@ pub mod controller_state {
     pub const HOLDING: u32 = 4;
     /// Planning failed; holding.
     pub const FAILED: u32 = 5;
-    /// Learning online.
+    /// Learning online (`values[3]`: the target number wanted, `values[0]`:
+    /// moves measured).
     pub const LEARNING: u32 = 6;
+    /// Online learning is over and the maps are saved.
+    pub const LEARNED: u32 = 7;
 }
 
 /// The controller's command for one tick.

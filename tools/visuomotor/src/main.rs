@@ -164,6 +164,33 @@ enum Cmd {
         #[arg(long)]
         dump: Option<PathBuf>,
     },
+    /// Benchmark the process group (supervisor run): end-to-end and per-hop
+    /// latency and deadline misses of the full group against the bare hop
+    /// chain (same topology, no work) in the same run, then the fastest
+    /// period the group sustains.
+    BenchGroup {
+        /// Config file.
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// The map file (the supervisor trains it if missing).
+        #[arg(long, default_value = "out/maps.vmmap")]
+        maps: PathBuf,
+        /// Cycle period of the main comparison, µs.
+        #[arg(long, default_value_t = 1000)]
+        period_us: u64,
+        /// Length of each of the two main runs, s.
+        #[arg(long, default_value_t = 60.0)]
+        duration_s: f64,
+        /// Periods to try for the highest sustained rate, µs.
+        #[arg(long, value_delimiter = ',', default_value = "800,600,500,400,300")]
+        sweep_us: Vec<u64>,
+        /// Length of each sweep run, s.
+        #[arg(long, default_value_t = 5.0)]
+        sweep_s: f64,
+        /// Also write the JSON here.
+        #[arg(long, default_value = "out/bench-group.json")]
+        out: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -515,6 +542,30 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 dump.as_deref(),
             )?;
             println!("{}", serde_json::to_string_pretty(&report)?);
+        }
+        Cmd::BenchGroup {
+            config,
+            maps,
+            period_us,
+            duration_s,
+            sweep_us,
+            sweep_s,
+            out,
+        } => {
+            anyhow::ensure!(
+                duration_s > 0.0 && sweep_s > 0.0,
+                "--duration-s and --sweep-s must be positive"
+            );
+            let report = visuomotor::group_bench::run(
+                &config, &maps, period_us, duration_s, &sweep_us, sweep_s,
+            )?;
+            if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir)?;
+            }
+            std::fs::write(&out, serde_json::to_string_pretty(&report)?)
+                .with_context(|| format!("writing {}", out.display()))?;
+            print!("{}", visuomotor::group_bench::table(&report));
+            println!("JSON: {}", out.display());
         }
         Cmd::Bench {
             config,

@@ -3,7 +3,7 @@
 
 use crate::setup::{build_cell, build_sampler};
 use crate::streams;
-use anyhow::{bail, Context};
+use anyhow::Context;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use serde::Serialize;
@@ -11,7 +11,7 @@ use std::time::Instant;
 use vm_cell::TargetView;
 use vm_config::Config;
 use vm_mapfile::MapFile;
-use vm_som::{CoupledLearner, InVec, LearnStats, Map, StepOutcome};
+use vm_som::{LearnStats, Map, StepOutcome};
 use vm_world::{SampleCounts, SampledTarget};
 
 /// One point of the learning curve.
@@ -107,36 +107,24 @@ pub fn sample_targets(
     Ok((out, sampler.counts()))
 }
 
-/// Builds the two fresh maps, W seeded from the first targets each map sees.
+/// The learning setup of a config.
+pub fn learn_setup(cfg: &Config) -> vm_control::LearnSetup {
+    vm_control::LearnSetup {
+        neurons: cfg.som.neurons,
+        map_cameras: cfg.som.map_cameras,
+        init: cfg.som.init,
+        learn: cfg.som.learn,
+    }
+}
+
+/// Fresh maps whose W start at the first targets each map sees.
 pub fn fresh_maps(
     cfg: &Config,
     views: &[TargetView],
     rng: &mut Pcg64Mcg,
 ) -> anyhow::Result<[Map; 2]> {
-    let n_joints = cfg.arm.joints.len();
-    let mut maps = Vec::with_capacity(2);
-    for (m, cams) in cfg.som.map_cameras.iter().enumerate() {
-        let seen: Vec<InVec> = views
-            .iter()
-            .filter_map(|v| vm_som::input_from(*cams, &v.image))
-            .take(cfg.som.neurons)
-            .collect();
-        if seen.is_empty() {
-            bail!(
-                "no learning target is seen by both cameras of map {}; check the camera placement",
-                m + 1
-            );
-        }
-        let seeds: Vec<InVec> = seen.iter().cycle().take(cfg.som.neurons).copied().collect();
-        maps.push(Map::new_random(
-            *cams,
-            n_joints,
-            &seeds,
-            &cfg.som.init,
-            rng,
-        )?);
-    }
-    Ok(maps.try_into().map_err(|_| anyhow::anyhow!("two maps"))?)
+    vm_control::learn::fresh_maps(&learn_setup(cfg), cfg.arm.joints.len(), views, rng)
+        .map_err(|e| anyhow::anyhow!(e))
 }
 
 /// Learns the given targets. `on_progress(done)` is called every few hundred
@@ -172,80 +160,55 @@ pub fn learn_stream(
     let mut cell = build_cell(cfg);
     let mut rng = Pcg64Mcg::seed_from_u64(streams::derive(seed, streams::LEARNER));
     let started = Instant::now();
-    let mut targets = targets.take(total);
-    // Read ahead until each map has a neuron's worth of W seeds.
-    let mut views: Vec<TargetView> = Vec::with_capacity(total);
-    let seen_by =
-        |v: &TargetView, m: usize| vm_som::input_from(cfg.som.map_cameras[m], &v.image).is_some();
-    let mut counts = [0usize; 2];
-    while counts.iter().any(|&c| c < cfg.som.neurons) {
-        let Some(v) = targets.next() else { break };
-        for (m, c) in counts.iter_mut().enumerate() {
-            *c += usize::from(seen_by(&v, m));
-        }
-        views.push(v);
-    }
-    let maps = fresh_maps(cfg, &views, &mut rng)?;
-    let mut learner = CoupledLearner::new(maps, cfg.som.learn);
-    let buffered = views.len();
     let window = (total / curve_points.max(1)).max(1);
     let mut curve = Vec::new();
     let (mut sum0, mut sum1, mut count) = (0.0, 0.0, 0usize);
-    let mut rest = targets;
-    for i in 0..total {
-        let view = if i < buffered {
-            views[i]
-        } else {
-            match rest.next() {
-                Some(v) => {
-                    views.push(v);
-                    v
+    let learned = vm_control::learn::learn_stream(
+        &mut cell,
+        &learn_setup(cfg),
+        None,
+        targets,
+        total,
+        &mut rng,
+        |i, outcome| {
+            if let StepOutcome::Learned {
+                error_px,
+                error_after_feedback_px,
+                babbled: false,
+                ..
+            } = *outcome
+            {
+                sum0 += error_px;
+                if error_after_feedback_px.is_finite() {
+                    sum1 += error_after_feedback_px;
                 }
-                None => break,
+                count += 1;
             }
-        };
-        let view = &view;
-        let progress = if total > 1 {
-            i as f64 / (total - 1) as f64
-        } else {
-            1.0
-        };
-        let outcome = learner
-            .step(&mut cell, view, progress, &mut rng)
-            .unwrap_or_else(|e| match e {});
-        if let StepOutcome::Learned {
-            error_px,
-            error_after_feedback_px,
-            babbled: false,
-            ..
-        } = outcome
-        {
-            sum0 += error_px;
-            if error_after_feedback_px.is_finite() {
-                sum1 += error_after_feedback_px;
+            if (i + 1) % window == 0 || i + 1 == total {
+                if count > 0 {
+                    curve.push(CurvePoint {
+                        targets_learned: i + 1,
+                        mean_error_px: sum0 / count as f64,
+                        mean_error_after_feedback_px: sum1 / count as f64,
+                    });
+                }
+                (sum0, sum1, count) = (0.0, 0.0, 0);
             }
-            count += 1;
-        }
-        if (i + 1) % window == 0 || i + 1 == total {
-            if count > 0 {
-                curve.push(CurvePoint {
-                    targets_learned: i + 1,
-                    mean_error_px: sum0 / count as f64,
-                    mean_error_after_feedback_px: sum1 / count as f64,
-                });
+            if (i + 1) % 250 == 0 {
+                on_progress(i + 1);
             }
-            (sum0, sum1, count) = (0.0, 0.0, 0);
-        }
-        if (i + 1) % 250 == 0 {
-            on_progress(i + 1);
-        }
-    }
+        },
+    )
+    .map_err(|e| match e {
+        vm_control::learn::LearnError::Setup(s) => anyhow::anyhow!(s),
+        vm_control::learn::LearnError::Cell(e) => match e {},
+    })?;
+    let vm_control::learn::Learned { maps, views, stats } = learned;
     let learning_s = started.elapsed().as_secs_f64();
-    let stats = learner.stats();
     let file = MapFile {
         seed,
         training_targets: views.len() as u64,
-        maps: learner.into_maps(),
+        maps,
         database: views,
     };
     Ok((file, stats, curve, learning_s))

@@ -1,0 +1,196 @@
+//! `visuomotor bench-group`: the process group's latency at 1 kHz against
+//! the bare hop chain measured in the same run, and the fastest cycle the
+//! group sustains. It runs the `supervisor` binary (next to this one) and
+//! reads its JSON reports.
+
+use serde::Serialize;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// One supervisor run's figures.
+#[derive(Clone, Debug, Serialize)]
+pub struct Leg {
+    /// The bare hop chain (no work) or the full group.
+    pub bare: bool,
+    /// Scenario run.
+    pub scenario: String,
+    /// Cycle period, µs.
+    pub period_us: u64,
+    /// Cycles measured.
+    pub cycles: u64,
+    /// Deadline misses.
+    pub deadline_misses: u64,
+    /// Share of cycles missed.
+    pub deadline_miss_rate: f64,
+    /// End-to-end latency percentiles, µs.
+    pub e2e_latency_us: Value,
+    /// Per hop.
+    pub hops: Value,
+    /// Per stage's work.
+    pub execution_us: Value,
+    /// Collisions during the run.
+    pub collisions: u64,
+}
+
+/// The benchmark's result.
+#[derive(Clone, Debug, Serialize)]
+pub struct GroupBench {
+    /// The full group at the configured period.
+    pub group: Leg,
+    /// The bare chain at the same period.
+    pub bare: Leg,
+    /// group p50 / bare p50 of the end-to-end latency.
+    pub p50_ratio: f64,
+    /// group p99 / bare p99.
+    pub p99_ratio: f64,
+    /// The rate sweep: each period tried, shortest last.
+    pub sweep: Vec<Leg>,
+    /// The shortest period with at most 0.1 % deadline misses, µs.
+    pub fastest_sustained_period_us: Option<u64>,
+}
+
+fn supervisor_bin() -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    let p = exe.with_file_name("supervisor");
+    anyhow::ensure!(
+        p.exists(),
+        "{} is missing: build the workspace (cargo build --release)",
+        p.display()
+    );
+    Ok(p)
+}
+
+/// Runs the supervisor once and returns its report.
+fn run_once(
+    config: &Path,
+    maps: &Path,
+    bare: bool,
+    scenario: &str,
+    period_us: u64,
+    duration_s: f64,
+) -> anyhow::Result<Leg> {
+    let report = std::env::temp_dir().join(format!(
+        "vm-bench-group-{}-{}-{period_us}.json",
+        std::process::id(),
+        if bare { "bare" } else { "group" }
+    ));
+    let prefix = format!("vmbench{}_", std::process::id());
+    let mut cmd = Command::new(supervisor_bin()?);
+    cmd.arg("run")
+        .args(["--config", &config.display().to_string()])
+        .args(["--maps", &maps.display().to_string()])
+        .args(["--scenario", scenario])
+        .args(["--duration-s", &duration_s.to_string()])
+        .args(["--period-us", &period_us.to_string()])
+        .args(["--report", &report.display().to_string()])
+        .args(["--ipc-prefix", &prefix, "--quiet", "--no-figures"]);
+    if bare {
+        cmd.arg("--bare");
+    }
+    let status = cmd.status()?;
+    anyhow::ensure!(status.success(), "supervisor run failed: {status}");
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&report)?)?;
+    let _ = std::fs::remove_file(&report);
+    Ok(Leg {
+        bare,
+        scenario: scenario.to_string(),
+        period_us,
+        cycles: r["cycles"].as_u64().unwrap_or(0),
+        deadline_misses: r["deadline_misses"].as_u64().unwrap_or(0),
+        deadline_miss_rate: r["deadline_miss_rate"].as_f64().unwrap_or(f64::NAN),
+        e2e_latency_us: r["e2e_latency_us"].clone(),
+        hops: r["hops"].clone(),
+        execution_us: r["execution_us"].clone(),
+        collisions: r["collisions"].as_u64().unwrap_or(0),
+    })
+}
+
+fn pct(l: &Leg, k: &str) -> f64 {
+    l.e2e_latency_us[k].as_f64().unwrap_or(f64::NAN)
+}
+
+/// Runs the benchmark: the full group (the `random` scenario: the arm keeps
+/// moving, three frames rendered every cycle) and the bare chain, each for
+/// `duration_s` at `period_us`, then the sweep over `sweep_us` periods for
+/// `sweep_s` each.
+pub fn run(
+    config: &Path,
+    maps: &Path,
+    period_us: u64,
+    duration_s: f64,
+    sweep_us: &[u64],
+    sweep_s: f64,
+) -> anyhow::Result<GroupBench> {
+    eprintln!("full group at {period_us} µs for {duration_s} s ...");
+    let group = run_once(config, maps, false, "random", period_us, duration_s)?;
+    eprintln!("bare hop chain at {period_us} µs for {duration_s} s ...");
+    let bare = run_once(config, maps, true, "idle", period_us, duration_s)?;
+    let mut sweep = Vec::new();
+    let mut fastest = None;
+    for &p in sweep_us {
+        eprintln!("full group at {p} µs for {sweep_s} s ...");
+        let leg = run_once(config, maps, false, "random", p, sweep_s)?;
+        if leg.deadline_miss_rate <= 1e-3 {
+            fastest = Some(fastest.map_or(p, |f: u64| f.min(p)));
+        }
+        sweep.push(leg);
+    }
+    Ok(GroupBench {
+        p50_ratio: pct(&group, "p50") / pct(&bare, "p50"),
+        p99_ratio: pct(&group, "p99") / pct(&bare, "p99"),
+        group,
+        bare,
+        sweep,
+        fastest_sustained_period_us: fastest,
+    })
+}
+
+/// A side-by-side table of the two legs.
+pub fn table(b: &GroupBench) -> String {
+    let mut s = format!(
+        "{:<24}{:>12}{:>12}{:>8}\n",
+        "end-to-end, µs", "group", "bare chain", "ratio"
+    );
+    for k in ["p50", "p90", "p99", "p999", "max"] {
+        let (g, r) = (pct(&b.group, k), pct(&b.bare, k));
+        s += &format!("{k:<24}{g:>12.1}{r:>12.1}{:>8.2}\n", g / r);
+    }
+    for hop in [
+        "servo_to_camera",
+        "camera_to_tracker",
+        "tracker_to_controller",
+        "controller_to_servo",
+    ] {
+        let g = b.group.hops[hop]["p50"].as_f64().unwrap_or(f64::NAN);
+        let r = b.bare.hops[hop]["p50"].as_f64().unwrap_or(f64::NAN);
+        s += &format!(
+            "{:<24}{g:>12.1}{r:>12.1}{:>8.2}\n",
+            format!("{hop} p50"),
+            g / r
+        );
+    }
+    s += &format!(
+        "{:<24}{:>12}{:>12}\n",
+        "deadline misses",
+        format!("{}/{}", b.group.deadline_misses, b.group.cycles),
+        format!("{}/{}", b.bare.deadline_misses, b.bare.cycles)
+    );
+    for l in &b.sweep {
+        s += &format!(
+            "sweep {:>5} µs: {} cycles, {} misses ({:.3} %), e2e p50 {:.0} µs p99 {:.0} µs\n",
+            l.period_us,
+            l.cycles,
+            l.deadline_misses,
+            100.0 * l.deadline_miss_rate,
+            pct(l, "p50"),
+            pct(l, "p99")
+        );
+    }
+    s += &format!(
+        "fastest period with <= 0.1 % misses: {}\n",
+        b.fastest_sustained_period_us
+            .map_or("none of those tried".to_string(), |p| format!("{p} µs"))
+    );
+    s
+}
