@@ -160,8 +160,29 @@ impl Renderer {
         let mut background = vec![pixel::BACKGROUND; SIDE * SIDE];
         let mut obstacle_depth = vec![f32::INFINITY; SIDE * SIDE];
         let mut bx = [usize::MAX, usize::MAX, 0, 0];
-        for y in 0..SIDE {
-            for x in 0..SIDE {
+        // Only pixels inside the projected corners of some obstacle can see
+        // one: cast rays there (a restarted camera is back sooner).
+        let mut region = [SIDE, SIDE, 0usize, 0usize];
+        for i in 0..scene.obstacles().len() {
+            for p in scene.obstacle_corners(i) {
+                match camera.project_point_unbounded(p) {
+                    Some(uv) => {
+                        let (x, y) = (uv[0].max(0.0) as usize, uv[1].max(0.0) as usize);
+                        region = [
+                            region[0].min(x.saturating_sub(1)),
+                            region[1].min(y.saturating_sub(1)),
+                            region[2].max((x + 2).min(SIDE)),
+                            region[3].max((y + 2).min(SIDE)),
+                        ];
+                    }
+                    // A corner behind the camera: the obstacle may fill any
+                    // part of the image.
+                    None => region = [0, 0, SIDE, SIDE],
+                }
+            }
+        }
+        for y in region[1]..region[3].min(SIDE) {
+            for x in region[0]..region[2].min(SIDE) {
                 let d = camera.pixel_ray(x as f64 + 0.5, y as f64 + 0.5);
                 let len = d.length();
                 if let Some(t) = scene.cast_ray_m(camera.position_m(), d / len, 100.0) {

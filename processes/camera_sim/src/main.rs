@@ -54,7 +54,9 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let event = vm_ipc::camera_event(k);
     let n = cfg.arm.joints.len();
     let mut last_seq = 0u64;
+    let mut last_stamp = 0u64;
     let mut dirty = camera_sim::DirtyTable::new(16);
+    vm_ipc::enter_realtime();
     hb.beat(0, 0, 0, 0, [0.0; 4]); // ready
     tracing::debug!(camera = k, "ready");
     while !term.requested() && !parent.orphaned() {
@@ -66,10 +68,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
             continue;
         };
         let t_in = now_ns();
-        if js.header.seq == last_seq || js.n_joints as usize != n {
+        if js.header.stamp_ns <= last_stamp || js.n_joints as usize != n {
             continue;
         }
         last_seq = js.header.seq;
+        last_stamp = js.header.stamp_ns;
         let goal = (js.goal_id > 0 && js.goal_m.iter().all(|v| v.is_finite()))
             .then(|| Vec3::new(js.goal_m[0], js.goal_m[1], js.goal_m[2]));
         let Ok(sample) = frames.loan_uninit() else {

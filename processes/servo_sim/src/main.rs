@@ -85,6 +85,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let mut last_state: Option<JointState> = None;
     let mut precomputed: Option<(JointState, u64)> = None;
     let mut pre_ns = 0u64;
+    vm_ipc::enter_realtime();
     hb.beat(0, 0, 0, 0, [0.0; 4]);
     while !term.requested() && !parent.orphaned() {
         vm_ipc::sleep_until_ns(deadline);

@@ -139,6 +139,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let mut joint_state: Option<JointState> = None;
     let mut last_plan_ms = 0.0;
     let mut seq = 0u64;
+    let mut last_stamp = 0u64;
+    vm_ipc::enter_realtime();
     hb.beat(0, 0, cs::IDLE, 0, [f64::NAN; 4]);
     while !term.requested() && !parent.orphaned() {
         if !vm_ipc::wait_event(&wake, Duration::from_millis(5)) {
@@ -152,10 +154,12 @@ fn run(args: &Args) -> anyhow::Result<()> {
         if let Some(js) = vm_ipc::latest(&states) {
             joint_state = Some(js);
         }
-        if obs.validate().is_err() || obs.header.seq <= seq {
+        // Newer by the JointState's stamp (a restarted servo counts from 0).
+        if obs.validate().is_err() || obs.trace.state_sent_ns <= last_stamp {
             continue;
         }
         seq = obs.header.seq;
+        last_stamp = obs.trace.state_sent_ns;
         let mut cmd = JointCommand::zeroed();
         cmd.trace = obs.trace;
         cmd.trace.controller_in_ns = t_in;
@@ -244,7 +248,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 error_px,
                 last_plan_ms,
                 controller.last_changeover_jump_rad(),
-                0.0,
+                controller.map_switches() as f64,
             ],
         );
     }
@@ -269,7 +273,7 @@ fn run_learning(args: &Args, cfg: &vm_config::Config, total: usize) -> anyhow::R
     let setup = vm_control::LearnSetup {
         neurons: cfg.som.neurons,
         map_cameras: cfg.som.map_cameras,
-        init: cfg.som.init.clone(),
+        init: cfg.som.init,
         learn: cfg.som.learn,
     };
     let term = Termination::install();
@@ -285,6 +289,8 @@ fn run_learning(args: &Args, cfg: &vm_config::Config, total: usize) -> anyhow::R
     let mut hb = Heartbeater::new(&ipc, Sender::Controller)?;
     let mut joint_state: Option<JointState> = None;
     let mut seq = 0u64;
+    let mut last_stamp = 0u64;
+    vm_ipc::enter_realtime();
     hb.beat(0, 0, cs::LEARNING, 0, [0.0; 4]);
     while !term.requested() && !parent.orphaned() {
         if !vm_ipc::wait_event(&wake, Duration::from_millis(5)) {
@@ -298,10 +304,12 @@ fn run_learning(args: &Args, cfg: &vm_config::Config, total: usize) -> anyhow::R
         if let Some(js) = vm_ipc::latest(&states) {
             joint_state = Some(js);
         }
-        if obs.validate().is_err() || obs.header.seq <= seq {
+        // Newer by the JointState's stamp (a restarted servo counts from 0).
+        if obs.validate().is_err() || obs.trace.state_sent_ns <= last_stamp {
             continue;
         }
         seq = obs.header.seq;
+        last_stamp = obs.trace.state_sent_ns;
         let Some(js) = joint_state.filter(|js| js.n_joints as usize == n) else {
             continue;
         };

@@ -167,10 +167,13 @@ impl Group {
         for (k, v) in &self.env {
             cmd.env(k, v);
         }
+        cmd.env(
+            vm_ipc::ENV_RT_PRIORITY,
+            self.policy.realtime_priority.to_string(),
+        );
         // SAFETY: child_pre_exec makes only async-signal-safe calls.
         unsafe {
-            let rt = self.policy.realtime_priority;
-            cmd.pre_exec(move || vm_ipc::child_pre_exec(rt));
+            cmd.pre_exec(|| vm_ipc::child_pre_exec());
         }
         let child = cmd
             .spawn()
@@ -197,11 +200,21 @@ impl Group {
         self.members.iter().position(|m| m.name == name)
     }
 
-    /// A heartbeat from member `i`.
-    pub fn heartbeat(&mut self, i: usize) {
+    /// A heartbeat from member `i`, sent at `stamp_ns` (monotonic clock).
+    /// Silence is measured from when the member sent it, not from when the
+    /// supervisor read it, so a supervisor that was itself held up does not
+    /// blame its members.
+    pub fn heartbeat(&mut self, i: usize, stamp_ns: u64) {
         let m = &mut self.members[i];
         if m.child.is_some() {
-            m.last_seen = Instant::now();
+            let age = Duration::from_nanos(vm_ipc::now_ns().saturating_sub(stamp_ns));
+            let sent = Instant::now().checked_sub(age).unwrap_or_else(Instant::now);
+            if sent < m.started {
+                return; // from the instance before a restart
+            }
+            if sent > m.last_seen || !m.ready {
+                m.last_seen = sent;
+            }
             m.ready = true;
         }
     }

@@ -59,6 +59,69 @@ pub struct RunOptions {
     pub learn_from_maps: bool,
     /// The `learn` scenario: where the learned maps go.
     pub learn_save: PathBuf,
+    /// Faults to inject.
+    pub inject: Vec<Fault>,
+}
+
+/// A fault to inject: a signal to a member at a time after the run starts.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Fault {
+    /// `kill` (SIGKILL), `stop` (SIGSTOP: a hang) or `term` (SIGTERM).
+    pub action: String,
+    /// The member (`servo`, `camera1`…`camera3`, `tracker`, `controller`).
+    pub process: String,
+    /// Seconds after the group is up.
+    pub at_s: f64,
+}
+
+impl std::str::FromStr for Fault {
+    type Err = String;
+
+    /// `kill:camera1@2.0s` (the `s` is optional).
+    fn from_str(text: &str) -> Result<Self, String> {
+        let bad = || {
+            format!("{text:?}: expected ACTION:PROCESS@SECONDS, e.g. kill:camera1@2.0s (actions kill, stop, term)")
+        };
+        let (action, rest) = text.split_once(':').ok_or_else(bad)?;
+        let (process, at) = rest.split_once('@').ok_or_else(bad)?;
+        if !["kill", "stop", "term"].contains(&action) {
+            return Err(bad());
+        }
+        if !MEMBERS.iter().any(|m| m.0 == process) {
+            return Err(format!(
+                "{text:?}: unknown process {process:?}; the members are {}",
+                MEMBERS.map(|m| m.0).join(", ")
+            ));
+        }
+        let at_s: f64 = at.trim_end_matches('s').parse().map_err(|_| bad())?;
+        if !(at_s >= 0.0 && at_s.is_finite()) {
+            return Err(bad());
+        }
+        Ok(Self {
+            action: action.into(),
+            process: process.into(),
+            at_s,
+        })
+    }
+}
+
+/// What became of an injected fault.
+#[derive(Clone, Debug, Serialize)]
+pub struct FaultReport {
+    /// `kill:camera1@2.0s`.
+    pub fault: String,
+    /// When it was injected, s after the group was up.
+    pub injected_s: f64,
+    /// How long until the supervisor noticed (exit or missed heartbeats), ms.
+    pub detected_after_ms: Option<f64>,
+    /// How long until the member was started again, ms.
+    pub restarted_after_ms: Option<f64>,
+    /// How long until it was back in the loop (a camera's frames used
+    /// again, or the loop closed again), ms.
+    pub recovered_after_ms: Option<f64>,
+    /// For a camera: cycles from the injection to the first cycle the
+    /// tracker marked it stale.
+    pub stale_after_cycles: Option<u64>,
 }
 
 /// The JSON report of a run.
@@ -115,6 +178,10 @@ pub struct RunReport {
     /// Dead iceoryx2 nodes whose resources were removed (a killed earlier
     /// run's, a killed member's).
     pub dead_nodes_cleaned: usize,
+    /// The injected faults and how the group coped.
+    pub faults: Vec<FaultReport>,
+    /// Replans with the other map after the active one lost sight.
+    pub map_switches: u32,
     /// The `learn` scenario: the learned maps evaluated on test targets
     /// (ground truth), as `visuomotor eval` reports it.
     pub learned: Option<serde_json::Value>,
@@ -357,6 +424,15 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
             g.realtime_priority
         );
     }
+    if realtime {
+        // Below the members, above everything else: a loaded machine must
+        // not hold up the watch.
+        let p = libc::sched_param {
+            sched_priority: (g_rt as i32 - 1).max(1),
+        };
+        // SAFETY: plain syscall on the calling thread.
+        unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) };
+    }
     let ipc = Ipc::with_config("supervisor", &ipc_config)?;
     let cycle_reports = ipc.subscriber::<CycleReport>(service::CYCLE_REPORT)?;
     let tracker_reports = ipc.subscriber::<TrackerReport>(service::TRACKER_REPORT)?;
@@ -368,7 +444,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
     let drain = |group: &mut Group, metrics: &mut Metrics, ctrl: &mut (u32, u32, [f64; 4])| {
         while let Ok(Some(h)) = heartbeats.receive() {
             if let Some(i) = group.index_of(h.header.sender) {
-                group.heartbeat(i);
+                group.heartbeat(i, h.header.stamp_ns);
             }
             if h.header.sender == Sender::Controller as u32 {
                 *ctrl = (h.state, h.detail, h.values);
@@ -393,6 +469,31 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
     let mut last_map_seen = 0u32;
     let mut current: Option<Vec3> = None;
     let mut dead_nodes = cleaned;
+    struct Pending {
+        fault: Fault,
+        done: bool,
+        injected: Option<(Instant, u64, u64)>, // when, cycle, now_ns
+        report: FaultReport,
+    }
+    let mut pending: Vec<Pending> = opts
+        .inject
+        .iter()
+        .map(|f| Pending {
+            fault: f.clone(),
+            done: false,
+            injected: None,
+            report: FaultReport {
+                fault: format!("{}:{}@{}s", f.action, f.process, f.at_s),
+                injected_s: f.at_s,
+                detected_after_ms: None,
+                restarted_after_ms: None,
+                recovered_after_ms: None,
+                stale_after_cycles: None,
+            },
+        })
+        .collect();
+    let mut map_switches = 0u32;
+    let mut signalled: Vec<u32> = Vec::new();
     let t_run = Instant::now();
     let result = (|| -> anyhow::Result<String> {
         for i in 0..MEMBERS.len() {
@@ -426,6 +527,84 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
             })?;
             if term.requested() {
                 return Ok("stopped by signal".into());
+            }
+            // Faults by hand: signal the member at its time, then follow it.
+            let since = t_run.elapsed().as_secs_f64();
+            for p in pending.iter_mut().filter(|p| !p.done) {
+                let i = group
+                    .index_by_name(&p.fault.process)
+                    .expect("checked on parse");
+                match p.injected {
+                    None if since >= p.fault.at_s => {
+                        // One fault per running instance: a member that is
+                        // down or not ready yet gets it once it is back.
+                        let pid = group
+                            .pid(i)
+                            .filter(|&pid| group.members[i].ready && !signalled.contains(&pid));
+                        if let Some(pid) = pid {
+                            signalled.push(pid);
+                            let sig = match p.fault.action.as_str() {
+                                "kill" => libc::SIGKILL,
+                                "stop" => libc::SIGSTOP,
+                                _ => libc::SIGTERM,
+                            };
+                            // SAFETY: plain syscall.
+                            unsafe { libc::kill(pid as i32, sig) };
+                            if let Some(c) = p.fault.process.strip_prefix("camera") {
+                                let c: usize = c.parse().expect("camera1..3");
+                                metrics.first_stale_seq[c - 1] = 0;
+                            }
+                            p.injected = Some((Instant::now(), metrics.last_seq, vm_ipc::now_ns()));
+                            p.report.injected_s = since;
+                            group.events.push(group::Event {
+                                t_s: group.elapsed_s(),
+                                process: p.fault.process.clone(),
+                                what: "injected".into(),
+                                detail: p.fault.action.clone(),
+                            });
+                        }
+                    }
+                    Some((at, cycle, at_ns)) => {
+                        let t_inj = group.elapsed_s() - at.elapsed().as_secs_f64();
+                        let after = |what: &str| {
+                            group
+                                .events
+                                .iter()
+                                .find(|e| {
+                                    e.process == p.fault.process && e.what == what && e.t_s >= t_inj
+                                })
+                                .map(|e| (e.t_s - t_inj) * 1e3)
+                        };
+                        p.report.detected_after_ms = after("exited").or_else(|| after("hung"));
+                        p.report.restarted_after_ms = after("restarted");
+                        let cam = p
+                            .fault
+                            .process
+                            .strip_prefix("camera")
+                            .and_then(|c| c.parse::<usize>().ok());
+                        if let Some(c) = cam {
+                            let s = metrics.first_stale_seq[c - 1];
+                            if s > 0 && p.report.stale_after_cycles.is_none() {
+                                p.report.stale_after_cycles = Some(s.saturating_sub(cycle));
+                            }
+                        }
+                        if let Some(r) = p.report.restarted_after_ms {
+                            let back_ns = match cam {
+                                Some(c) => metrics.camera_seen_ns[c - 1],
+                                None => metrics.last_closed_ns,
+                            };
+                            let restart_ns = at_ns + (r * 1e6) as u64;
+                            if back_ns > restart_ns {
+                                p.report.recovered_after_ms = Some((back_ns - at_ns) as f64 / 1e6);
+                                p.done = true;
+                            }
+                        }
+                        if at.elapsed() > Duration::from_secs(30) {
+                            p.done = true;
+                        }
+                    }
+                    None => {}
+                }
             }
             // Node liveness: a node whose process is gone leaves its shared
             // memory behind; remove it.
@@ -495,6 +674,9 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                     last_goal_send = Instant::now();
                 }
                 let (state, map, values) = ctrl;
+                if values[3].is_finite() {
+                    map_switches = map_switches.max(values[3] as u32);
+                }
                 if state == cs::PLANNING || state == cs::FOLLOWING {
                     goals.engaged = true;
                 }
@@ -544,6 +726,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         .map(|m| (m.name.to_string(), m.restarts))
         .collect();
     let events = std::mem::take(&mut group.events);
+    let fault_reports: Vec<FaultReport> = pending.into_iter().map(|p| p.report).collect();
     drop(group);
     drop((cycle_reports, tracker_reports, heartbeats, goal_pub, ipc));
     vm_ipc::cleanup_dead_nodes(&ipc_config);
@@ -612,6 +795,8 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         wall_s,
         ended,
         learned: None,
+        faults: fault_reports,
+        map_switches,
         dead_nodes_cleaned: dead_nodes,
         realtime_priority: if realtime { g_rt } else { 0 },
     };

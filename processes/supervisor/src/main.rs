@@ -81,6 +81,12 @@ enum Cmd {
         /// The `learn` scenario: write the learned maps here.
         #[arg(long, default_value = "out/learned.vmmap")]
         learn_save: PathBuf,
+        /// Inject a fault: ACTION:PROCESS@SECONDS, e.g. kill:camera1@2.0s
+        /// (actions kill, stop, term; seconds after the group is up).
+        /// Repeatable; each appears in the report with its detection,
+        /// restart and recovery times.
+        #[arg(long)]
+        inject: Vec<supervisor::Fault>,
     },
 }
 
@@ -109,6 +115,7 @@ fn main() {
                 learn_targets,
                 learn_from_maps,
                 learn_save,
+                inject,
             } => {
                 if let Some(d) = duration_s {
                     if !(d > 0.0 && d.is_finite()) {
@@ -143,6 +150,7 @@ fn main() {
                     learn_targets,
                     learn_from_maps,
                     learn_save,
+                    inject,
                 };
                 let r = run(cfg, &opts, &term)?;
                 if let Some(path) = &report {
@@ -173,6 +181,21 @@ fn main() {
                     r.final_error_px,
                     r.restarts.values().sum::<u32>(),
                 );
+                for f in &r.faults {
+                    let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0} ms"));
+                    println!(
+                        "fault {}: detected after {}, restarted after {}, back after {}{}",
+                        f.fault,
+                        ms(f.detected_after_ms),
+                        ms(f.restarted_after_ms),
+                        ms(f.recovered_after_ms),
+                        f.stale_after_cycles
+                            .map_or(String::new(), |c| format!(", stale after {c} cycle(s)"))
+                    );
+                }
+                if r.map_switches > 0 {
+                    println!("map switches after a lost camera: {}", r.map_switches);
+                }
                 if let Some(l) = &r.learned {
                     println!(
                         "learned online: mean error {:.3} px over {} test targets, {} colliding poses",

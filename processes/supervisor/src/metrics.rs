@@ -114,6 +114,15 @@ pub struct Metrics {
     pub last_joint_rad: Option<Vec<f64>>,
     /// The end-effector path: joint angles every few cycles.
     pub poses: Vec<Vec<f64>>,
+    /// The latest cycle reported.
+    pub last_seq: u64,
+    /// When the loop last closed (a command reached the servo), ns.
+    pub last_closed_ns: u64,
+    /// When each camera last delivered a frame the loop used, ns.
+    pub camera_seen_ns: [u64; NUM_CAMERAS],
+    /// The first cycle each camera was stale in since it was last reset
+    /// (0: none).
+    pub first_stale_seq: [u64; NUM_CAMERAS],
     started: bool,
 }
 
@@ -138,6 +147,15 @@ impl Metrics {
             self.poses.push(pose.clone());
         }
         self.last_joint_rad = Some(pose);
+        self.last_seq = r.header.seq;
+        if t.command_in_ns > 0 {
+            self.last_closed_ns = t.command_in_ns;
+        }
+        for c in 0..NUM_CAMERAS {
+            if t.camera_sent_ns[c] > 0 {
+                self.camera_seen_ns[c] = t.camera_sent_ns[c];
+            }
+        }
         if t.command_in_ns > 0 {
             self.started = true;
         }
@@ -180,7 +198,11 @@ impl Metrics {
         }
         self.tracker_partial += r.partial as u64;
         for c in 0..NUM_CAMERAS {
-            self.stale[c] += ((r.stale_mask >> c) & 1) as u64;
+            let stale = (r.stale_mask >> c) & 1 == 1;
+            self.stale[c] += stale as u64;
+            if stale && self.first_stale_seq[c] == 0 {
+                self.first_stale_seq[c] = r.header.seq;
+            }
         }
     }
 }

@@ -35,6 +35,7 @@ fn main() {
 
 struct Cycle {
     seq: u64,
+    stamp: u64,
     deadline_ns: u64,
     have: [bool; NUM_CAMERAS],
     obs: Observation,
@@ -77,6 +78,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
     };
     let mut cur: Option<Cycle> = None;
     let mut published = 0u64;
+    let mut published_stamp = 0u64;
+    vm_ipc::enter_realtime();
     hb.beat(0, 0, 0, 0, [0.0; 4]);
     while !term.requested() && !parent.orphaned() {
         let timeout = match &cur {
@@ -88,13 +91,17 @@ fn run(args: &Args) -> anyhow::Result<()> {
             while let Ok(Some(sample)) = frames[c].receive() {
                 let f = sample.payload();
                 let seq = f.header.seq;
-                if seq <= published || f.header.protocol != vm_msgs::PROTOCOL_VERSION {
+                // Cycles are told apart by the JointState's send stamp, which
+                // keeps increasing when a restarted servo counts from 0 again.
+                let stamp = f.state_sent_ns;
+                if stamp <= published_stamp || f.header.protocol != vm_msgs::PROTOCOL_VERSION {
                     continue;
                 }
-                if cur.as_ref().is_none_or(|k| seq > k.seq) {
+                if cur.as_ref().is_none_or(|k| stamp > k.stamp) {
                     // A newer cycle began; an unfinished older one is dropped.
                     cur = Some(Cycle {
                         seq,
+                        stamp,
                         deadline_ns: f.state_sent_ns + deadline_ns,
                         have: [false; NUM_CAMERAS],
                         obs: empty,
@@ -103,7 +110,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                     });
                 }
                 let k = cur.as_mut().expect("set above");
-                if seq != k.seq || k.have[c] {
+                if stamp != k.stamp || k.have[c] {
                     continue;
                 }
                 let t0 = now_ns();
@@ -145,6 +152,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 let _ = done.notify();
             }
             published = k.seq;
+            published_stamp = k.stamp;
             k.report.header = Header::new(Sender::Tracker, k.seq, t_out);
             k.report.stale_mask = (0..NUM_CAMERAS)
                 .filter(|&c| !k.have[c])

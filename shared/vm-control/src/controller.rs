@@ -117,6 +117,7 @@ pub struct Controller {
     next_id: u64,
     error_px: f64,
     last_jump_rad: f64,
+    switches: u64,
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -145,6 +146,7 @@ impl Controller {
             next_id: 1,
             error_px: f64::NAN,
             last_jump_rad: 0.0,
+            switches: 0,
         }
     }
 
@@ -156,6 +158,11 @@ impl Controller {
     /// The largest joint jump at the last changeover between maps, rad.
     pub fn last_changeover_jump_rad(&self) -> f64 {
         self.last_jump_rad
+    }
+
+    /// Replans with the other map after the active one lost sight.
+    pub fn map_switches(&self) -> u64 {
+        self.switches
     }
 
     /// The route being followed.
@@ -259,6 +266,29 @@ impl Controller {
         }
         if self.mode == Mode::Following || self.mode == Mode::Holding && self.route.is_some() {
             self.follow(s);
+        }
+        // The active map has lost sight (a camera is stale or the marker
+        // hidden): if the other map sees both the end effector and the goal,
+        // replan with it from here; otherwise keep holding.
+        if request.is_none() && self.mode == Mode::Holding && self.pending.is_none() {
+            if let Some(active) = self.active_map() {
+                let other = 1 - active;
+                let sees = |v: &[Sighting; NUM_CAMERAS]| self.maps[other].input_from(v).is_some();
+                if sees(&s.end_effector) && sees(&s.target) {
+                    let id = self.next_id;
+                    self.next_id += 1;
+                    self.pending = Some(id);
+                    self.goal_view = Some(s.target);
+                    self.switches += 1;
+                    request = Some(RouteRequest {
+                        id,
+                        from: s.end_effector,
+                        to: s.target,
+                    });
+                    self.mode = Mode::Planning;
+                    self.aim = self.command;
+                }
+            }
         }
         self.error_px = match self.goal_target() {
             Some((m, u)) => match self.maps[m].input_from(&s.end_effector) {

@@ -358,23 +358,14 @@ impl Default for ParentWatch {
 }
 
 /// For a child about to `exec`: its own process group (so a stop signal
-/// reaches all it runs), SIGKILL when the parent dies, and `SCHED_FIFO` at
-/// `realtime_priority` if that is above 0 and allowed. To be called
+/// reaches all it runs) and SIGKILL when the parent dies. To be called
 /// between fork and exec only.
 ///
 /// # Safety
 /// Only async-signal-safe calls are made; call it from `pre_exec`.
-pub unsafe fn child_pre_exec(realtime_priority: i32) -> std::io::Result<()> {
+pub unsafe fn child_pre_exec() -> std::io::Result<()> {
     // SAFETY: all calls are async-signal-safe syscalls.
     unsafe {
-        if realtime_priority > 0 {
-            // Best effort: without the privilege the member runs as a normal
-            // process (the report says which).
-            let p = libc::sched_param {
-                sched_priority: realtime_priority,
-            };
-            libc::sched_setscheduler(0, libc::SCHED_FIFO, &p);
-        }
         if libc::setpgid(0, 0) != 0 {
             return Err(std::io::Error::last_os_error());
         }
@@ -599,4 +590,28 @@ pub fn realtime_allowed(priority: i32) -> bool {
     })
     .join()
     .unwrap_or(false)
+}
+
+/// Environment variable with the `SCHED_FIFO` priority the members should
+/// run their cycle at (absent or 0: normal scheduling).
+pub const ENV_RT_PRIORITY: &str = "VM_RT_PRIORITY";
+
+/// Switches the calling thread to `SCHED_FIFO` at the priority the
+/// supervisor handed down, if any and if allowed: called by each member
+/// just before its cycle loop, so that start-up work (ray casting the
+/// scene, loading maps) does not hold a core against the running members.
+/// Returns whether it now runs real-time.
+pub fn enter_realtime() -> bool {
+    let prio: i32 = std::env::var(ENV_RT_PRIORITY)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    if prio <= 0 {
+        return false;
+    }
+    let p = libc::sched_param {
+        sched_priority: prio,
+    };
+    // SAFETY: plain syscall on the calling thread.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) == 0 }
 }

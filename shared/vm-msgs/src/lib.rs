@@ -470,8 +470,9 @@ pub struct Heartbeat {
     /// Process-specific detail (the controller's: the map in use, 0–2).
     pub detail: u32,
     /// Process-specific values (the controller's: image error to the goal
-    /// in px, the last planning time in ms, the goal's target sighting in
-    /// the planning camera `[u, v]`).
+    /// in px, the last planning time in ms, the joint jump at the last
+    /// changeover in rad, and the replans after a lost map; while learning
+    /// online: moves measured, -, -, the target number wanted).
     pub values: [f64; 4],
 }
 

@@ -1,0 +1,115 @@
+//! Fault injection on the running group (`supervisor run --inject`): the
+//! cell keeps its goal, its pose and its safety.
+
+use crate::group::Isolated;
+use std::time::Duration;
+
+/// Runs the one-map scenario (map 1, planned in camera 1) with faults.
+fn one_map_with(tag: &str, faults: &[&str]) -> (i32, String, serde_json::Value, Isolated) {
+    let maps = crate::shared_map_file();
+    let run = Isolated::new(tag);
+    let mut args = vec![
+        "--scenario",
+        "one-map",
+        "--timeout-s",
+        "60",
+        "--maps",
+        maps.to_str().unwrap(),
+    ];
+    for f in faults {
+        args.extend(["--inject", f]);
+    }
+    let (code, out, err, r) = run.supervisor(&args, Duration::from_secs(120));
+    (code, format!("{out}{err}"), r, run)
+}
+
+fn assert_recovered(r: &serde_json::Value, process: &str) -> f64 {
+    assert_eq!(r["ended"], "goal reached", "{r}");
+    assert_eq!(r["collisions"], 0, "{r}");
+    assert!(r["final_error_px"].as_f64().unwrap() <= 0.5, "{r}");
+    assert!(
+        r["restarts"][process].as_u64().unwrap() >= 1,
+        "{process} was not restarted: {r}"
+    );
+    let f = &r["faults"][0];
+    assert!(f["detected_after_ms"].as_f64().is_some(), "{f}");
+    assert!(f["restarted_after_ms"].as_f64().is_some(), "{f}");
+    f["recovered_after_ms"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{process} never came back: {f}"))
+}
+
+#[test]
+fn killing_camera_1_switches_to_map_2_and_the_camera_comes_back() {
+    let (code, out, r, run) = one_map_with("kcam1", &["kill:camera1@0.3s"]);
+    assert_eq!(code, 0, "{out}");
+    let back_ms = assert_recovered(&r, "camera1");
+    let f = &r["faults"][0];
+    let stale = f["stale_after_cycles"]
+        .as_u64()
+        .expect("camera 1 marked stale");
+    assert!(stale <= 2, "stale only after {stale} cycles");
+    // Camera 2 sees both the arm and the goal here: map 2 takes over.
+    assert!(
+        r["map_switches"].as_u64().unwrap() >= 1,
+        "no switch to map 2: {r}"
+    );
+    // Generous for debug builds; the release figure is in the README.
+    assert!(back_ms <= 1000.0, "camera 1 back after {back_ms} ms");
+    run.assert_clean();
+}
+
+#[test]
+fn killing_camera_3_holds_then_resumes() {
+    let (code, out, r, run) = one_map_with("kcam3", &["kill:camera3@0.3s"]);
+    assert_eq!(code, 0, "{out}");
+    assert_recovered(&r, "camera3");
+    assert!(r["stale_frames"][2].as_u64().unwrap() >= 1, "{r}");
+    run.assert_clean();
+}
+
+#[test]
+fn killing_the_tracker_the_controller_and_the_servo_in_turn_recovers() {
+    for p in ["tracker", "controller", "servo"] {
+        let fault = format!("kill:{p}@0.3s");
+        let (code, out, r, run) = one_map_with(&format!("k{p}"), &[fault.as_str()]);
+        assert_eq!(code, 0, "{p}: {out}");
+        let back = assert_recovered(&r, p);
+        assert!(
+            back <= 2000.0,
+            "{p}: the loop closed again only after {back} ms"
+        );
+        run.assert_clean();
+    }
+}
+
+#[test]
+fn a_member_that_keeps_crashing_stops_the_group_loudly() {
+    // Six kills, each as soon as the camera is back: past max_restarts (5)
+    // within restart_window_s (10 s).
+    let kills: Vec<String> = (0..6)
+        .map(|k| format!("kill:camera2@{}s", 0.3 + 0.05 * k as f64))
+        .collect();
+    let kills: Vec<&str> = kills.iter().map(String::as_str).collect();
+    let maps = crate::shared_map_file();
+    let run = Isolated::new("crashloop");
+    let mut args = vec![
+        "--scenario",
+        "idle",
+        "--duration-s",
+        "8",
+        "--maps",
+        maps.to_str().unwrap(),
+    ];
+    for f in &kills {
+        args.extend(["--inject", f]);
+    }
+    let (code, out, err, _) = run.supervisor(&args, Duration::from_secs(60));
+    let out = format!("{out}{err}");
+    assert_ne!(code, 0, "{out}");
+    assert!(
+        out.contains("camera2") && out.contains("giving up"),
+        "{out}"
+    );
+    run.assert_clean();
+}
