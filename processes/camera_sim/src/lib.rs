@@ -33,6 +33,12 @@ impl Default for Dirty {
 }
 
 impl Dirty {
+    /// Whether the record knows what the buffer holds (else the next frame
+    /// is copied whole).
+    pub fn is_valid(&self) -> bool {
+        self.valid
+    }
+
     #[inline]
     fn mark(&mut self, y: usize, x0: usize, x1: usize) {
         let r = &mut self.rows[y];

@@ -32,6 +32,10 @@ fn main() {
     })
 }
 
+fn hb_cycles(hb: &Heartbeater) -> u64 {
+    hb.cycles()
+}
+
 fn run(args: &Args) -> anyhow::Result<()> {
     let cfg = vm_ipc::load_config(&args.config)?;
     let k = args.camera as usize;
@@ -55,7 +59,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let n = cfg.arm.joints.len();
     let mut last_seq = 0u64;
     let mut last_stamp = 0u64;
-    let mut dirty = camera_sim::DirtyTable::new(16);
+    let mut dirty = camera_sim::DirtyTable::new(64);
+    let mut fresh_buffers = 0u64;
     vm_ipc::enter_realtime();
     hb.beat(0, 0, 0, 0, [0.0; 4]); // ready
     tracing::debug!(camera = k, "ready");
@@ -86,6 +91,9 @@ fn run(args: &Args) -> anyhow::Result<()> {
             f.truth
         } else {
             let d = dirty.get(f.pixels.as_ptr() as usize);
+            if !d.is_valid() {
+                fresh_buffers += 1;
+            }
             renderer.render_reusing(&js.joint_rad[..n], goal, &mut f.pixels, d)
         };
         f.truth = truth;
@@ -102,8 +110,20 @@ fn run(args: &Args) -> anyhow::Result<()> {
             let _ = done.notify_with_custom_event_id(event);
         }
         hb.cycle();
-        hb.beat(last_seq, t_out - t_in, 0, 0, [0.0; 4]);
+        hb.beat(
+            last_seq,
+            t_out - t_in,
+            0,
+            0,
+            [fresh_buffers as f64, 0.0, 0.0, 0.0],
+        );
     }
+    tracing::debug!(
+        camera = k,
+        frames = hb_cycles(&hb),
+        fresh_buffers,
+        "stopped"
+    );
     drop(ipc);
     Ok(())
 }

@@ -136,3 +136,68 @@ impl Hardware {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg() -> Config {
+        Config::load(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../config/default.toml"
+        ))
+        .unwrap()
+    }
+
+    fn command(theta: &[f64]) -> JointCommand {
+        let mut c = JointCommand::zeroed();
+        c.n_joints = theta.len() as u32;
+        c.joint_rad[..theta.len()].copy_from_slice(theta);
+        c
+    }
+
+    #[test]
+    fn nan_and_out_of_range_commands_are_refused_counted_and_held() {
+        let mut hw = Hardware::new(&cfg(), &[0.1, 0.8, 1.2, 0.5]);
+        let held = hw
+            .tick(Some(&command(&[0.1, 0.8, 1.2, 0.5])), true, 1)
+            .joint_rad;
+        let s = hw.tick(Some(&command(&[0.1, f64::NAN, 1.2, 0.5])), true, 2);
+        assert_eq!(s.rejected_commands, 1);
+        assert_eq!(s.joint_rad, held, "held after a NaN command");
+        let s = hw.tick(Some(&command(&[0.1, 0.8, 9.0, 0.5])), true, 3);
+        assert_eq!(s.rejected_commands, 2, "9 rad is beyond the elbow's limits");
+        assert_eq!(s.joint_rad, held);
+        let s = hw.tick(Some(&command(&[0.1, 0.8, 1.2])), true, 4);
+        assert_eq!(s.rejected_commands, 3, "three joints for a four-joint arm");
+        // Clamping (online learning) takes the out-of-range one to the limit.
+        hw.set_clamp(true);
+        let s = hw.tick(Some(&command(&[0.1, 0.8, 9.0, 0.5])), true, 5);
+        assert_eq!(s.rejected_commands, 3);
+        assert!(s.joint_rad[2] > held[2], "moves towards the limit");
+        let s = hw.tick(Some(&command(&[0.1, 0.8, f64::NAN, 0.5])), true, 6);
+        assert_eq!(s.rejected_commands, 4, "NaN is refused even when clamping");
+    }
+
+    #[test]
+    fn a_missing_command_is_a_deadline_miss_once_the_loop_runs() {
+        let mut hw = Hardware::new(&cfg(), &[0.0; 4]);
+        assert_eq!(
+            hw.tick(None, false, 1).deadline_misses,
+            0,
+            "not before the loop closes"
+        );
+        assert_eq!(hw.tick(None, true, 2).deadline_misses, 1);
+    }
+
+    #[test]
+    fn start_poses_parse_or_say_why() {
+        assert_eq!(
+            parse_pose("0.1, -0.2,0.3,0", 4).unwrap()[..4],
+            [0.1, -0.2, 0.3, 0.0]
+        );
+        assert!(parse_pose("0.1,0.2", 4).is_err());
+        assert!(parse_pose("0.1,nan,0,0", 4).is_err());
+        assert!(parse_pose("a,b,c,d", 4).is_err());
+    }
+}

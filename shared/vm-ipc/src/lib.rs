@@ -75,6 +75,13 @@ impl Qos {
         publishers: 4,
         subscribers: 8,
     };
+    /// Camera frames: few readers (the tracker, the controller's planner),
+    /// so that each camera's pool of 256 KiB samples stays small.
+    pub const FRAME: Self = Self {
+        buffer: 2,
+        publishers: 2,
+        subscribers: 3,
+    };
     /// Reports and heartbeats the supervisor drains every few milliseconds.
     pub const REPORT: Self = Self {
         buffer: 1024,
@@ -88,6 +95,7 @@ pub fn qos_of(service: &str) -> Qos {
     use vm_msgs::service::*;
     match service {
         CYCLE_REPORT | TRACKER_REPORT | HEARTBEAT => Qos::REPORT,
+        s if CAMERA_FRAME.contains(&s) => Qos::FRAME,
         _ => Qos::CYCLE,
     }
 }
@@ -466,6 +474,11 @@ impl Heartbeater {
             cycles: 0,
             last_ns: 0,
         })
+    }
+
+    /// Cycles counted so far.
+    pub fn cycles(&self) -> u64 {
+        self.cycles
     }
 
     /// Counts one handled cycle.
