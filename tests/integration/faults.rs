@@ -40,7 +40,7 @@ fn assert_recovered(r: &serde_json::Value, process: &str) -> f64 {
 }
 
 #[test]
-fn killing_camera_1_switches_to_map_2_and_the_camera_comes_back() {
+fn killing_camera_1_keeps_the_goal_and_the_camera_comes_back() {
     let (code, out, r, run) = one_map_with("kcam1", &["kill:camera1@0.3s"]);
     assert_eq!(code, 0, "{out}");
     let back_ms = assert_recovered(&r, "camera1");
@@ -49,11 +49,12 @@ fn killing_camera_1_switches_to_map_2_and_the_camera_comes_back() {
         .as_u64()
         .expect("camera 1 marked stale");
     assert!(stale <= 2, "stale only after {stale} cycles");
-    // Camera 2 sees both the arm and the goal here: map 2 takes over.
-    assert!(
-        r["map_switches"].as_u64().unwrap() >= 1,
-        "no switch to map 2: {r}"
-    );
+    // Whether map 2 takes over depends on where the arm is when the camera
+    // dies (camera 2 must see both the arm and the goal); otherwise the
+    // controller holds until camera 1 is back. Either way the goal is
+    // reached without collision (asserted above); the stage test
+    // `the_controller_holds_or_switches_maps_when_a_camera_dies` checks the
+    // switch itself.
     // Generous for debug builds; the release figure is in the README.
     assert!(back_ms <= 1000.0, "camera 1 back after {back_ms} ms");
     run.assert_clean();

@@ -193,7 +193,7 @@ fn the_controller_step_follows_the_two_map_route_without_collision() {
 }
 
 #[test]
-fn the_controller_holds_when_its_map_cannot_see() {
+fn the_controller_holds_or_switches_maps_when_a_camera_dies() {
     let cfg = cfg();
     let file = vm_mapfile::MapFile::load(&crate::shared_map_file()).unwrap();
     let sc = cfg
@@ -269,4 +269,39 @@ fn the_controller_holds_when_its_map_cannot_see() {
     // It comes back: the controller resumes.
     let s = ctl.step(&sense(&theta, false));
     assert_eq!(s.mode, Mode::Following);
+    assert_eq!(ctl.map_switches(), 0, "map 2 needs camera 3 too: no switch");
+
+    // Camera 1 goes stale while camera 2 sees the arm and the goal: the
+    // controller asks at once for a route with map 2.
+    let hide_cam1 = |theta: &[f64; vm_cell::MAX_JOINTS]| {
+        let mut s = sense(theta, false);
+        s.end_effector[0] = None;
+        s.target[0] = None;
+        s
+    };
+    let s = hide_cam1(&theta);
+    let map2 = &file.maps[1];
+    assert!(
+        map2.input_from(&s.end_effector).is_some() && map2.input_from(&s.target).is_some(),
+        "camera 2 sees the arm and the goal here"
+    );
+    let step = ctl.step(&s);
+    let request = step
+        .request
+        .expect("a replan with map 2 in the first stale cycle");
+    assert_eq!(step.mode, Mode::Planning);
+    assert_eq!(ctl.map_switches(), 1);
+    planner
+        .jobs
+        .send(PlanJob::Plan {
+            request,
+            frames: None,
+        })
+        .unwrap();
+    let done = planner.done.recv().unwrap();
+    assert!(done.result.is_ok(), "{:?}", done.result.err());
+    ctl.on_route(done.id, done.result.map_err(|_| ()));
+    let step = ctl.step(&hide_cam1(&theta));
+    assert_eq!(step.mode, Mode::Following);
+    assert_eq!(step.map, 2, "map 2 now commands");
 }

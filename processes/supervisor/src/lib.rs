@@ -122,6 +122,9 @@ pub struct FaultReport {
     /// For a camera: cycles from the injection to the first cycle the
     /// tracker marked it stale.
     pub stale_after_cycles: Option<u64>,
+    /// Cycles from the injection to the first command from the other map
+    /// (the switch after a lost camera, planning included), if any.
+    pub map_switch_after_cycles: Option<u64>,
 }
 
 /// The JSON report of a run.
@@ -431,7 +434,9 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
             sched_priority: (g_rt as i32 - 1).max(1),
         };
         // SAFETY: plain syscall on the calling thread.
-        unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) };
+        // Reset on fork: the members start under normal scheduling and
+        // switch to real-time themselves once their set-up is done.
+        unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO | libc::SCHED_RESET_ON_FORK, &p) };
     }
     let ipc = Ipc::with_config("supervisor", &ipc_config)?;
     let cycle_reports = ipc.subscriber::<CycleReport>(service::CYCLE_REPORT)?;
@@ -489,6 +494,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                 restarted_after_ms: None,
                 recovered_after_ms: None,
                 stale_after_cycles: None,
+                map_switch_after_cycles: None,
             },
         })
         .collect();
@@ -554,6 +560,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                                 let c: usize = c.parse().expect("camera1..3");
                                 metrics.first_stale_seq[c - 1] = 0;
                             }
+                            metrics.first_map_change_seq = 0;
                             p.injected = Some((Instant::now(), metrics.last_seq, vm_ipc::now_ns()));
                             p.report.injected_s = since;
                             group.events.push(group::Event {
@@ -587,6 +594,10 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                             if s > 0 && p.report.stale_after_cycles.is_none() {
                                 p.report.stale_after_cycles = Some(s.saturating_sub(cycle));
                             }
+                        }
+                        let m = metrics.first_map_change_seq;
+                        if m > 0 && p.report.map_switch_after_cycles.is_none() {
+                            p.report.map_switch_after_cycles = Some(m.saturating_sub(cycle));
                         }
                         if let Some(r) = p.report.restarted_after_ms {
                             let back_ns = match cam {

@@ -184,13 +184,16 @@ fn main() {
                 for f in &r.faults {
                     let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0} ms"));
                     println!(
-                        "fault {}: detected after {}, restarted after {}, back after {}{}",
+                        "fault {}: detected after {}, restarted after {}, back after {}{}{}",
                         f.fault,
                         ms(f.detected_after_ms),
                         ms(f.restarted_after_ms),
                         ms(f.recovered_after_ms),
                         f.stale_after_cycles
-                            .map_or(String::new(), |c| format!(", stale after {c} cycle(s)"))
+                            .map_or(String::new(), |c| format!(", stale after {c} cycle(s)")),
+                        f.map_switch_after_cycles.map_or(String::new(), |c| format!(
+                            ", map switched after {c} cycle(s)"
+                        ))
                     );
                 }
                 if r.map_switches > 0 {

@@ -120,6 +120,11 @@ pub struct Metrics {
     pub last_closed_ns: u64,
     /// When each camera last delivered a frame the loop used, ns.
     pub camera_seen_ns: [u64; NUM_CAMERAS],
+    /// The map of the last command (0: holding or none yet).
+    pub last_map: u32,
+    /// The first cycle whose command came from another map than the one
+    /// before, since it was last reset (0: none).
+    pub first_map_change_seq: u64,
     /// The first cycle each camera was stale in since it was last reset
     /// (0: none).
     pub first_stale_seq: [u64; NUM_CAMERAS],
@@ -148,6 +153,12 @@ impl Metrics {
         }
         self.last_joint_rad = Some(pose);
         self.last_seq = r.header.seq;
+        if r.map != 0 {
+            if self.last_map != 0 && r.map != self.last_map && self.first_map_change_seq == 0 {
+                self.first_map_change_seq = r.header.seq;
+            }
+            self.last_map = r.map;
+        }
         if t.command_in_ns > 0 {
             self.last_closed_ns = t.command_in_ns;
         }

@@ -626,5 +626,6 @@ pub fn enter_realtime() -> bool {
         sched_priority: prio,
     };
     // SAFETY: plain syscall on the calling thread.
-    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) == 0 }
+    // Reset on fork: threads started later (a planner) run normally.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO | libc::SCHED_RESET_ON_FORK, &p) == 0 }
 }
