@@ -119,8 +119,8 @@ pub struct FaultReport {
     /// How long until it was back in the loop (a camera's frames used
     /// again, or the loop closed again), ms.
     pub recovered_after_ms: Option<f64>,
-    /// For a camera: cycles from the injection to the first cycle the
-    /// tracker marked it stale.
+    /// For a camera: the first cycle the tracker marked it stale, counting
+    /// the first cycle that began after the injection as 1.
     pub stale_after_cycles: Option<u64>,
     /// Cycles from the injection to the first command from the other map
     /// (the switch after a lost camera, planning included), if any.
@@ -561,6 +561,8 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                                 metrics.first_stale_seq[c - 1] = 0;
                             }
                             metrics.first_map_change_seq = 0;
+                            metrics.watch_after_ns = vm_ipc::now_ns();
+                            metrics.first_cycle_after = 0;
                             p.injected = Some((Instant::now(), metrics.last_seq, vm_ipc::now_ns()));
                             p.report.injected_s = since;
                             group.events.push(group::Event {
@@ -590,14 +592,18 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                             .strip_prefix("camera")
                             .and_then(|c| c.parse::<usize>().ok());
                         if let Some(c) = cam {
+                            // Counted from the first cycle that began after
+                            // the kill (that one is cycle 1).
                             let s = metrics.first_stale_seq[c - 1];
-                            if s > 0 && p.report.stale_after_cycles.is_none() {
-                                p.report.stale_after_cycles = Some(s.saturating_sub(cycle));
+                            let first = metrics.first_cycle_after;
+                            if s > 0 && first > 0 && p.report.stale_after_cycles.is_none() {
+                                p.report.stale_after_cycles = Some(s.saturating_sub(first) + 1);
                             }
                         }
                         let m = metrics.first_map_change_seq;
+                        let first = metrics.first_cycle_after.max(cycle);
                         if m > 0 && p.report.map_switch_after_cycles.is_none() {
-                            p.report.map_switch_after_cycles = Some(m.saturating_sub(cycle));
+                            p.report.map_switch_after_cycles = Some(m.saturating_sub(first) + 1);
                         }
                         if let Some(r) = p.report.restarted_after_ms {
                             let back_ns = match cam {
@@ -747,7 +753,11 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
     let final_error_px = match (&metrics.last_joint_rad, current) {
         (Some(theta), Some(goal)) => {
             let cell = visuomotor::setup::build_cell(&cfg);
-            let map = if last_map_seen == 0 { 1 } else { last_map_seen };
+            // In the cameras of the map that gave the last command.
+            let map = match (metrics.last_map, last_map_seen) {
+                (0, 0) => 1,
+                (0, m) | (m, _) => m,
+            };
             let cams = cfg.som.map_cameras[map as usize - 1];
             visuomotor::eval::true_error_px(&cell, theta, goal, cams)
         }

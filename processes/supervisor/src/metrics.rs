@@ -120,6 +120,11 @@ pub struct Metrics {
     pub last_closed_ns: u64,
     /// When each camera last delivered a frame the loop used, ns.
     pub camera_seen_ns: [u64; NUM_CAMERAS],
+    /// Watch for the first cycle whose `JointState` was sent after this
+    /// instant, ns (0: not watching).
+    pub watch_after_ns: u64,
+    /// That cycle (0: not yet).
+    pub first_cycle_after: u64,
     /// The map of the last command (0: holding or none yet).
     pub last_map: u32,
     /// The first cycle whose command came from another map than the one
@@ -153,6 +158,12 @@ impl Metrics {
         }
         self.last_joint_rad = Some(pose);
         self.last_seq = r.header.seq;
+        if self.watch_after_ns > 0
+            && self.first_cycle_after == 0
+            && t.state_sent_ns > self.watch_after_ns
+        {
+            self.first_cycle_after = r.header.seq;
+        }
         if r.map != 0 {
             if self.last_map != 0 && r.map != self.last_map && self.first_map_change_seq == 0 {
                 self.first_map_change_seq = r.header.seq;
