@@ -60,17 +60,23 @@ impl Acc {
         self.border |= x == 0 || y == 0 || x == SIDE as u64 - 1 || y == SIDE as u64 - 1;
     }
 
-    /// Marks a cut if the fully covered pixel at `i` has an obstacle pixel
-    /// as a 4-neighbour.
+    /// Notes the 4-neighbours of the fully covered pixel at `i` that hide
+    /// the marker (an obstacle; for the target, the end-effector marker).
     #[inline]
     fn check_cut(&mut self, pixels: &[u8], i: usize, code: u8) {
         if code & 0x3f != 0x3f {
             return;
         }
         let (x, y) = (i % SIDE, i / SIDE);
-        let o = pixel::OBSTACLE;
+        // What can hide this marker: an obstacle; for the target also the
+        // end-effector marker, which is drawn over it.
+        let target = code >= pixel::TARGET_BASE;
+        let hides = |n: u8| {
+            n == pixel::OBSTACLE
+                || (target && (pixel::END_EFFECTOR_BASE..pixel::TARGET_BASE).contains(&n))
+        };
         let mut note = |nx: usize, ny: usize| {
-            if pixels[ny * SIDE + nx] == o && self.edges < EDGE_SLOTS {
+            if hides(pixels[ny * SIDE + nx]) && self.edges < EDGE_SLOTS {
                 self.edge[self.edges] = (nx as u16, ny as u16);
                 self.edges += 1;
             }
