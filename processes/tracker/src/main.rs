@@ -43,6 +43,32 @@ struct Cycle {
     exec_ns: u64,
 }
 
+/// Publishes a cycle's observation and report; returns its seq and stamp.
+fn publish(
+    mut k: Cycle,
+    observations: &vm_ipc::Pub<Observation>,
+    reports: &vm_ipc::Pub<TrackerReport>,
+    done: &vm_ipc::Notify,
+    hb: &mut Heartbeater,
+) -> (u64, u64) {
+    let t_out = now_ns();
+    k.obs.header = Header::new(Sender::Tracker, k.seq, t_out);
+    k.obs.header.input_ns = k.obs.trace.tracker_in_ns;
+    k.obs.trace.tracker_sent_ns = t_out;
+    k.obs.trace.tracker_exec_ns = k.exec_ns;
+    if vm_ipc::send(observations, k.obs) {
+        let _ = done.notify();
+    }
+    k.report.header = Header::new(Sender::Tracker, k.seq, t_out);
+    k.report.stale_mask = (0..NUM_CAMERAS)
+        .filter(|&c| !k.have[c])
+        .fold(0, |m, c| m | (1 << c));
+    vm_ipc::send(reports, k.report);
+    hb.cycle();
+    hb.beat(k.seq, k.exec_ns, k.report.stale_mask, 0, [0.0; 4]);
+    (k.seq, k.stamp)
+}
+
 fn run(args: &Args) -> anyhow::Result<()> {
     let cfg = vm_ipc::load_config(&args.config)?;
     let term = Termination::install();
@@ -98,7 +124,13 @@ fn run(args: &Args) -> anyhow::Result<()> {
                     continue;
                 }
                 if cur.as_ref().is_none_or(|k| stamp > k.stamp) {
-                    // A newer cycle began; an unfinished older one is dropped.
+                    // A newer cycle began before the older one was complete
+                    // (this process was held up past its deadline): publish
+                    // the older one as it is, its missing cameras stale.
+                    if let Some(old) = cur.take() {
+                        (published, published_stamp) =
+                            publish(old, &observations, &reports, &done, &mut hb);
+                    }
                     cur = Some(Cycle {
                         seq,
                         stamp,
@@ -142,24 +174,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
             None => false,
         };
         if ready {
-            let mut k = cur.take().expect("ready");
-            let t_out = now_ns();
-            k.obs.header = Header::new(Sender::Tracker, k.seq, t_out);
-            k.obs.header.input_ns = k.obs.trace.tracker_in_ns;
-            k.obs.trace.tracker_sent_ns = t_out;
-            k.obs.trace.tracker_exec_ns = k.exec_ns;
-            if vm_ipc::send(&observations, k.obs) {
-                let _ = done.notify();
-            }
-            published = k.seq;
-            published_stamp = k.stamp;
-            k.report.header = Header::new(Sender::Tracker, k.seq, t_out);
-            k.report.stale_mask = (0..NUM_CAMERAS)
-                .filter(|&c| !k.have[c])
-                .fold(0, |m, c| m | (1 << c));
-            vm_ipc::send(&reports, k.report);
-            hb.cycle();
-            hb.beat(k.seq, k.exec_ns, k.report.stale_mask, 0, [0.0; 4]);
+            let k = cur.take().expect("ready");
+            (published, published_stamp) = publish(k, &observations, &reports, &done, &mut hb);
         } else {
             hb.keep_alive(published, 5_000_000);
         }
