@@ -17,6 +17,10 @@ use std::sync::Arc;
 use vm_cell::{Sighting, MAX_JOINTS, NUM_CAMERAS};
 use vm_som::{InVec, JointVec, Map, OutputParams, Ranking};
 
+/// At a handover between maps, at most this many mid-targets in a row may
+/// lack a counterpart in the other map's space.
+const MAX_SKIPPED: usize = 2;
+
 /// What the controller does, as reported in its heartbeat.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {
@@ -268,8 +272,13 @@ impl Controller {
             self.follow(s);
         }
         // The active map has lost sight (a camera is stale or the marker
-        // hidden): if the other map sees both the end effector and the goal,
-        // replan with it from here; otherwise keep holding.
+        // hidden). If the other map sees the end effector and knows the rest
+        // of the planned path (through the database), it takes over at once;
+        // else, if it sees the end effector and the goal, it replans from
+        // here; otherwise the command stays frozen.
+        if request.is_none() && self.mode == Mode::Holding && self.pending.is_none() {
+            self.hand_over(s);
+        }
         if request.is_none() && self.mode == Mode::Holding && self.pending.is_none() {
             if let Some(active) = self.active_map() {
                 let other = 1 - active;
@@ -307,6 +316,49 @@ impl Controller {
             error_px: self.error_px,
             request,
         }
+    }
+
+    /// Switches the current leg to the other map if that map sees the end
+    /// effector and every remaining mid-target has a counterpart in its
+    /// space. No allocation: the two sets of mid-targets swap in place.
+    fn hand_over(&mut self, s: &Sensed) {
+        let Some(active) = self.active_map() else {
+            return;
+        };
+        let other = 1 - active;
+        if self.maps[other].input_from(&s.end_effector).is_none() {
+            return;
+        }
+        let (leg_i, mid) = (self.leg, self.mid);
+        let Some(leg) = self.route.as_mut().and_then(|r| r.legs.get_mut(leg_i)) else {
+            return;
+        };
+        let n = leg.mids.len();
+        if leg.alt_mids.len() != n || leg.alt_mids[n - 1].is_none() {
+            return;
+        }
+        // A mid-target the other map's cameras did not see when it was
+        // learned is skipped for the next one, but no more than
+        // MAX_SKIPPED in a row: the mid-targets are a few pixels apart, and
+        // the path between the rest stays close to the planned one.
+        let mut gap = 0;
+        for a in &leg.alt_mids[mid..] {
+            gap = if a.is_none() { gap + 1 } else { 0 };
+            if gap > MAX_SKIPPED {
+                return;
+            }
+        }
+        let mut next = leg.alt_mids[n - 1].expect("checked above");
+        for i in (mid..n).rev() {
+            let alt = leg.alt_mids[i].unwrap_or(next);
+            next = alt;
+            leg.alt_mids[i] = Some(leg.mids[i]);
+            leg.mids[i] = alt;
+        }
+        leg.map = other;
+        self.switches += 1;
+        self.set_aim_from_output();
+        self.mode = Mode::Following;
     }
 
     fn follow(&mut self, s: &Sensed) {

@@ -85,6 +85,12 @@ pub struct Leg {
     pub path: Vec<[f64; 2]>,
     /// The potential it was planned on.
     pub potential: Potential,
+    /// The same mid-targets in the other map's space, where the database
+    /// knows them (every mid-target is an example target, seen by all the
+    /// cameras that saw it when it was learned; the goal is as the cameras
+    /// saw it): if a camera of this map dies, the other map can take over
+    /// the planned path at once, without replanning.
+    pub alt_mids: Vec<Option<[f64; 4]>>,
 }
 
 /// A route: one leg, or two with a changeover at `middle`.
@@ -170,6 +176,7 @@ fn plan_segment(
         mids,
         path: path.points,
         potential,
+        alt_mids: Vec::new(),
     })
 }
 
@@ -187,12 +194,44 @@ fn plan_leg(
     let cams = maps[m].cameras();
     let unseen = || format!("map {} does not see both ends of the segment", m + 1);
     let from = vm_som::input_from(cams, from).ok_or_else(unseen)?;
-    let to = vm_som::input_from(cams, to).ok_or_else(unseen)?;
+    let to_4d = vm_som::input_from(cams, to).ok_or_else(unseen)?;
     let second = if cams[0] == first { cams[1] } else { cams[0] };
-    plan_segment(ctx, p, m, &maps[m], first, &from, &to).or_else(|e1| {
-        plan_segment(ctx, p, m, &maps[m], second, &from, &to)
+    let mut leg = plan_segment(ctx, p, m, &maps[m], first, &from, &to_4d).or_else(|e1| {
+        plan_segment(ctx, p, m, &maps[m], second, &from, &to_4d)
             .map_err(|e2| format!("{e1}; then {e2}"))
-    })
+    })?;
+    leg.alt_mids = alternate_mids(ctx, maps, m, &leg.mids, to);
+    Ok(leg)
+}
+
+/// The mid-targets of a leg of map `m` in the other map's space: each
+/// example's sightings in the other map's cameras, looked up in the
+/// database (the mid-targets are copies of example points); the goal's from
+/// the goal sightings.
+fn alternate_mids(
+    ctx: &RouteContext,
+    maps: &[Map; 2],
+    m: usize,
+    mids: &[[f64; 4]],
+    goal: &[Sighting; NUM_CAMERAS],
+) -> Vec<Option<[f64; 4]>> {
+    let (cams, other) = (maps[m].cameras(), maps[1 - m].cameras());
+    let four = |v: &[Sighting; NUM_CAMERAS], c: [usize; 2]| -> Option<[f64; 4]> {
+        let (a, b) = (v[c[0]]?, v[c[1]]?);
+        Some([a[0], a[1], b[0], b[1]])
+    };
+    mids.iter()
+        .enumerate()
+        .map(|(i, q)| {
+            if i + 1 == mids.len() {
+                return four(goal, other);
+            }
+            ctx.database
+                .iter()
+                .find(|v| four(&v.image, cams) == Some(*q))
+                .and_then(|v| four(&v.image, other))
+        })
+        .collect()
 }
 
 /// Plans a collision-free route from the end effector's sightings `s` to
