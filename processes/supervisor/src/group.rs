@@ -38,6 +38,9 @@ pub struct Policy {
     pub grace: Duration,
     /// `SCHED_FIFO` priority of the members (0: normal scheduling).
     pub realtime_priority: i32,
+    /// For this long after a (re)start the heartbeat deadline is at least
+    /// this long.
+    pub startup_grace: Duration,
 }
 
 /// What happened to a member, for the report.
@@ -234,10 +237,18 @@ impl Group {
                         Ok(Some(status)) => lost = Some(("exited".into(), status.to_string())),
                         Ok(None) => {
                             let silent = now.duration_since(m.last_seen);
-                            let limit = if m.ready {
-                                self.policy.heartbeat_deadline
-                            } else {
+                            // Just after start-up a member may stall once
+                            // (after a killed run, its first sends clear the
+                            // dead ports iceoryx2 still lists): a longer
+                            // deadline applies for the start-up grace.
+                            let limit = if !m.ready {
                                 self.policy.ready_timeout
+                            } else if now.duration_since(m.started) < self.policy.startup_grace {
+                                self.policy
+                                    .heartbeat_deadline
+                                    .max(self.policy.startup_grace)
+                            } else {
+                                self.policy.heartbeat_deadline
                             };
                             if silent > limit {
                                 kill_group(child.id(), libc::SIGKILL);

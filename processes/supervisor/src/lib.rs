@@ -419,6 +419,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         ready_timeout: Duration::from_secs_f64(g.ready_timeout_s),
         grace: Duration::from_millis(g.stop_grace_ms),
         realtime_priority: g.realtime_priority as i32,
+        startup_grace: Duration::from_millis(g.startup_grace_ms),
     };
     let realtime = g.realtime_priority > 0 && vm_ipc::realtime_allowed(g.realtime_priority as i32);
     if g.realtime_priority > 0 && !realtime && opts.verbose {

@@ -43,6 +43,7 @@ pub struct RawGroup {
     pub max_restarts: u32,
     pub restart_window_s: f64,
     pub realtime_priority: u32,
+    pub startup_grace_ms: u64,
 }
 
 impl Default for RawGroup {
@@ -66,6 +67,7 @@ impl Default for RawGroup {
             max_restarts: 5,
             restart_window_s: 10.0,
             realtime_priority: 10,
+            startup_grace_ms: 300,
         }
     }
 }

@@ -79,6 +79,9 @@ pub struct GroupConfig {
     /// `SCHED_FIFO` priority of the members where allowed (0: normal
     /// scheduling).
     pub realtime_priority: u32,
+    /// For this long after a member's (re)start, its heartbeat deadline is
+    /// at least this long, ms.
+    pub startup_grace_ms: u64,
 }
 
 /// Image-space planning settings.
@@ -425,6 +428,12 @@ fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
             0.0,
             99.0,
         )? as u32,
+        startup_grace_ms: range(
+            "group.startup_grace_ms",
+            g.startup_grace_ms as f64,
+            0.0,
+            60_000.0,
+        )? as u64,
     })
 }
 
