@@ -1,6 +1,8 @@
 //! Integration tests: the learner against the real simulated cell, the
 //! planner, the process group's stages without IPC, and the group itself.
 
+#[path = "../common/control.rs"]
+mod control;
 mod faults;
 mod group;
 mod learning;

@@ -3,9 +3,9 @@
 //! simulated cell.
 
 use rand::{Rng, SeedableRng};
-use std::sync::Arc;
-use vm_control::{ControlParams, Controller, Mode, PlanJob, PlannerThread, RouteContext, Sensed};
-use vm_msgs::{pixel, FRAME_PIXELS};
+
+use vm_control::{Mode, PlanJob, Sensed};
+use vm_msgs::FRAME_PIXELS;
 use vm_world::{Arm, Camera, Scene, Servo, Vec3};
 
 fn cfg() -> vm_config::Config {
@@ -102,7 +102,6 @@ fn tracker_centroids_are_subpixel_and_partial_markers_are_flagged() {
         }
     }
     assert!(flagged > 0, "no partial marker was flagged");
-    let _ = pixel::OBSTACLE;
 }
 
 #[test]
@@ -119,27 +118,8 @@ fn the_controller_step_follows_the_two_map_route_without_collision() {
     let start = supervisor::start_pose(&cfg, &file, sc.start_m).unwrap();
     let n = cfg.arm.joints.len();
     let period_s = cfg.group.period_us as f64 * 1e-6;
-    let params = ControlParams {
-        output: cfg.som.output,
-        feedback_steps: cfg.planner.feedback_steps,
-        reach_tolerance_px: cfg.planner.reach_tolerance_px,
-        max_step_rad: cfg.group.controller_max_joint_speed_radps * period_s,
-        settle_rad: cfg.group.controller_settle_rad,
-        goal_change_px: cfg.group.goal_change_px,
-    };
-    let raw = [0, 1, 2].map(|c| visuomotor::plan::obstacle_mask(&cell, c));
     let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
-    let ctx = RouteContext::new(raw, cams, &file.database, cfg.planner.margin_px);
-    let maps = Arc::new(file.maps.clone());
-    let planner = PlannerThread::spawn(
-        maps.clone(),
-        ctx,
-        visuomotor::plan::route_params(&cfg.planner),
-        512,
-        pixel::OBSTACLE,
-        None,
-    );
-    let mut ctl = Controller::new(maps, n, params);
+    let (mut ctl, planner) = crate::control::controller(&cfg, &file, cfg.control_params());
     let mut vmax = [0.0; vm_cell::MAX_JOINTS];
     vmax[..n].fill(cfg.group.servo_max_velocity_radps);
     let mut servo = Servo::new(cell.arm().clone(), vmax, 0.02, &start[..n]);
@@ -205,27 +185,7 @@ fn the_controller_holds_or_switches_maps_when_a_camera_dies() {
     let cell = visuomotor::setup::build_cell(&cfg);
     let start = supervisor::start_pose(&cfg, &file, sc.start_m).unwrap();
     let n = cfg.arm.joints.len();
-    let params = ControlParams {
-        output: cfg.som.output,
-        feedback_steps: 2,
-        reach_tolerance_px: 0.5,
-        max_step_rad: 1e-3,
-        settle_rad: 3e-4,
-        goal_change_px: 3.0,
-    };
-    let raw = [0, 1, 2].map(|c| visuomotor::plan::obstacle_mask(&cell, c));
-    let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
-    let ctx = RouteContext::new(raw, cams, &file.database, cfg.planner.margin_px);
-    let maps = Arc::new(file.maps.clone());
-    let planner = PlannerThread::spawn(
-        maps.clone(),
-        ctx,
-        visuomotor::plan::route_params(&cfg.planner),
-        512,
-        pixel::OBSTACLE,
-        None,
-    );
-    let mut ctl = Controller::new(maps, n, params);
+    let (mut ctl, planner) = crate::control::controller(&cfg, &file, crate::control::careful(&cfg));
     let mut theta = [0.0; vm_cell::MAX_JOINTS];
     theta[..n].copy_from_slice(&start[..n]);
     let sense = |theta: &[f64; vm_cell::MAX_JOINTS], hide_top: bool| {

@@ -4,10 +4,10 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::Arc;
+
 use vm_cell::MAX_JOINTS;
-use vm_control::{ControlParams, Controller, PlanJob, PlannerThread, RouteContext, Sensed};
-use vm_msgs::{pixel, JointCommand, Sender, FRAME_PIXELS};
+use vm_control::{PlanJob, Sensed};
+use vm_msgs::{JointCommand, Sender, FRAME_PIXELS};
 use vm_world::{Arm, Camera, Scene, Vec3};
 
 struct Counting;
@@ -32,6 +32,9 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
+
+#[path = "../common/control.rs"]
+mod control;
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -120,27 +123,7 @@ fn the_controller_step_does_not_allocate_while_following() {
         .clone();
     let start = supervisor::start_pose(&cfg, &file, sc.start_m).unwrap();
     let n = cfg.arm.joints.len();
-    let params = ControlParams {
-        output: cfg.som.output,
-        feedback_steps: 2,
-        reach_tolerance_px: 0.5,
-        max_step_rad: 1e-3,
-        settle_rad: 3e-4,
-        goal_change_px: 3.0,
-    };
-    let raw = [0, 1, 2].map(|c| visuomotor::plan::obstacle_mask(&cell, c));
-    let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
-    let ctx = RouteContext::new(raw, cams, &file.database, cfg.planner.margin_px);
-    let maps = Arc::new(file.maps.clone());
-    let planner = PlannerThread::spawn(
-        maps.clone(),
-        ctx,
-        visuomotor::plan::route_params(&cfg.planner),
-        512,
-        pixel::OBSTACLE,
-        None,
-    );
-    let mut ctl = Controller::new(maps, n, params);
+    let (mut ctl, planner) = control::controller(&cfg, &file, control::careful(&cfg));
     let mut theta = [0.0; MAX_JOINTS];
     theta[..n].copy_from_slice(&start[..n]);
     let goal = cell.see_point(sc.goal_m);

@@ -32,15 +32,11 @@ fn main() {
     })
 }
 
-fn hb_cycles(hb: &Heartbeater) -> u64 {
-    hb.cycles()
-}
-
 fn run(args: &Args) -> anyhow::Result<()> {
     let cfg = vm_ipc::load_config(&args.config)?;
     let k = args.camera as usize;
     let term = Termination::install();
-    let parent = ParentWatch::new();
+    let mut parent = ParentWatch::new();
     let camera = Camera::new(cfg.cameras[k - 1].clone());
     let renderer = camera_sim::Renderer::new(
         camera,
@@ -118,12 +114,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
             [fresh_buffers as f64, 0.0, 0.0, 0.0],
         );
     }
-    tracing::debug!(
-        camera = k,
-        frames = hb_cycles(&hb),
-        fresh_buffers,
-        "stopped"
-    );
+    tracing::debug!(camera = k, frames = hb.cycles(), fresh_buffers, "stopped");
     drop(ipc);
     Ok(())
 }

@@ -5,7 +5,7 @@
 use vm_cell::MAX_JOINTS;
 use vm_config::Config;
 use vm_msgs::{Header, JointCommand, JointState, Sender};
-use vm_world::{Arm, Camera, Scene, Servo, SimCell};
+use vm_world::{Arm, Camera, Refusal, Scene, Servo, SimCell, TickInput};
 
 /// The simulated hardware.
 pub struct Hardware {
@@ -91,33 +91,25 @@ impl Hardware {
         count_miss: bool,
         seq: u64,
     ) -> JointState {
-        let tick = match command {
-            Some(c) => {
-                if c.validate(self.n).is_err() {
-                    // Counted as refused; NaN never reaches the servo.
-                    let bad = [f64::NAN; MAX_JOINTS];
-                    self.servo.step(Some(&bad[..self.n]), self.dt_s)
-                } else if self.clamp {
-                    let t = self.cell.arm().clamped(&c.joint_rad[..self.n]);
-                    self.servo.step(Some(&t[..self.n]), self.dt_s)
-                } else {
-                    self.servo.step(Some(&c.joint_rad[..self.n]), self.dt_s)
+        let clamped;
+        let input = match command {
+            Some(c) => match c.validate(self.n) {
+                // A malformed message never reaches the servo as angles.
+                Err(vm_msgs::Invalid::Count("n_joints", k)) => {
+                    TickInput::Refused(Refusal::WrongJointCount(k as usize))
                 }
-            }
-            None if count_miss => self.servo.step(None, self.dt_s),
-            None => {
-                // Before the loop closes: hold without counting a miss.
-                let hold: [f64; MAX_JOINTS] = {
-                    let mut h = [0.0; MAX_JOINTS];
-                    h[..self.n].copy_from_slice(self.servo.joint_rad());
-                    h
-                };
-                let misses = self.servo.deadline_misses();
-                let t = self.servo.step(Some(&hold[..self.n]), self.dt_s);
-                debug_assert_eq!(misses, self.servo.deadline_misses());
-                t
-            }
+                Err(_) => TickInput::Refused(Refusal::Malformed),
+                Ok(()) if self.clamp => {
+                    clamped = self.cell.arm().clamped(&c.joint_rad[..self.n]);
+                    TickInput::Command(&clamped[..self.n])
+                }
+                Ok(()) => TickInput::Command(&c.joint_rad[..self.n]),
+            },
+            None if count_miss => TickInput::Missed,
+            // Before the loop closes: hold, count nothing.
+            None => TickInput::Idle,
         };
+        let tick = self.servo.tick(input, self.dt_s);
         let mut clearance = [f64::INFINITY; MAX_JOINTS];
         self.cell
             .link_clearances(&tick.joint_rad[..self.n], &mut clearance);

@@ -55,7 +55,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         None => [0.0; MAX_JOINTS],
     };
     let term = Termination::install();
-    let parent = ParentWatch::new();
+    let mut parent = ParentWatch::new();
     let mut cfg = cfg;
     if let Some(v) = args.max_velocity_degps {
         if !(v > 0.0 && v <= 36_000.0) {

@@ -1,80 +1,12 @@
 //! `servo_sim` on bad input: one line on stderr naming the problem, exit code 2;
-//! `--help` explains itself.
+//! `--help` explains itself. The shared tests are in `processes/cli_common.rs`.
 
-use std::process::Command;
+const BIN: &str = env!("CARGO_BIN_EXE_servo_sim");
+const NAME: &str = "servo_sim";
+const ARGS: &[&str] = &[];
+const HELP: &[&str] = &["--help"];
 
-fn run(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_servo_sim"))
-        .args(args)
-        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
-        .env("VM_IPC_PREFIX", format!("vmcli{}_", std::process::id()))
-        .output()
-        .expect("runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn bad_config(name: &str, old: &str, new: &str) -> String {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../config/default.toml"
-    ))
-    .unwrap();
-    assert!(text.contains(old), "default config lacks {old:?}");
-    let dir = std::env::temp_dir().join(format!("vm-cli-servo_sim-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join(name);
-    std::fs::write(&path, text.replacen(old, new, 1)).unwrap();
-    path.display().to_string()
-}
-
-#[test]
-fn help_explains_the_process() {
-    let (code, out, _) = run(&["--help"]);
-    assert_eq!(code, 0);
-    assert!(out.contains("--config"), "{out}");
-}
-
-#[test]
-fn bad_config_values_exit_2_with_one_line_naming_the_field() {
-    for (old, new, field) in [
-        ("period_us = 1000", "period_us = 0", "group.period_us"),
-        ("d0_m = 0.05", "d0_m = nan", "som.d0_m"),
-        (
-            "resolution_px = [512, 512]",
-            "resolution_px = [640, 480]",
-            "resolution_px",
-        ),
-        ("[training]", "[training]\nbogus = 1", "bogus"),
-    ] {
-        let cfg = bad_config("bad.toml", old, new);
-        let mut args: Vec<&str> = vec![];
-        args.extend(["--config", cfg.as_str()]);
-        let (code, _, err) = run(&args);
-        assert_eq!(code, 2, "{field}: {err}");
-        assert!(err.contains(field), "{field}: {err}");
-        assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
-    }
-}
-
-#[test]
-fn a_missing_config_exits_2() {
-    let mut args: Vec<&str> = vec![];
-    args.extend(["--config", "/nonexistent/cell.toml"]);
-    let (code, _, err) = run(&args);
-    assert_eq!(code, 2, "{err}");
-    assert!(err.contains("/nonexistent/cell.toml"), "{err}");
-}
-
-#[test]
-fn a_bad_command_line_value_exits_2() {
-    let (code, _, err) = run(&["--no-such-flag"]);
-    assert_eq!(code, 2, "{err}");
-    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
-}
+include!("../../cli_common.rs");
 
 #[test]
 fn a_bad_start_pose_exits_2() {

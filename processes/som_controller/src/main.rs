@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 use vm_cell::{Sighting, MAX_JOINTS, NUM_CAMERAS};
-use vm_control::{ControlParams, Controller, Mode, PlanJob, PlannerThread, RouteContext, Sensed};
+use vm_control::{Controller, Mode, PlanJob, PlannerThread, RouteContext, Sensed};
 use vm_ipc::{now_ns, BadInput, Heartbeater, Ipc, ParentWatch, Termination};
 use vm_msgs::{
     controller_state as cs, pixel, service, CameraFrame, Header, JointCommand, JointState,
@@ -60,6 +60,90 @@ fn main() {
     })
 }
 
+/// The controller's side of the cycle: wait for the next `Observation`
+/// (newer by its JointState's stamp, as a restarted servo counts from 0),
+/// pair it with the latest `JointState`, and answer with the command.
+struct CycleIo {
+    observations: vm_ipc::Sub<Observation>,
+    wake: vm_ipc::Listen,
+    states: vm_ipc::Sub<JointState>,
+    commands: vm_ipc::Pub<JointCommand>,
+    done: vm_ipc::Notify,
+    hb: Heartbeater,
+    joint_state: Option<JointState>,
+    n: usize,
+    seq: u64,
+    last_stamp: u64,
+}
+
+impl CycleIo {
+    fn open(ipc: &Ipc, n: usize) -> anyhow::Result<Self> {
+        Ok(Self {
+            observations: ipc.subscriber::<Observation>(service::OBSERVATION)?,
+            wake: ipc.listener(service::event::OBSERVATION)?,
+            states: ipc.subscriber::<JointState>(service::JOINT_STATE)?,
+            commands: ipc.publisher::<JointCommand>(service::JOINT_COMMAND)?,
+            done: ipc.notifier(service::event::JOINT_COMMAND)?,
+            hb: Heartbeater::new(ipc, Sender::Controller)?,
+            joint_state: None,
+            n,
+            seq: 0,
+            last_stamp: 0,
+        })
+    }
+
+    /// The next observation, when it was received, and the arm's joint
+    /// state if there is one for this arm; `None` after a quiet 5 ms (a
+    /// keep-alive heartbeat went out) or for a stale or invalid sample.
+    fn next(&mut self) -> Option<(Observation, u64, Option<JointState>)> {
+        if !vm_ipc::wait_event(&self.wake, Duration::from_millis(5)) {
+            self.hb.keep_alive(self.seq, 5_000_000);
+            return None;
+        }
+        let obs = vm_ipc::latest(&self.observations)?;
+        let t_in = now_ns();
+        if let Some(js) = vm_ipc::latest(&self.states) {
+            self.joint_state = Some(js);
+        }
+        if obs.validate().is_err() || obs.trace.state_sent_ns <= self.last_stamp {
+            return None;
+        }
+        self.seq = obs.header.seq;
+        self.last_stamp = obs.trace.state_sent_ns;
+        let js = self.joint_state.filter(|js| js.n_joints as usize == self.n);
+        Some((obs, t_in, js))
+    }
+
+    /// Sends the command for `obs` and a heartbeat with `state`, `map` and
+    /// `values`.
+    fn answer(
+        &mut self,
+        obs: &Observation,
+        t_in: u64,
+        joint_rad: [f64; MAX_JOINTS],
+        map: u32,
+        state: u32,
+        values: [f64; 4],
+    ) {
+        let mut cmd = JointCommand::zeroed();
+        cmd.trace = obs.trace;
+        cmd.trace.controller_in_ns = t_in;
+        cmd.n_joints = self.n as u32;
+        cmd.joint_rad[..self.n].copy_from_slice(&joint_rad[..self.n]);
+        cmd.map = map;
+        let t_out = now_ns();
+        cmd.trace.controller_sent_ns = t_out;
+        cmd.trace.controller_exec_ns = t_out - t_in;
+        cmd.header = Header::new(Sender::Controller, self.seq, t_out);
+        cmd.header.input_ns = t_in;
+        if vm_ipc::send(&self.commands, cmd) {
+            let _ = self.done.notify();
+        }
+        self.hb.cycle();
+        self.hb.beat(self.seq, t_out - t_in, state, map, values);
+    }
+}
+
 fn mode_code(m: Mode) -> u32 {
     match m {
         Mode::Idle => cs::IDLE,
@@ -88,16 +172,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
         ))));
     }
     let term = Termination::install();
-    let parent = ParentWatch::new();
-    let period_s = cfg.group.period_us as f64 * 1e-6;
-    let params = ControlParams {
-        output: cfg.som.output,
-        feedback_steps: cfg.planner.feedback_steps,
-        reach_tolerance_px: cfg.planner.reach_tolerance_px,
-        max_step_rad: cfg.group.controller_max_joint_speed_radps * period_s,
-        settle_rad: cfg.group.controller_settle_rad,
-        goal_change_px: cfg.group.goal_change_px,
-    };
+    let mut parent = ParentWatch::new();
+    let params = cfg.control_params();
     let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
     let maps = Arc::new(file.maps);
     let side = FRAME_SIDE_PX;
@@ -107,13 +183,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         &file.database,
         cfg.planner.margin_px,
     );
-    let rp = vm_control::RouteParams {
-        margin_px: cfg.planner.margin_px,
-        step_px: cfg.planner.step_px,
-        relative_tolerance: cfg.planner.relative_tolerance,
-        max_iterations: cfg.planner.max_iterations,
-        mid_target_spacing_px: cfg.planner.mid_target_spacing_px,
-    };
+    let rp = cfg.planner.route_params();
     let planner = PlannerThread::spawn(
         maps.clone(),
         ctx,
@@ -127,51 +197,26 @@ fn run(args: &Args) -> anyhow::Result<()> {
         Some(Box::new(std::array::from_fn(|_| vec![0u8; FRAME_PIXELS])));
 
     let ipc = Ipc::from_env("controller")?;
-    let observations = ipc.subscriber::<Observation>(service::OBSERVATION)?;
-    let wake = ipc.listener(service::event::OBSERVATION)?;
-    let states = ipc.subscriber::<JointState>(service::JOINT_STATE)?;
+    let mut io = CycleIo::open(&ipc, n)?;
     let frames: Vec<_> = (0..NUM_CAMERAS)
         .map(|c| ipc.subscriber::<CameraFrame>(service::CAMERA_FRAME[c]))
         .collect::<Result<_, _>>()?;
-    let commands = ipc.publisher::<JointCommand>(service::JOINT_COMMAND)?;
-    let done = ipc.notifier(service::event::JOINT_COMMAND)?;
-    let mut hb = Heartbeater::new(&ipc, Sender::Controller)?;
-    let mut joint_state: Option<JointState> = None;
     let mut last_plan_ms = 0.0;
-    let mut seq = 0u64;
-    let mut last_stamp = 0u64;
+    let mut waiting: Option<vm_control::RouteRequest> = None;
+    let mut have_mask = [false; NUM_CAMERAS];
     vm_ipc::enter_realtime();
-    hb.beat(0, 0, cs::IDLE, 0, [f64::NAN; 4]);
+    io.hb.beat(0, 0, cs::IDLE, 0, [f64::NAN; 4]);
     while !term.requested() && !parent.orphaned() {
-        if !vm_ipc::wait_event(&wake, Duration::from_millis(5)) {
-            hb.keep_alive(seq, 5_000_000);
-            continue;
-        }
-        let Some(obs) = vm_ipc::latest(&observations) else {
+        let Some((obs, t_in, joint_state)) = io.next() else {
             continue;
         };
-        let t_in = now_ns();
-        if let Some(js) = vm_ipc::latest(&states) {
-            joint_state = Some(js);
-        }
-        // Newer by the JointState's stamp (a restarted servo counts from 0).
-        if obs.validate().is_err() || obs.trace.state_sent_ns <= last_stamp {
-            continue;
-        }
-        seq = obs.header.seq;
-        last_stamp = obs.trace.state_sent_ns;
-        let mut cmd = JointCommand::zeroed();
-        cmd.trace = obs.trace;
-        cmd.trace.controller_in_ns = t_in;
-        cmd.n_joints = n as u32;
-        let mut state = cs::IDLE;
-        let mut error_px = f64::NAN;
-        if args.bare {
-            if let Some(js) = &joint_state {
-                cmd.joint_rad = js.joint_rad;
-            }
+        let (joint_rad, map, state, error_px) = if args.bare {
+            let Some(js) = joint_state else {
+                continue;
+            };
+            (js.joint_rad, 0, cs::IDLE, f64::NAN)
         } else {
-            let Some(js) = joint_state.filter(|js| js.n_joints as usize == n) else {
+            let Some(js) = joint_state else {
                 continue; // no joint angles yet: nothing safe to command
             };
             // A planner answer, if one is ready (never waits).
@@ -201,49 +246,56 @@ fn run(args: &Args) -> anyhow::Result<()> {
             };
             let step = controller.step(&sensed);
             if let Some(request) = step.request {
-                // Hand the frames of this cycle to the planner for the
-                // obstacle regions (a copy into recycled buffers).
-                let mut fresh = [false; NUM_CAMERAS];
-                let frames_out = frame_buf.take().map(|mut buf| {
-                    for c in 0..NUM_CAMERAS {
-                        let mut newest = None;
-                        while let Ok(Some(s)) = frames[c].receive() {
-                            newest = Some(s);
-                        }
-                        if let Some(s) = newest {
-                            buf[c].copy_from_slice(&s.payload().pixels);
-                            fresh[c] = true;
-                        }
-                    }
-                    (buf, fresh)
-                });
-                let _ = planner.jobs.try_send(PlanJob::Plan {
-                    request,
-                    frames: frames_out,
-                });
+                waiting = Some(request);
             }
-            cmd.joint_rad = step.joint_rad;
-            cmd.map = step.map;
-            state = mode_code(step.mode);
-            error_px = step.error_px;
-        }
-        for v in cmd.joint_rad.iter_mut().skip(n).take(MAX_JOINTS - n) {
-            *v = 0.0;
-        }
-        let t_out = now_ns();
-        cmd.trace.controller_sent_ns = t_out;
-        cmd.trace.controller_exec_ns = t_out - t_in;
-        cmd.header = Header::new(Sender::Controller, seq, t_out);
-        cmd.header.input_ns = t_in;
-        if vm_ipc::send(&commands, cmd) {
-            let _ = done.notify();
-        }
-        hb.cycle();
-        hb.beat(
-            seq,
-            t_out - t_in,
+            // Hand the request to the planner with this cycle's frames for
+            // the obstacle regions (a copy into recycled buffers). A camera
+            // that has never delivered a frame (a restarted controller's
+            // first cycles) would leave its obstacle region empty: then the
+            // request waits, the command holding, until every camera has
+            // given one.
+            let handed = match waiting {
+                Some(_) => frame_buf.take(),
+                None => None,
+            };
+            if let (Some(request), Some(mut buf)) = (waiting, handed) {
+                let mut fresh = [false; NUM_CAMERAS];
+                for c in 0..NUM_CAMERAS {
+                    let mut newest = None;
+                    while let Ok(Some(s)) = frames[c].receive() {
+                        newest = Some(s);
+                    }
+                    if let Some(s) = newest {
+                        buf[c].copy_from_slice(&s.payload().pixels);
+                        fresh[c] = true;
+                    }
+                }
+                if (0..NUM_CAMERAS).all(|c| fresh[c] || have_mask[c]) {
+                    for c in 0..NUM_CAMERAS {
+                        have_mask[c] |= fresh[c];
+                    }
+                    waiting = None;
+                    let _ = planner.jobs.try_send(PlanJob::Plan {
+                        request,
+                        frames: Some((buf, fresh)),
+                    });
+                } else {
+                    frame_buf = Some(buf);
+                }
+            }
+            (
+                step.joint_rad,
+                step.map,
+                mode_code(step.mode),
+                step.error_px,
+            )
+        };
+        io.answer(
+            &obs,
+            t_in,
+            joint_rad,
+            map,
             state,
-            cmd.map,
             [
                 error_px,
                 last_plan_ms,
@@ -270,78 +322,32 @@ fn run_learning(args: &Args, cfg: &vm_config::Config, total: usize) -> anyhow::R
     } else {
         None
     };
-    let setup = vm_control::LearnSetup {
-        neurons: cfg.som.neurons,
-        map_cameras: cfg.som.map_cameras,
-        init: cfg.som.init,
-        learn: cfg.som.learn,
-    };
+    let setup = cfg.learn_setup();
     let term = Termination::install();
-    let parent = ParentWatch::new();
+    let mut parent = ParentWatch::new();
     let (to, from) = learn::spawn(setup, n, start, total, args.seed, args.save.clone());
     let mut lp = learn::LearnLoop::new(to, from, n);
     let ipc = Ipc::from_env("controller")?;
-    let observations = ipc.subscriber::<Observation>(service::OBSERVATION)?;
-    let wake = ipc.listener(service::event::OBSERVATION)?;
-    let states = ipc.subscriber::<JointState>(service::JOINT_STATE)?;
-    let commands = ipc.publisher::<JointCommand>(service::JOINT_COMMAND)?;
-    let done = ipc.notifier(service::event::JOINT_COMMAND)?;
-    let mut hb = Heartbeater::new(&ipc, Sender::Controller)?;
-    let mut joint_state: Option<JointState> = None;
-    let mut seq = 0u64;
-    let mut last_stamp = 0u64;
+    let mut io = CycleIo::open(&ipc, n)?;
     vm_ipc::enter_realtime();
-    hb.beat(0, 0, cs::LEARNING, 0, [0.0; 4]);
+    let mut reported = false;
+    io.hb.beat(0, 0, cs::LEARNING, 0, [0.0; 4]);
     while !term.requested() && !parent.orphaned() {
-        if !vm_ipc::wait_event(&wake, Duration::from_millis(5)) {
-            hb.keep_alive(seq, 5_000_000);
-            continue;
-        }
-        let Some(obs) = vm_ipc::latest(&observations) else {
+        let Some((obs, t_in, Some(js))) = io.next() else {
             continue;
         };
-        let t_in = now_ns();
-        if let Some(js) = vm_ipc::latest(&states) {
-            joint_state = Some(js);
-        }
-        // Newer by the JointState's stamp (a restarted servo counts from 0).
-        if obs.validate().is_err() || obs.trace.state_sent_ns <= last_stamp {
-            continue;
-        }
-        seq = obs.header.seq;
-        last_stamp = obs.trace.state_sent_ns;
-        let Some(js) = joint_state.filter(|js| js.n_joints as usize == n) else {
-            continue;
-        };
-        let mut cmd = JointCommand::zeroed();
-        cmd.trace = obs.trace;
-        cmd.trace.controller_in_ns = t_in;
-        cmd.n_joints = n as u32;
-        cmd.joint_rad = lp.step(&obs, &js);
-        let t_out = now_ns();
-        cmd.trace.controller_sent_ns = t_out;
-        cmd.trace.controller_exec_ns = t_out - t_in;
-        cmd.header = Header::new(Sender::Controller, seq, t_out);
-        cmd.header.input_ns = t_in;
-        if vm_ipc::send(&commands, cmd) {
-            let _ = done.notify();
-        }
+        let joint_rad = lp.step(&obs, &js);
         let state = match &lp.finished {
             None => cs::LEARNING,
             Some(Ok(_)) => cs::LEARNED,
             Some(Err(_)) => cs::FAILED,
         };
-        if let Some(Err(e)) = &lp.finished {
+        if let (Some(Err(e)), false) = (&lp.finished, reported) {
             tracing::error!("online learning failed: {e}");
+            reported = true;
         }
-        hb.cycle();
-        hb.beat(
-            seq,
-            t_out - t_in,
-            state,
-            0,
-            [lp.moves as f64, 0.0, 0.0, lp.wanted() as f64],
-        );
+        let values = [lp.moves as f64, 0.0, 0.0, lp.wanted() as f64];
+        io.answer(&obs, t_in, joint_rad, 0, state, values);
     }
     Ok(())
 }

@@ -72,7 +72,7 @@ fn publish(
 fn run(args: &Args) -> anyhow::Result<()> {
     let cfg = vm_ipc::load_config(&args.config)?;
     let term = Termination::install();
-    let parent = ParentWatch::new();
+    let mut parent = ParentWatch::new();
     let params = TrackParams {
         search_radius_px: cfg.group.tracker_search_radius_px,
         partial_ratio: cfg.group.tracker_partial_ratio,

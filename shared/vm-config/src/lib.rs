@@ -54,7 +54,44 @@ pub enum ConfigError {
     },
 }
 
+impl PlannerConfig {
+    /// The route planner's settings.
+    pub fn route_params(&self) -> vm_control::RouteParams {
+        vm_control::RouteParams {
+            margin_px: self.margin_px,
+            step_px: self.step_px,
+            relative_tolerance: self.relative_tolerance,
+            max_iterations: self.max_iterations,
+            mid_target_spacing_px: self.mid_target_spacing_px,
+        }
+    }
+}
+
 impl Config {
+    /// The controller's cycle-step settings: output and planner sections,
+    /// the joint-speed limit turned into a step per cycle of the period.
+    pub fn control_params(&self) -> vm_control::ControlParams {
+        let period_s = self.group.period_us as f64 * 1e-6;
+        vm_control::ControlParams {
+            output: self.som.output,
+            feedback_steps: self.planner.feedback_steps,
+            reach_tolerance_px: self.planner.reach_tolerance_px,
+            max_step_rad: self.group.controller_max_joint_speed_radps * period_s,
+            settle_rad: self.group.controller_settle_rad,
+            goal_change_px: self.group.goal_change_px,
+        }
+    }
+
+    /// The learner's settings.
+    pub fn learn_setup(&self) -> vm_control::LearnSetup {
+        vm_control::LearnSetup {
+            neurons: self.som.neurons,
+            map_cameras: self.som.map_cameras,
+            init: self.som.init,
+            learn: self.som.learn,
+        }
+    }
+
     /// Reads and validates a config file.
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, ConfigError> {
         let path = path.as_ref();

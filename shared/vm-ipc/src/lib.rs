@@ -337,9 +337,12 @@ impl Termination {
 }
 
 /// Notices when the process that started us is gone (the supervisor was
-/// killed), as a second line behind `PR_SET_PDEATHSIG`.
+/// killed), as a second line behind `PR_SET_PDEATHSIG`. Asks the kernel only
+/// on every 64th call, so a cycle loop that polls it makes no syscall per
+/// cycle for it (at 1 kHz an orphan notices within 64 ms).
 pub struct ParentWatch {
     parent: libc::pid_t,
+    calls: u32,
 }
 
 impl ParentWatch {
@@ -348,14 +351,16 @@ impl ParentWatch {
         // SAFETY: getppid cannot fail.
         Self {
             parent: unsafe { libc::getppid() },
+            calls: 0,
         }
     }
 
     /// True when our parent is no longer the one we started with.
     #[inline]
-    pub fn orphaned(&self) -> bool {
+    pub fn orphaned(&mut self) -> bool {
+        self.calls = self.calls.wrapping_add(1);
         // SAFETY: getppid cannot fail.
-        unsafe { libc::getppid() != self.parent }
+        self.calls.is_multiple_of(64) && unsafe { libc::getppid() != self.parent }
     }
 }
 
@@ -582,13 +587,6 @@ pub fn parse_args<A: clap::Parser>() -> anyhow::Result<A> {
             std::process::exit(0);
         }
     })
-}
-
-/// Whether this process runs under a real-time scheduling policy.
-pub fn is_realtime() -> bool {
-    // SAFETY: plain syscall.
-    let policy = unsafe { libc::sched_getscheduler(0) };
-    policy == libc::SCHED_FIFO || policy == libc::SCHED_RR
 }
 
 /// Whether this process may use `SCHED_FIFO` at `priority` (tried on a

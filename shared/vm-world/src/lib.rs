@@ -40,7 +40,7 @@ pub use camera::{Camera, CameraSpec};
 pub use cell::SimCell;
 pub use sampler::{SampleCounts, SampledTarget, SamplerSpec, TargetSampler};
 pub use scene::{ObstacleSpec, Scene};
-pub use servo::{Refusal, Servo, ServoTick};
+pub use servo::{Refusal, Servo, ServoTick, TickInput};
 
 /// The scalar type of the simulator.
 pub type Real = f64;

@@ -12,6 +12,23 @@ pub enum Refusal {
     OutOfRange(usize),
     /// The command names a different number of joints.
     WrongJointCount(usize),
+    /// The message carrying the command was malformed (wrong protocol,
+    /// unknown sender, NaN): refused before it reached the servo.
+    Malformed,
+}
+
+/// What the servo gets in one tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TickInput<'a> {
+    /// A command arrived in time (checked, then applied or refused).
+    Command(&'a [f64]),
+    /// A command arrived but was refused upstream (a malformed message).
+    Refused(Refusal),
+    /// No command came: a deadline miss, counted; the set point holds.
+    Missed,
+    /// Not running yet (the loop has not closed): the set point holds and
+    /// nothing is counted.
+    Idle,
 }
 
 /// What the servo did in one tick.
@@ -105,11 +122,27 @@ impl Servo {
 
     /// One tick of `dt_s` seconds with this tick's command, if one arrived.
     pub fn step(&mut self, command_rad: Option<&[f64]>, dt_s: f64) -> ServoTick {
+        self.tick(
+            match command_rad {
+                Some(c) => TickInput::Command(c),
+                None => TickInput::Missed,
+            },
+            dt_s,
+        )
+    }
+
+    /// One tick of `dt_s` seconds.
+    pub fn tick(&mut self, input: TickInput<'_>, dt_s: f64) -> ServoTick {
         let n = self.arm.n_joints();
         let mut refused = None;
-        match command_rad {
-            None => self.deadline_misses += 1,
-            Some(c) => match self.check(c) {
+        match input {
+            TickInput::Missed => self.deadline_misses += 1,
+            TickInput::Idle => {}
+            TickInput::Refused(r) => {
+                self.refused += 1;
+                refused = Some(r);
+            }
+            TickInput::Command(c) => match self.check(c) {
                 Ok(()) => {
                     self.set_point_rad[..n].copy_from_slice(c);
                     self.arm.clamp_to_limits(&mut self.set_point_rad[..n]);
@@ -131,7 +164,7 @@ impl Servo {
             joint_rad: self.joint_rad,
             velocity_radps: velocity,
             refused,
-            missed_deadline: command_rad.is_none(),
+            missed_deadline: input == TickInput::Missed,
         }
     }
 }

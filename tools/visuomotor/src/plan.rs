@@ -268,7 +268,7 @@ fn estimate_sweeps(problem: &Problem, solver: Solver, cap_s: f64) -> usize {
 use crate::eval::true_error_px;
 use vm_cell::{Sighting, MAX_JOINTS, NUM_CAMERAS};
 use vm_config::{Config, PlannerConfig};
-use vm_control::{plan_route, RouteContext, RouteParams};
+use vm_control::{plan_route, RouteContext};
 use vm_mapfile::MapFile;
 use vm_planner::Potential;
 use vm_som::{InVec, JointVec, Map, OutputParams, Ranking};
@@ -424,17 +424,6 @@ impl PlanContext {
     }
 }
 
-/// The planner section as route parameters.
-pub fn route_params(pc: &PlannerConfig) -> RouteParams {
-    RouteParams {
-        margin_px: pc.margin_px,
-        step_px: pc.step_px,
-        relative_tolerance: pc.relative_tolerance,
-        max_iterations: pc.max_iterations,
-        mid_target_spacing_px: pc.mid_target_spacing_px,
-    }
-}
-
 /// Plans and executes a motion from the end effector at `start_m` to the
 /// marker at `goal_m`. `plan_camera`: where to plan (None: automatic).
 pub fn run_motion(
@@ -495,7 +484,7 @@ pub fn run_motion_in(
         let s = ex.seen();
         let g = ex.cell.see_point(goal_m);
         let t_plan = Instant::now();
-        let route = plan_route(&ctx.route, &route_params(pc), maps, &s, &g, plan_camera)
+        let route = plan_route(&ctx.route, &pc.route_params(), maps, &s, &g, plan_camera)
             .map_err(|e| anyhow::anyhow!(e))?;
         report.plan_ms = t_plan.elapsed().as_secs_f64() * 1e3;
         trace.middle = route.middle;

@@ -107,23 +107,13 @@ pub fn sample_targets(
     Ok((out, sampler.counts()))
 }
 
-/// The learning setup of a config.
-pub fn learn_setup(cfg: &Config) -> vm_control::LearnSetup {
-    vm_control::LearnSetup {
-        neurons: cfg.som.neurons,
-        map_cameras: cfg.som.map_cameras,
-        init: cfg.som.init,
-        learn: cfg.som.learn,
-    }
-}
-
 /// Fresh maps whose W start at the first targets each map sees.
 pub fn fresh_maps(
     cfg: &Config,
     views: &[TargetView],
     rng: &mut Pcg64Mcg,
 ) -> anyhow::Result<[Map; 2]> {
-    vm_control::learn::fresh_maps(&learn_setup(cfg), cfg.arm.joints.len(), views, rng)
+    vm_control::learn::fresh_maps(&cfg.learn_setup(), cfg.arm.joints.len(), views, rng)
         .map_err(|e| anyhow::anyhow!(e))
 }
 
@@ -165,7 +155,7 @@ pub fn learn_stream(
     let (mut sum0, mut sum1, mut count) = (0.0, 0.0, 0usize);
     let learned = vm_control::learn::learn_stream(
         &mut cell,
-        &learn_setup(cfg),
+        &cfg.learn_setup(),
         None,
         targets,
         total,
