@@ -7,7 +7,6 @@
 
 use clap::Parser;
 use std::path::PathBuf;
-use std::time::Duration;
 use vm_ipc::{now_ns, BadInput, Heartbeater, Ipc, ParentWatch, Termination};
 use vm_msgs::{
     service, CycleReport, Header, JointCommand, JointState, SceneGoal, Sender, Trace, MAX_JOINTS,
@@ -161,7 +160,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
             if now >= deadline {
                 break;
             }
-            if vm_ipc::wait_event(&command_came, Duration::from_nanos(deadline - now)) {
+            if vm_ipc::wait_event_until(&command_came, deadline) {
                 let t_in = now_ns();
                 let mut got = false;
                 while let Ok(Some(c)) = commands.receive() {

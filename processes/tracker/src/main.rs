@@ -5,7 +5,6 @@
 
 use clap::Parser;
 use std::path::PathBuf;
-use std::time::Duration;
 use tracker::{MarkerTracker, TrackParams};
 use vm_ipc::{now_ns, Heartbeater, Ipc, ParentWatch, Termination};
 use vm_msgs::{
@@ -108,11 +107,13 @@ fn run(args: &Args) -> anyhow::Result<()> {
     vm_ipc::enter_realtime();
     hb.beat(0, 0, 0, 0, [0.0; 4]);
     while !term.requested() && !parent.orphaned() {
-        let timeout = match &cur {
-            Some(c) => Duration::from_nanos(c.deadline_ns.saturating_sub(now_ns()).max(1_000)),
-            None => Duration::from_millis(5),
+        // Until the frame deadline of the cycle being gathered, else 5 ms
+        // (then a keep-alive heartbeat).
+        let until = match &cur {
+            Some(c) => c.deadline_ns,
+            None => now_ns() + 5_000_000,
         };
-        vm_ipc::wait_event(&wake, timeout);
+        vm_ipc::wait_event_until(&wake, until);
         for c in 0..NUM_CAMERAS {
             while let Ok(Some(sample)) = frames[c].receive() {
                 let f = sample.payload();

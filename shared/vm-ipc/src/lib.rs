@@ -241,12 +241,64 @@ pub fn camera_event(k: usize) -> EventId {
 }
 
 /// Waits up to `timeout` for an event; true when one (or more) came. The
-/// events themselves are drained: the data is in the samples.
+/// events themselves are drained: the data is in the samples. See
+/// [`wait_event_until`].
 pub fn wait_event(listener: &Listen, timeout: Duration) -> bool {
+    let ns = u64::try_from(timeout.as_nanos()).unwrap_or(u64::MAX / 2);
+    wait_event_until(listener, now_ns().saturating_add(ns))
+}
+
+/// Waits for an event until `deadline_ns` ([`now_ns`]'s clock); true when
+/// one (or more) came, drained like [`wait_event`].
+///
+/// iceoryx2's own `Listener::timed_wait` cannot be used for deadlines: it
+/// sets `SO_RCVTIMEO` on the listener's socket, which the kernel counts in
+/// jiffies, and on this machine any timeout under a few milliseconds came
+/// back after 8 ms (`cargo run --release -p vm-ipc --example timed_wait`).
+/// Here the socket is polled with `ppoll`, whose timeout is a
+/// high-resolution timer, and the events are then taken without blocking.
+pub fn wait_event_until(listener: &Listen, deadline_ns: u64) -> bool {
     let mut any = false;
-    match listener.timed_wait(|_| any = true, timeout) {
-        Ok(_) => any,
-        Err(_) => false,
+    // SAFETY: the descriptor stays owned by the listener, which outlives
+    // this call; it is only polled.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    loop {
+        if listener.try_wait(|_| any = true).is_err() {
+            return false;
+        }
+        if any {
+            return true;
+        }
+        let now = now_ns();
+        if now >= deadline_ns {
+            return false;
+        }
+        let left = deadline_ns - now;
+        let ts = libc::timespec {
+            tv_sec: (left / 1_000_000_000) as libc::time_t,
+            tv_nsec: (left % 1_000_000_000) as libc::c_long,
+        };
+        let mut pfd = libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        // SAFETY: one valid pollfd, a valid timeout, no signal mask.
+        let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, core::ptr::null()) };
+        if r == 0 {
+            // Timed out; anything that came in the meantime still counts.
+            let _ = listener.try_wait(|_| any = true);
+            return any;
+        }
+        if r > 0 && pfd.revents & (libc::POLLERR | libc::POLLHUP | libc::POLLNVAL) != 0 {
+            // A socket that cannot be waited on: do not spin; sleep out the
+            // deadline and take what came.
+            sleep_until_ns(deadline_ns);
+            let _ = listener.try_wait(|_| any = true);
+            return any;
+        }
+        // Readable, or interrupted by a signal: take the events (a datagram
+        // without a new event id is possible; then wait on).
     }
 }
 
@@ -626,4 +678,76 @@ pub fn enter_realtime() -> bool {
     // SAFETY: plain syscall on the calling thread.
     // Reset on fork: threads started later (a planner) run normally.
     unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO | libc::SCHED_RESET_ON_FORK, &p) == 0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A node on a prefix and root of its own; the files go with `done`.
+    fn node(tag: &str) -> (Ipc, String, String) {
+        let prefix = format!("vmipc{}{tag}_", std::process::id());
+        let root = std::env::temp_dir()
+            .join(&prefix)
+            .to_string_lossy()
+            .to_string();
+        let config = run_config(&prefix, Some(&root)).expect("config");
+        (
+            Ipc::with_config("test", &config).expect("node"),
+            prefix,
+            root,
+        )
+    }
+
+    fn elapsed_us(f: impl FnOnce() -> bool) -> (bool, u64) {
+        let t = now_ns();
+        let r = f();
+        (r, (now_ns() - t) / 1000)
+    }
+
+    #[test]
+    fn a_wait_without_events_ends_near_its_deadline_not_milliseconds_later() {
+        let (ipc, prefix, root) = node("dl");
+        let listener = ipc
+            .listener(vm_msgs::service::event::CAMERA_FRAME)
+            .expect("listener");
+        let mut slept: Vec<u64> = (0..20)
+            .map(|_| {
+                let (got, us) = elapsed_us(|| wait_event(&listener, Duration::from_micros(300)));
+                assert!(!got, "no event was sent");
+                us
+            })
+            .collect();
+        slept.sort_unstable();
+        drop((listener, ipc));
+        remove_run_files(&prefix, Some(&root));
+        // Never early; and the median far below the 8 ms that iceoryx2's
+        // socket timeout gave on this machine (a generous bound for a busy
+        // host).
+        assert!(slept[0] >= 300, "woke early: {slept:?}");
+        assert!(slept[10] < 3_000, "median {} µs: {slept:?}", slept[10]);
+    }
+
+    #[test]
+    fn a_pending_event_ends_the_wait_at_once_and_is_taken() {
+        let (ipc, prefix, root) = node("ev");
+        let listener = ipc
+            .listener(vm_msgs::service::event::CAMERA_FRAME)
+            .expect("listener");
+        let notifier = ipc
+            .notifier(vm_msgs::service::event::CAMERA_FRAME)
+            .expect("notifier");
+        notifier
+            .notify_with_custom_event_id(camera_event(2))
+            .expect("notify");
+        let (got, us) = elapsed_us(|| wait_event(&listener, Duration::from_secs(5)));
+        let (again, _) = elapsed_us(|| wait_event(&listener, Duration::from_micros(200)));
+        let (until_past, _) = elapsed_us(|| wait_event_until(&listener, now_ns() - 1));
+        drop((notifier, listener, ipc));
+        remove_run_files(&prefix, Some(&root));
+        assert!(got, "the pending event was not seen");
+        assert!(us < 1_000_000, "took {us} µs");
+        assert!(!again, "the event was not taken by the first wait");
+        assert!(!until_past, "a deadline in the past waits for nothing");
+    }
 }
