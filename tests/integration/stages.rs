@@ -172,105 +172,167 @@ fn the_controller_step_follows_the_two_map_route_without_collision() {
     assert!(ctl.last_changeover_jump_rad().to_degrees() <= 2.0);
 }
 
-#[test]
-fn the_controller_holds_or_switches_maps_when_a_camera_dies() {
-    let cfg = cfg();
-    let file = vm_mapfile::MapFile::load(&crate::shared_map_file()).unwrap();
-    let sc = cfg
-        .scenarios
-        .iter()
-        .find(|s| s.name == "one-map")
-        .unwrap()
-        .clone();
-    let cell = visuomotor::setup::build_cell(&cfg);
-    let start = supervisor::start_pose(&cfg, &file, sc.start_m).unwrap();
-    let n = cfg.arm.joints.len();
-    let (mut ctl, planner) = crate::control::controller(&cfg, &file, crate::control::careful(&cfg));
-    let mut theta = [0.0; vm_cell::MAX_JOINTS];
-    theta[..n].copy_from_slice(&start[..n]);
-    let sense = |theta: &[f64; vm_cell::MAX_JOINTS], hide_top: bool| {
-        let mut ee = cell.see_point(cell.arm().end_effector(&theta[..n]));
-        let mut target = cell.see_point(sc.goal_m);
-        if hide_top {
-            ee[2] = None; // camera 3 stale: both maps need it
-            target[2] = None;
+/// The one-map scenario, seen by the simulated cameras (true projections:
+/// these tests are about the controller's decisions, not the tracker), and
+/// a controller with its planner thread.
+struct OneMap {
+    cell: vm_world::SimCell,
+    goal_m: Vec3,
+    n: usize,
+    file: vm_mapfile::MapFile,
+    ctl: vm_control::Controller,
+    planner: vm_control::PlannerThread,
+    theta: [f64; vm_cell::MAX_JOINTS],
+}
+
+impl OneMap {
+    fn new() -> Self {
+        let cfg = cfg();
+        let file = vm_mapfile::MapFile::load(&crate::shared_map_file()).unwrap();
+        let sc = cfg
+            .scenarios
+            .iter()
+            .find(|s| s.name == "one-map")
+            .unwrap()
+            .clone();
+        let cell = visuomotor::setup::build_cell(&cfg);
+        let start = supervisor::start_pose(&cfg, &file, sc.start_m).unwrap();
+        let n = cfg.arm.joints.len();
+        let (ctl, planner) = crate::control::controller(&cfg, &file, crate::control::careful(&cfg));
+        let mut theta = [0.0; vm_cell::MAX_JOINTS];
+        theta[..n].copy_from_slice(&start[..n]);
+        Self {
+            cell,
+            goal_m: sc.goal_m,
+            n,
+            file,
+            ctl,
+            planner,
+            theta,
+        }
+    }
+
+    /// This cycle's sightings, with the end effector and the target hidden
+    /// from the cameras (0-based) marked in `stale`.
+    fn sense(&self, stale: [bool; 3]) -> Sensed {
+        let mut ee = self
+            .cell
+            .see_point(self.cell.arm().end_effector(&self.theta[..self.n]));
+        let mut target = self.cell.see_point(self.goal_m);
+        for c in 0..3 {
+            if stale[c] {
+                ee[c] = None;
+                target[c] = None;
+            }
         }
         Sensed {
             end_effector: ee,
             target,
-            joint_rad: *theta,
+            joint_rad: self.theta,
         }
-    };
-    // Plan and start moving.
-    for _ in 0..200 {
-        let step = ctl.step(&sense(&theta, false));
-        if let Some(request) = step.request {
-            planner
-                .jobs
-                .send(PlanJob::Plan {
-                    request,
-                    frames: None,
-                })
-                .unwrap();
-            let done = planner.done.recv().unwrap();
-            ctl.on_route(done.id, done.result.map_err(|_| ()));
-        }
-        theta = step.joint_rad;
     }
-    assert_eq!(ctl.mode(), Mode::Following);
+
+    /// Plans a request on the planner thread and hands the route over.
+    fn plan(&mut self, request: vm_control::RouteRequest) {
+        self.planner
+            .jobs
+            .send(PlanJob::Plan {
+                request,
+                frames: None,
+            })
+            .unwrap();
+        let done = self.planner.done.recv().unwrap();
+        assert!(done.result.is_ok(), "{:?}", done.result.err());
+        self.ctl.on_route(done.id, done.result.map_err(|_| ()));
+    }
+
+    /// `cycles` cycles with `s`, planning when asked; the arm follows the
+    /// command exactly.
+    fn run(&mut self, cycles: usize, s: impl Fn(&Self) -> Sensed) {
+        for _ in 0..cycles {
+            let step = self.ctl.step(&s(self));
+            if let Some(request) = step.request {
+                self.plan(request);
+            }
+            self.theta = step.joint_rad;
+        }
+    }
+}
+
+const ALL: [bool; 3] = [false; 3];
+
+#[test]
+fn the_controller_holds_or_switches_maps_when_a_camera_dies() {
+    let mut c = OneMap::new();
+    // Plan and start moving.
+    c.run(200, |c| c.sense(ALL));
+    assert_eq!(c.ctl.mode(), Mode::Following);
     // Camera 3 goes stale: the command freezes at once.
-    let held = ctl.step(&sense(&theta, true));
+    let held = c.ctl.step(&c.sense([false, false, true]));
     assert_eq!(held.mode, Mode::Holding);
     for _ in 0..100 {
-        let s = ctl.step(&sense(&theta, true));
+        let s = c.ctl.step(&c.sense([false, false, true]));
         assert_eq!(s.joint_rad, held.joint_rad, "no motion from stale data");
         assert!(s.request.is_none(), "no replanning from stale data");
     }
     // It comes back: the controller resumes.
-    let s = ctl.step(&sense(&theta, false));
+    let s = c.ctl.step(&c.sense(ALL));
     assert_eq!(s.mode, Mode::Following);
-    assert_eq!(ctl.map_switches(), 0, "map 2 needs camera 3 too: no switch");
+    assert_eq!(
+        c.ctl.map_switches(),
+        0,
+        "map 2 needs camera 3 too: no switch"
+    );
 
-    // Camera 1 goes stale while camera 2 sees the arm and the goal: the
-    // controller asks at once for a route with map 2.
-    let hide_cam1 = |theta: &[f64; vm_cell::MAX_JOINTS]| {
-        let mut s = sense(theta, false);
-        s.end_effector[0] = None;
-        s.target[0] = None;
-        s
-    };
-    let s = hide_cam1(&theta);
-    let map2 = &file.maps[1];
+    // Camera 1 goes stale while camera 2 sees the arm and the goal: map 2
+    // takes over in the first stale cycle.
+    let hide_cam1 = [true, false, false];
+    let s = c.sense(hide_cam1);
+    let map2 = &c.file.maps[1];
     assert!(
         map2.input_from(&s.end_effector).is_some() && map2.input_from(&s.target).is_some(),
         "camera 2 sees the arm and the goal here"
     );
-    let step = ctl.step(&s);
+    let step = c.ctl.step(&s);
     assert_eq!(
-        ctl.map_switches(),
+        c.ctl.map_switches(),
         1,
         "map 2 takes over in the first stale cycle"
     );
-    let step = match step.request {
-        // The planned path's mid-targets are examples that camera 2 saw
-        // too: map 2 takes the path over at once.
-        None => step,
-        // Otherwise it replans from here.
-        Some(request) => {
-            assert_eq!(step.mode, Mode::Planning);
-            planner
-                .jobs
-                .send(PlanJob::Plan {
-                    request,
-                    frames: None,
-                })
-                .unwrap();
-            let done = planner.done.recv().unwrap();
-            assert!(done.result.is_ok(), "{:?}", done.result.err());
-            ctl.on_route(done.id, done.result.map_err(|_| ()));
-            ctl.step(&hide_cam1(&theta))
-        }
-    };
+    // The planned path's mid-targets are examples that camera 2 saw too,
+    // and camera 2 saw the goal: map 2 takes the path over without
+    // replanning.
+    assert!(step.request.is_none(), "a replan instead of a handover");
     assert_eq!(step.mode, Mode::Following);
     assert_eq!(step.map, 2, "map 2 now commands");
+    // And it goes on to the goal with map 2 alone.
+    c.run(20_000, |c| c.sense(hide_cam1));
+    assert_eq!(c.ctl.mode(), Mode::Reached, "{:?}", c.ctl);
+    assert!(
+        c.cell.min_clearance_m(&c.theta[..c.n]) > 0.0,
+        "in collision at the goal"
+    );
+}
+
+#[test]
+fn a_goal_the_other_map_missed_at_planning_is_taken_from_a_later_cycle() {
+    let mut c = OneMap::new();
+    // The cycle the route is planned in has camera 2 stale: the route has
+    // no goal in map 2's space.
+    let step = c.ctl.step(&c.sense([false, true, false]));
+    let request = step.request.expect("a goal in view asks for a route");
+    c.plan(request);
+    let alt_goal = |c: &OneMap| *c.ctl.route().unwrap().legs[0].alt_mids.last().unwrap();
+    assert_eq!(c.ctl.route().unwrap().legs[0].map, 0, "map 1 plans one-map");
+    assert!(alt_goal(&c).is_none(), "camera 2 did not see the goal");
+    // Camera 2 is back: the next cycle fills it in.
+    c.run(1, |c| c.sense(ALL));
+    let g = alt_goal(&c).expect("the goal in map 2's space, from camera 2 and 3");
+    let seen = c.file.maps[1].input_from(&c.sense(ALL).target).unwrap();
+    assert_eq!(g, [seen[0], seen[1], seen[2], seen[3]]);
+    // So when camera 1 dies, map 2 takes the path over at once.
+    c.run(200, |c| c.sense(ALL));
+    let step = c.ctl.step(&c.sense([true, false, false]));
+    assert!(step.request.is_none(), "a replan instead of a handover");
+    assert_eq!((step.mode, step.map), (Mode::Following, 2));
 }

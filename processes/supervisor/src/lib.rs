@@ -481,6 +481,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         injected: Option<(Instant, u64, u64)>, // when, cycle, now_ns
         report: FaultReport,
     }
+    let mut last_injected: Option<Instant> = None;
     let mut pending: Vec<Pending> = opts
         .inject
         .iter()
@@ -564,7 +565,9 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                             metrics.first_map_change_seq = 0;
                             metrics.watch_after_ns = vm_ipc::now_ns();
                             metrics.first_cycle_after = 0;
-                            p.injected = Some((Instant::now(), metrics.last_seq, vm_ipc::now_ns()));
+                            let now = Instant::now();
+                            p.injected = Some((now, metrics.last_seq, vm_ipc::now_ns()));
+                            last_injected = Some(now);
                             p.report.injected_s = since;
                             group.events.push(group::Event {
                                 t_s: group.elapsed_s(),
@@ -574,6 +577,8 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                             });
                         }
                     }
+                    // A later fault resets the watches this one reads.
+                    Some((at, _, _)) if last_injected.is_some_and(|t| t > at) => p.done = true,
                     Some((at, cycle, at_ns)) => {
                         let t_inj = group.elapsed_s() - at.elapsed().as_secs_f64();
                         let after = |what: &str| {
@@ -606,7 +611,9 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                         if m > 0 && p.report.map_switch_after_cycles.is_none() {
                             p.report.map_switch_after_cycles = Some(m.saturating_sub(first) + 1);
                         }
-                        if let Some(r) = p.report.restarted_after_ms {
+                        if let (Some(r), None) =
+                            (p.report.restarted_after_ms, p.report.recovered_after_ms)
+                        {
                             let back_ns = match cam {
                                 Some(c) => metrics.camera_seen_ns[c - 1],
                                 None => metrics.last_closed_ns,
@@ -614,10 +621,16 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                             let restart_ns = at_ns + (r * 1e6) as u64;
                             if back_ns > restart_ns {
                                 p.report.recovered_after_ms = Some((back_ns - at_ns) as f64 / 1e6);
-                                p.done = true;
                             }
                         }
-                        if at.elapsed() > Duration::from_secs(30) {
+                        // Followed until it is back and, for a camera, until
+                        // the map switch (a replan may hand the arm to the
+                        // other map after the camera is back), or 30 s.
+                        let switch_known =
+                            cam.is_none() || p.report.map_switch_after_cycles.is_some();
+                        if p.report.recovered_after_ms.is_some() && switch_known
+                            || at.elapsed() > Duration::from_secs(30)
+                        {
                             p.done = true;
                         }
                     }

@@ -268,6 +268,9 @@ impl Controller {
                 self.mode = Mode::Holding;
             }
         }
+        if request.is_none() && self.pending.is_none() {
+            self.complete_alt_goal(&s.target);
+        }
         if self.mode == Mode::Following || self.mode == Mode::Holding && self.route.is_some() {
             self.follow(s);
         }
@@ -315,6 +318,24 @@ impl Controller {
             mode: self.mode,
             error_px: self.error_px,
             request,
+        }
+    }
+
+    /// The goal in the other map's space, if the route's last leg lacks it
+    /// (one of that map's cameras did not see the goal whole when the route
+    /// was planned: stale that cycle, or the marker partly hidden) and it is
+    /// seen now. The goal has not moved since (else a new route would have
+    /// been asked for), so a later sighting is as good; without it a lost
+    /// camera could not be handed over.
+    fn complete_alt_goal(&mut self, target: &[Sighting; NUM_CAMERAS]) {
+        let Some(leg) = self.route.as_mut().and_then(|r| r.legs.last_mut()) else {
+            return;
+        };
+        let other = 1 - leg.map;
+        if let Some(last @ None) = leg.alt_mids.last_mut() {
+            if let Some(v) = self.maps[other].input_from(target) {
+                *last = Some([v[0], v[1], v[2], v[3]]);
+            }
         }
     }
 
