@@ -232,6 +232,11 @@ impl OneMap {
         }
     }
 
+    /// The controller's settle time for a new goal, cycles.
+    fn ctl_settle_cycles(&self) -> u32 {
+        crate::control::careful(&cfg()).goal_settle_cycles
+    }
+
     /// Plans a request on the planner thread and hands the route over.
     fn plan(&mut self, request: vm_control::RouteRequest) {
         self.planner
@@ -317,10 +322,13 @@ fn the_controller_holds_or_switches_maps_when_a_camera_dies() {
 #[test]
 fn a_goal_the_other_map_missed_at_planning_is_taken_from_a_later_cycle() {
     let mut c = OneMap::new();
-    // The cycle the route is planned in has camera 2 stale: the route has
-    // no goal in map 2's space.
-    let step = c.ctl.step(&c.sense([false, true, false]));
-    let request = step.request.expect("a goal in view asks for a route");
+    // While the route is planned, the target is hidden from camera 2 (as
+    // by a link in front of it): the route has no goal in map 2's space.
+    let mut s = c.sense(ALL);
+    s.target[1] = None;
+    let request = (0..=c.ctl_settle_cycles())
+        .find_map(|_| c.ctl.step(&s).request)
+        .expect("a goal in view asks for a route");
     c.plan(request);
     let alt_goal = |c: &OneMap| *c.ctl.route().unwrap().legs[0].alt_mids.last().unwrap();
     assert_eq!(c.ctl.route().unwrap().legs[0].map, 0, "map 1 plans one-map");
@@ -335,4 +343,45 @@ fn a_goal_the_other_map_missed_at_planning_is_taken_from_a_later_cycle() {
     let step = c.ctl.step(&c.sense([true, false, false]));
     assert!(step.request.is_none(), "a replan instead of a handover");
     assert_eq!((step.mode, step.map), (Mode::Following, 2));
+}
+
+#[test]
+fn a_new_goal_is_planned_for_once_its_view_holds_still() {
+    let mut c = OneMap::new();
+    let settle = c.ctl_settle_cycles();
+    assert!(settle > 1);
+    // The goal's first cycles: camera 1 has not found the target yet (or
+    // missed its deadline), so camera 2 is the front camera that sees both
+    // ends. Planned now, map 2 would drive. The request waits.
+    let mut early = c.sense(ALL);
+    early.target[0] = None;
+    for k in 0..4 {
+        let step = c.ctl.step(&early);
+        assert!(step.request.is_none(), "cycle {k}: planned too early");
+    }
+    // Then the view holds still: planned after the settle time, from the
+    // full view, with map 1.
+    let full = c.sense(ALL);
+    let mut asked = None;
+    for k in 0..=settle {
+        let step = c.ctl.step(&full);
+        if let Some(r) = step.request {
+            asked = Some((k, r));
+            break;
+        }
+    }
+    let (k, request) = asked.expect("planned once the view held still");
+    assert_eq!(k, settle, "asked after exactly the settle time");
+    assert_eq!(request.to, full.target);
+    c.plan(request);
+    assert_eq!(c.ctl.route().unwrap().legs[0].map, 0, "map 1 plans one-map");
+
+    // A camera that is down sees nothing, steadily: the goal is planned
+    // without it after the same settle time.
+    let mut c = OneMap::new();
+    let down = c.sense([false, true, false]);
+    let first = (0..=settle)
+        .find(|_| c.ctl.step(&down).request.is_some())
+        .expect("planned without the camera that is down");
+    assert_eq!(first, settle);
 }

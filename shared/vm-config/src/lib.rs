@@ -79,6 +79,7 @@ impl Config {
             max_step_rad: self.group.controller_max_joint_speed_radps * period_s,
             settle_rad: self.group.controller_settle_rad,
             goal_change_px: self.group.goal_change_px,
+            goal_settle_cycles: self.group.goal_settle_cycles,
         }
     }
 
@@ -166,6 +167,9 @@ mod tests {
         assert_eq!(c.group.period_us, 1000);
         let res = with("resolution_px = [512, 512]", "resolution_px = [640, 480]");
         assert_eq!(invalid_field(&res), "cameras[0].resolution_px");
+        let huge = with("goal_settle_cycles = 15", "goal_settle_cycles = 1000000");
+        assert_eq!(invalid_field(&huge), "group.goal_settle_cycles");
+        assert_eq!(c.control_params().goal_settle_cycles, 15);
     }
 
     #[test]

@@ -64,6 +64,9 @@ pub struct GroupConfig {
     pub controller_settle_rad: f64,
     /// A target sighting that moves this far is a new goal, px.
     pub goal_change_px: f64,
+    /// A new goal is planned for once its view has held still this many
+    /// cycles.
+    pub goal_settle_cycles: u32,
     /// A process silent this long is hung, ms.
     pub heartbeat_deadline_ms: u64,
     /// Each process must report ready within this, s.
@@ -411,6 +414,12 @@ fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
         )?
         .to_radians(),
         goal_change_px: range("group.goal_change_px", g.goal_change_px, 0.1, 512.0)?,
+        goal_settle_cycles: range(
+            "group.goal_settle_cycles",
+            g.goal_settle_cycles as f64,
+            0.0,
+            100_000.0,
+        )? as u32,
         heartbeat_deadline_ms: range(
             "group.heartbeat_deadline_ms",
             g.heartbeat_deadline_ms as f64,

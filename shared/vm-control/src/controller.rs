@@ -53,6 +53,9 @@ pub struct ControlParams {
     pub settle_rad: f64,
     /// A target sighting that moves this far is a new goal, px.
     pub goal_change_px: f64,
+    /// A new goal is planned for once its view has held still for this
+    /// many cycles: the same cameras see it, each within `goal_change_px`.
+    pub goal_settle_cycles: u32,
 }
 
 /// One cycle's input.
@@ -122,6 +125,8 @@ pub struct Controller {
     error_px: f64,
     last_jump_rad: f64,
     switches: u64,
+    /// The target's view a steady run began with, and the run's length.
+    steady: ([Sighting; NUM_CAMERAS], u32),
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -151,6 +156,7 @@ impl Controller {
             error_px: f64::NAN,
             last_jump_rad: 0.0,
             switches: 0,
+            steady: ([None; NUM_CAMERAS], 0),
         }
     }
 
@@ -187,6 +193,27 @@ impl Controller {
                 _ => false,
             }),
         }
+    }
+
+    /// Has the target's view held still for the settle time? Which cameras
+    /// see a new goal changes in its first cycles (a frame that missed its
+    /// deadline, a tracker still finding the marker in one camera), and a
+    /// route planned from such a cycle would differ (another front camera,
+    /// another map, no goal for the other map). A camera that is down sees
+    /// nothing steadily and does not hold the goal up.
+    fn goal_settled(&mut self, now: &[Sighting; NUM_CAMERAS]) -> bool {
+        let tol = self.params.goal_change_px;
+        let same = (0..NUM_CAMERAS).all(|c| match (self.steady.0[c], now[c]) {
+            (Some(a), Some(b)) => dist(a, b) <= tol,
+            (None, None) => true,
+            _ => false,
+        });
+        if same {
+            self.steady.1 = self.steady.1.saturating_add(1);
+        } else {
+            self.steady = (*now, 0);
+        }
+        self.steady.1 >= self.params.goal_settle_cycles
     }
 
     fn active_map(&self) -> Option<usize> {
@@ -246,7 +273,8 @@ impl Controller {
             self.initialized = true;
         }
         let mut request = None;
-        if self.pending.is_none() && self.goal_moved(&s.target) {
+        let settled = self.goal_settled(&s.target);
+        if self.pending.is_none() && settled && self.goal_moved(&s.target) {
             // Plan from where the end effector is seen now.
             let seen_by_a_map = self
                 .maps
