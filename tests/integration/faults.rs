@@ -49,12 +49,14 @@ fn killing_camera_1_keeps_the_goal_and_the_camera_comes_back() {
         .as_u64()
         .expect("camera 1 marked stale");
     assert!(stale <= 2, "stale only after {stale} cycles");
-    // Whether map 2 takes over depends on where the arm is when the camera
-    // dies (camera 2 must see both the arm and the goal); otherwise the
-    // controller holds until camera 1 is back. Either way the goal is
-    // reached without collision (asserted above); the stage test
-    // `the_controller_holds_or_switches_maps_when_a_camera_dies` checks the
-    // switch itself.
+    // At 0.3 s the arm follows the one-map route with map 1, where camera 2
+    // sees the arm and the goal: map 2 takes the path over. (Where camera 2
+    // does not, the controller holds: the stage test
+    // `the_controller_holds_or_switches_maps_when_a_camera_dies`.)
+    assert_eq!(f["map_before"], 1, "map 1 was not in use: {f}");
+    assert_eq!(f["map_after"], 2, "no switch to map 2: {f}");
+    let switch = f["map_switch_after_cycles"].as_u64().unwrap();
+    assert!(switch <= 2, "map switched after {switch} cycles: {f}");
     // Generous for debug builds; the release figure is in the README.
     assert!(back_ms <= 1000.0, "camera 1 back after {back_ms} ms");
     run.assert_clean();

@@ -125,6 +125,10 @@ pub struct FaultReport {
     /// Cycles from the injection to the first command from the other map
     /// (the switch after a lost camera, planning included), if any.
     pub map_switch_after_cycles: Option<u64>,
+    /// The map of the last command before the injection (0: none yet).
+    pub map_before: u32,
+    /// The map switched to, if there was a switch.
+    pub map_after: Option<u32>,
 }
 
 /// The JSON report of a run.
@@ -497,6 +501,8 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                 recovered_after_ms: None,
                 stale_after_cycles: None,
                 map_switch_after_cycles: None,
+                map_before: 0,
+                map_after: None,
             },
         })
         .collect();
@@ -562,7 +568,8 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                                 let c: usize = c.parse().expect("camera1..3");
                                 metrics.first_stale_seq[c - 1] = 0;
                             }
-                            metrics.first_map_change_seq = 0;
+                            metrics.first_map_change = None;
+                            p.report.map_before = metrics.last_map;
                             metrics.watch_after_ns = vm_ipc::now_ns();
                             metrics.first_cycle_after = 0;
                             let now = Instant::now();
@@ -606,10 +613,12 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                                 p.report.stale_after_cycles = Some(s.saturating_sub(first) + 1);
                             }
                         }
-                        let m = metrics.first_map_change_seq;
                         let first = metrics.first_cycle_after.max(cycle);
-                        if m > 0 && p.report.map_switch_after_cycles.is_none() {
+                        if let (Some((m, map)), None) =
+                            (metrics.first_map_change, p.report.map_switch_after_cycles)
+                        {
                             p.report.map_switch_after_cycles = Some(m.saturating_sub(first) + 1);
+                            p.report.map_after = Some(map);
                         }
                         if let (Some(r), None) =
                             (p.report.restarted_after_ms, p.report.recovered_after_ms)

@@ -191,9 +191,11 @@ fn main() {
                         ms(f.recovered_after_ms),
                         f.stale_after_cycles
                             .map_or(String::new(), |c| format!(", stale after {c} cycle(s)")),
-                        f.map_switch_after_cycles.map_or(String::new(), |c| format!(
-                            ", map switched after {c} cycle(s)"
-                        ))
+                        match (f.map_switch_after_cycles, f.map_after) {
+                            (Some(c), Some(m)) =>
+                                format!(", map {} to map {m} after {c} cycle(s)", f.map_before),
+                            _ => String::new(),
+                        }
                     );
                 }
                 if r.map_switches > 0 {

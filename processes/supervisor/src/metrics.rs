@@ -128,8 +128,8 @@ pub struct Metrics {
     /// The map of the last command (0: holding or none yet).
     pub last_map: u32,
     /// The first cycle whose command came from another map than the one
-    /// before, since it was last reset (0: none).
-    pub first_map_change_seq: u64,
+    /// before, since it was last reset, and that map.
+    pub first_map_change: Option<(u64, u32)>,
     /// The first cycle each camera was stale in since it was last reset
     /// (0: none).
     pub first_stale_seq: [u64; NUM_CAMERAS],
@@ -165,8 +165,8 @@ impl Metrics {
             self.first_cycle_after = r.header.seq;
         }
         if r.map != 0 {
-            if self.last_map != 0 && r.map != self.last_map && self.first_map_change_seq == 0 {
-                self.first_map_change_seq = r.header.seq;
+            if self.last_map != 0 && r.map != self.last_map && self.first_map_change.is_none() {
+                self.first_map_change = Some((r.header.seq, r.map));
             }
             self.last_map = r.map;
         }
