@@ -107,12 +107,18 @@ fn a_member_that_keeps_crashing_stops_the_group_loudly() {
     for f in &kills {
         args.extend(["--inject", f]);
     }
-    let (code, out, err, _) = run.supervisor(&args, Duration::from_secs(60));
+    let (code, out, err, r) = run.supervisor(&args, Duration::from_secs(60));
     let out = format!("{out}{err}");
     assert_ne!(code, 0, "{out}");
     assert!(
         out.contains("camera2") && out.contains("giving up"),
         "{out}"
     );
+    // The report is written all the same, and says why and what ran.
+    assert_eq!(r["ended"], "failed", "{r}");
+    let why = r["failure"].as_str().unwrap_or_default();
+    assert!(why.contains("camera2") && why.contains("giving up"), "{r}");
+    assert_eq!(r["restarts"]["camera2"], 5, "{r}");
+    assert_eq!(r["collisions"], 0, "{r}");
     run.assert_clean();
 }

@@ -178,8 +178,12 @@ pub struct RunReport {
     pub rejected_commands: u64,
     /// Wall time of the run (after start-up), s.
     pub wall_s: f64,
-    /// Why the run ended.
+    /// Why the run ended (`failed` when the group was stopped by a
+    /// failure; then `failure` says which).
     pub ended: String,
+    /// The failure that stopped the group (a member past its restart
+    /// intensity, a member that never became ready), if any.
+    pub failure: Option<String>,
     /// `SCHED_FIFO` priority the members ran at (0: normal scheduling).
     pub realtime_priority: u32,
     /// Dead iceoryx2 nodes whose resources were removed (a killed earlier
@@ -771,7 +775,12 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
     drop((cycle_reports, tracker_reports, heartbeats, goal_pub, ipc));
     vm_ipc::cleanup_dead_nodes(&ipc_config);
     vm_ipc::remove_global_segment(&ipc_config, &opts.ipc_prefix);
-    let ended = result?;
+    // A failure still gets its report (what ran, the restarts, the events
+    // up to the stop); the caller exits non-zero after writing it.
+    let (ended, failure) = match result {
+        Ok(e) => (e, None),
+        Err(e) => ("failed".to_string(), Some(format!("{e:#}"))),
+    };
     // Ground truth at the end: the end effector against the goal.
     let final_error_px = match (&metrics.last_joint_rad, current) {
         (Some(theta), Some(goal)) => {
@@ -838,6 +847,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         rejected_commands: metrics.rejected_commands,
         wall_s,
         ended,
+        failure,
         learned: None,
         faults: fault_reports,
         map_switches,

@@ -209,6 +209,10 @@ fn main() {
                         l["colliding_poses"]
                     );
                 }
+                if let Some(why) = &r.failure {
+                    // After the report is written: the exit is non-zero.
+                    anyhow::bail!("{why}");
+                }
                 if !quiet && !r.bare {
                     println!(
                         "tracker error {:.4} px mean, {:.4} px max over {} markers; changeovers {} (largest jump {:.2}°)",
