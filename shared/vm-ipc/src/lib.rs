@@ -262,6 +262,11 @@ pub fn wait_event_until(listener: &Listen, deadline_ns: u64) -> bool {
     // SAFETY: the descriptor stays owned by the listener, which outlives
     // this call; it is only polled.
     let fd = unsafe { listener.file_descriptor().native_handle() };
+    // Take the events before polling, every time: a notifier sends a
+    // datagram only when the listener's state is not "notified" already,
+    // and a datagram can be taken while that state stays set, so a pending
+    // event does not always leave the socket readable. After a `try_wait`
+    // that found nothing, the next notification sends one.
     loop {
         if listener.try_wait(|_| any = true).is_err() {
             return false;
