@@ -68,6 +68,15 @@ fn killing_camera_3_holds_then_resumes() {
     assert_eq!(code, 0, "{out}");
     assert_recovered(&r, "camera3");
     assert!(r["stale_frames"][2].as_u64().unwrap() >= 1, "{r}");
+    // While camera 3 was stale the commands the servo received did not
+    // move (judged from the servo's side, cycle by cycle), and there were
+    // such cycles: the camera is down for tens of milliseconds.
+    let held = r["top_stale_cycles"].as_u64().unwrap();
+    assert!(
+        held >= 10,
+        "camera 3 stale in only {held} commanded cycles: {r}"
+    );
+    assert_eq!(r["moved_on_stale_top"], 0, "motion from stale data: {r}");
     run.assert_clean();
 }
 

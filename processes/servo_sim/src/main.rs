@@ -120,6 +120,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 header: Header::new(Sender::Servo, seq, t_tick),
                 trace,
                 joint_rad: prev.joint_rad,
+                command_rad: answered.map_or([0.0; MAX_JOINTS], |(c, _)| c.joint_rad),
                 min_clearance_m: clear,
                 goal_m: prev.goal_m,
                 goal_id: prev.goal_id,

@@ -174,6 +174,14 @@ pub struct RunReport {
     pub tracker_error_px: TrackerError,
     /// Camera-cycles marked stale, cameras 1–3.
     pub stale_frames: [u64; 3],
+    /// Commanded cycles in which camera 3 (read by both maps) was stale.
+    pub top_stale_cycles: u64,
+    /// Of those, the cycles whose command moved (motion from stale data;
+    /// checked here against the servo's received commands, not taken from
+    /// the controller), and the largest move, degrees.
+    pub moved_on_stale_top: u64,
+    /// See `moved_on_stale_top`.
+    pub max_motion_on_stale_top_deg: f64,
     /// Commands the servo refused.
     pub rejected_commands: u64,
     /// Wall time of the run (after start-up), s.
@@ -490,6 +498,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         report: FaultReport,
     }
     let mut last_injected: Option<Instant> = None;
+    let map_cameras = cfg.som.map_cameras;
     let mut pending: Vec<Pending> = opts
         .inject
         .iter()
@@ -617,10 +626,16 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                                 p.report.stale_after_cycles = Some(s.saturating_sub(first) + 1);
                             }
                         }
+                        // A switch can help only when the lost camera is
+                        // not read by every map.
+                        let switch_helps = cam
+                            .is_some_and(|c| !map_cameras.iter().all(|mc| mc.contains(&(c - 1))));
                         let first = metrics.first_cycle_after.max(cycle);
-                        if let (Some((m, map)), None) =
-                            (metrics.first_map_change, p.report.map_switch_after_cycles)
-                        {
+                        if let (Some((m, map)), None, true) = (
+                            metrics.first_map_change,
+                            p.report.map_switch_after_cycles,
+                            cam.is_none() || switch_helps,
+                        ) {
                             p.report.map_switch_after_cycles = Some(m.saturating_sub(first) + 1);
                             p.report.map_after = Some(map);
                         }
@@ -636,13 +651,19 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                                 p.report.recovered_after_ms = Some((back_ns - at_ns) as f64 / 1e6);
                             }
                         }
-                        // Followed until it is back and, for a camera, until
-                        // the map switch (a replan may hand the arm to the
-                        // other map after the camera is back), or 30 s.
-                        let switch_known =
-                            cam.is_none() || p.report.map_switch_after_cycles.is_some();
-                        if p.report.recovered_after_ms.is_some() && switch_known
-                            || at.elapsed() > Duration::from_secs(30)
+                        // Followed until it is back and, for a camera whose
+                        // loss a switch can help, until the map switch (a
+                        // replan may hand the arm to the other map after the
+                        // camera is back) or 1 s after it is back (a later
+                        // switch has other causes); at most 30 s.
+                        let since_ms = at.elapsed().as_secs_f64() * 1e3;
+                        let switch_settled = !switch_helps
+                            || p.report.map_switch_after_cycles.is_some()
+                            || p.report
+                                .recovered_after_ms
+                                .is_some_and(|b| since_ms > b + 1e3);
+                        if p.report.recovered_after_ms.is_some() && switch_settled
+                            || since_ms > 30e3
                         {
                             p.done = true;
                         }
@@ -844,6 +865,9 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
             partial: metrics.tracker_partial,
         },
         stale_frames: metrics.stale,
+        top_stale_cycles: metrics.top_stale_cycles,
+        moved_on_stale_top: metrics.moved_on_stale_top,
+        max_motion_on_stale_top_deg: metrics.max_motion_on_stale_top_rad.to_degrees(),
         rejected_commands: metrics.rejected_commands,
         wall_s,
         ended,

@@ -201,6 +201,12 @@ fn main() {
                 if r.map_switches > 0 {
                     println!("map switches after a lost camera: {}", r.map_switches);
                 }
+                if r.top_stale_cycles > 0 {
+                    println!(
+                        "camera 3 stale in {} commanded cycles; the command moved in {} of them (largest {:.4}°)",
+                        r.top_stale_cycles, r.moved_on_stale_top, r.max_motion_on_stale_top_deg
+                    );
+                }
                 if let Some(l) = &r.learned {
                     println!(
                         "learned online: mean error {:.3} px over {} test targets, {} colliding poses",

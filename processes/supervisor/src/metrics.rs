@@ -133,15 +133,45 @@ pub struct Metrics {
     /// The first cycle each camera was stale in since it was last reset
     /// (0: none).
     pub first_stale_seq: [u64; NUM_CAMERAS],
+    /// Commanded cycles in which the top camera (which both maps read) was
+    /// stale.
+    pub top_stale_cycles: u64,
+    /// Of those, the cycles whose command differed from the one before:
+    /// motion from stale data (should be 0), and the largest change, rad.
+    pub moved_on_stale_top: u64,
+    /// See `moved_on_stale_top`.
+    pub max_motion_on_stale_top_rad: f64,
+    /// The last command the servo received.
+    last_command: Option<[f64; vm_msgs::MAX_JOINTS]>,
+    /// Recent cycles' stale masks (tracker) and command changes (servo),
+    /// by `seq % RING`; the two streams arrive in either order.
+    stale_ring: [(u64, u32); RING],
+    change_ring: [(u64, f64); RING],
     started: bool,
 }
+
+const RING: usize = 32;
 
 impl Metrics {
     /// A fresh set.
     pub fn new() -> Self {
         Self {
             min_clearance_m: f64::INFINITY,
+            stale_ring: [(u64::MAX, 0); RING],
+            change_ring: [(u64::MAX, 0.0); RING],
             ..Default::default()
+        }
+    }
+
+    /// A cycle whose stale mask and command change are both known.
+    fn judge(&mut self, mask: u32, change_rad: f64) {
+        let top = NUM_CAMERAS - 1;
+        if (mask >> top) & 1 == 1 {
+            self.top_stale_cycles += 1;
+            if change_rad > 0.0 {
+                self.moved_on_stale_top += 1;
+                self.max_motion_on_stale_top_rad = self.max_motion_on_stale_top_rad.max(change_rad);
+            }
         }
     }
 
@@ -172,6 +202,17 @@ impl Metrics {
         }
         if t.command_in_ns > 0 {
             self.last_closed_ns = t.command_in_ns;
+            let cmd = r.command_rad;
+            if let Some(last) = self.last_command {
+                let change = (0..n).map(|j| (cmd[j] - last[j]).abs()).fold(0.0, f64::max);
+                let k = (r.header.seq as usize) % RING;
+                if self.stale_ring[k].0 == r.header.seq {
+                    self.judge(self.stale_ring[k].1, change);
+                } else {
+                    self.change_ring[k] = (r.header.seq, change);
+                }
+            }
+            self.last_command = Some(cmd);
         }
         for c in 0..NUM_CAMERAS {
             if t.camera_sent_ns[c] > 0 {
@@ -219,6 +260,13 @@ impl Metrics {
             }
         }
         self.tracker_partial += r.partial as u64;
+        let k = (r.header.seq as usize) % RING;
+        if self.change_ring[k].0 == r.header.seq {
+            self.judge(r.stale_mask, self.change_ring[k].1);
+            self.change_ring[k].0 = u64::MAX;
+        } else {
+            self.stale_ring[k] = (r.header.seq, r.stale_mask);
+        }
         for c in 0..NUM_CAMERAS {
             let stale = (r.stale_mask >> c) & 1 == 1;
             self.stale[c] += stale as u64;

@@ -269,6 +269,8 @@ pub fn wait_event_until(listener: &Listen, deadline_ns: u64) -> bool {
     // that found nothing, the next notification sends one.
     loop {
         if listener.try_wait(|_| any = true).is_err() {
+            // Should not happen; do not spin on it until the deadline.
+            sleep_until_ns(deadline_ns);
             return false;
         }
         if any {

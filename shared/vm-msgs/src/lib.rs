@@ -486,7 +486,7 @@ const _: () = assert!(core::mem::size_of::<JointCommand>() == 32 + 144 + 64 + 8)
 const _: () = assert!(core::mem::size_of::<SceneGoal>() == 32 + 24 + 8);
 const _: () = assert!(core::mem::size_of::<Heartbeat>() == 32 + 16 + 8 + 32);
 const _: () = assert!(core::mem::size_of::<Trace>() == 18 * 8);
-const _: () = assert!(core::mem::size_of::<CycleReport>() == 32 + 144 + 64 + 8 + 24 + 24 + 16);
+const _: () = assert!(core::mem::size_of::<CycleReport>() == 32 + 144 + 2 * 64 + 8 + 24 + 24 + 16);
 const _: () = assert!(core::mem::size_of::<TrackerReport>() == 32 + 48 + 8);
 
 #[cfg(test)]
@@ -502,7 +502,7 @@ mod tests {
         assert_eq!(core::mem::size_of::<SceneGoal>(), 64);
         assert_eq!(core::mem::size_of::<Heartbeat>(), 88);
         assert_eq!(core::mem::size_of::<Trace>(), 144);
-        assert_eq!(core::mem::size_of::<CycleReport>(), 312);
+        assert_eq!(core::mem::size_of::<CycleReport>(), 376);
         assert_eq!(core::mem::size_of::<TrackerReport>(), 88);
     }
 

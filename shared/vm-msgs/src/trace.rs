@@ -42,7 +42,7 @@ pub struct Trace {
 /// One finished cycle, from `servo_sim` to the supervisor: the stamps, the
 /// ground truth and the counters.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmCycleReportV1")]
+#[type_name("VmCycleReportV2")]
 #[repr(C)]
 pub struct CycleReport {
     /// Common header; `seq` is the tick.
@@ -51,6 +51,8 @@ pub struct CycleReport {
     pub trace: Trace,
     /// Joint angles at the tick, rad.
     pub joint_rad: [f64; MAX_JOINTS],
+    /// The command that answered the tick, rad (0 when none came).
+    pub command_rad: [f64; MAX_JOINTS],
     /// Smallest link clearance at the tick, m.
     pub min_clearance_m: f64,
     /// The goal marker, world m.
