@@ -174,7 +174,8 @@ pub struct RunReport {
     pub tracker_error_px: TrackerError,
     /// Camera-cycles marked stale, cameras 1–3.
     pub stale_frames: [u64; 3],
-    /// Commanded cycles in which camera 3 (read by both maps) was stale.
+    /// Commanded cycles in which camera 3 (read by both maps) was stale,
+    /// the cycle before commanded too.
     pub top_stale_cycles: u64,
     /// Of those, the cycles whose command moved (motion from stale data;
     /// checked here against the servo's received commands, not taken from

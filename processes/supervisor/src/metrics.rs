@@ -134,15 +134,15 @@ pub struct Metrics {
     /// (0: none).
     pub first_stale_seq: [u64; NUM_CAMERAS],
     /// Commanded cycles in which the top camera (which both maps read) was
-    /// stale.
+    /// stale, and the cycle before was commanded too.
     pub top_stale_cycles: u64,
     /// Of those, the cycles whose command differed from the one before:
     /// motion from stale data (should be 0), and the largest change, rad.
     pub moved_on_stale_top: u64,
     /// See `moved_on_stale_top`.
     pub max_motion_on_stale_top_rad: f64,
-    /// The last command the servo received.
-    last_command: Option<[f64; vm_msgs::MAX_JOINTS]>,
+    /// The last command the servo received, and its cycle.
+    last_command: Option<(u64, [f64; vm_msgs::MAX_JOINTS])>,
     /// Recent cycles' stale masks (tracker) and command changes (servo),
     /// by `seq % RING`; the two streams arrive in either order.
     stale_ring: [(u64, u32); RING],
@@ -203,7 +203,10 @@ impl Metrics {
         if t.command_in_ns > 0 {
             self.last_closed_ns = t.command_in_ns;
             let cmd = r.command_rad;
-            if let Some(last) = self.last_command {
+            // Against the command of the cycle before only: after a missed
+            // command the change would span two of the controller's steps,
+            // one of them made from fresh data.
+            if let Some((_, last)) = self.last_command.filter(|(s, _)| s + 1 == r.header.seq) {
                 let change = (0..n).map(|j| (cmd[j] - last[j]).abs()).fold(0.0, f64::max);
                 let k = (r.header.seq as usize) % RING;
                 if self.stale_ring[k].0 == r.header.seq {
@@ -212,7 +215,7 @@ impl Metrics {
                     self.change_ring[k] = (r.header.seq, change);
                 }
             }
-            self.last_command = Some(cmd);
+            self.last_command = Some((r.header.seq, cmd));
         }
         for c in 0..NUM_CAMERAS {
             if t.camera_sent_ns[c] > 0 {
