@@ -333,7 +333,15 @@ fn a_goal_the_other_map_missed_at_planning_is_taken_from_a_later_cycle() {
     let alt_goal = |c: &OneMap| *c.ctl.route().unwrap().legs[0].alt_mids.last().unwrap();
     assert_eq!(c.ctl.route().unwrap().legs[0].map, 0, "map 1 plans one-map");
     assert!(alt_goal(&c).is_none(), "camera 2 did not see the goal");
-    // Camera 2 is back: the next cycle fills it in.
+    // A target seen 10 px away in every camera is a goal that has moved (a
+    // new route follows once it holds still): not taken for this route.
+    let mut moved = c.sense(ALL);
+    for v in moved.target.iter_mut().flatten() {
+        v[0] += 10.0;
+    }
+    c.ctl.step(&moved);
+    assert!(alt_goal(&c).is_none(), "a moved goal was taken");
+    // Camera 2 sees the planned goal: the next cycle fills it in.
     c.run(1, |c| c.sense(ALL));
     let g = alt_goal(&c).expect("the goal in map 2's space, from camera 2 and 3");
     let seen = c.file.maps[1].input_from(&c.sense(ALL).target).unwrap();

@@ -352,16 +352,23 @@ impl Controller {
     /// The goal in the other map's space, if the route's last leg lacks it
     /// (one of that map's cameras did not see the goal whole when the route
     /// was planned: stale that cycle, or the marker partly hidden) and it is
-    /// seen now. The goal has not moved since (else a new route would have
-    /// been asked for), so a later sighting is as good; without it a lost
-    /// camera could not be handed over.
+    /// seen now, where the leg's own map sees it at the planned goal (so not
+    /// a goal that has moved and is about to be planned for). Without it a
+    /// lost camera could not be handed over.
     fn complete_alt_goal(&mut self, target: &[Sighting; NUM_CAMERAS]) {
+        let tol = self.params.goal_change_px;
         let Some(leg) = self.route.as_mut().and_then(|r| r.legs.last_mut()) else {
             return;
         };
-        let other = 1 - leg.map;
-        if let Some(last @ None) = leg.alt_mids.last_mut() {
-            if let Some(v) = self.maps[other].input_from(target) {
+        let (Some(None), Some(g)) = (leg.alt_mids.last(), leg.mids.last()) else {
+            return;
+        };
+        let here = self.maps[leg.map].input_from(target);
+        let unmoved = here.is_some_and(|u| {
+            dist([u[0], u[1]], [g[0], g[1]]) <= tol && dist([u[2], u[3]], [g[2], g[3]]) <= tol
+        });
+        if let (true, Some(v)) = (unmoved, self.maps[1 - leg.map].input_from(target)) {
+            if let Some(last) = leg.alt_mids.last_mut() {
                 *last = Some([v[0], v[1], v[2], v[3]]);
             }
         }
