@@ -28,6 +28,23 @@ pub fn controller(
     (Controller::new(maps, cfg.arm.joints.len(), params), planner)
 }
 
+/// The config's scenario `name` and the arm's start pose for it (joint
+/// angles, from `file`'s maps, as the supervisor starts the servo).
+pub fn scenario(
+    cfg: &vm_config::Config,
+    file: &MapFile,
+    name: &str,
+) -> (vm_config::Scenario, [f64; vm_msgs::MAX_JOINTS]) {
+    let sc = cfg
+        .scenarios
+        .iter()
+        .find(|s| s.name == name)
+        .unwrap_or_else(|| panic!("no scenario {name:?}"))
+        .clone();
+    let start = supervisor::start_pose(cfg, file, sc.start_m).unwrap();
+    (sc, start)
+}
+
 /// Slow, precise settings for stepping the controller by hand.
 pub fn careful(cfg: &vm_config::Config) -> ControlParams {
     ControlParams {

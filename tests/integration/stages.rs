@@ -108,14 +108,8 @@ fn tracker_centroids_are_subpixel_and_partial_markers_are_flagged() {
 fn the_controller_step_follows_the_two_map_route_without_collision() {
     let cfg = cfg();
     let file = vm_mapfile::MapFile::load(&crate::shared_map_file()).unwrap();
-    let sc = cfg
-        .scenarios
-        .iter()
-        .find(|s| s.name == "two-map")
-        .unwrap()
-        .clone();
+    let (sc, start) = crate::control::scenario(&cfg, &file, "two-map");
     let cell = visuomotor::setup::build_cell(&cfg);
-    let start = supervisor::start_pose(&cfg, &file, sc.start_m).unwrap();
     let n = cfg.arm.joints.len();
     let period_s = cfg.group.period_us as f64 * 1e-6;
     let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
@@ -189,14 +183,8 @@ impl OneMap {
     fn new() -> Self {
         let cfg = cfg();
         let file = vm_mapfile::MapFile::load(&crate::shared_map_file()).unwrap();
-        let sc = cfg
-            .scenarios
-            .iter()
-            .find(|s| s.name == "one-map")
-            .unwrap()
-            .clone();
+        let (sc, start) = crate::control::scenario(&cfg, &file, "one-map");
         let cell = visuomotor::setup::build_cell(&cfg);
-        let start = supervisor::start_pose(&cfg, &file, sc.start_m).unwrap();
         let n = cfg.arm.joints.len();
         let (ctl, planner) = crate::control::controller(&cfg, &file, crate::control::careful(&cfg));
         let mut theta = [0.0; vm_cell::MAX_JOINTS];

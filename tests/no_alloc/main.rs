@@ -115,13 +115,7 @@ fn the_controller_step_does_not_allocate_while_following() {
     let cfg = cfg();
     let (file, _) = visuomotor::train::train(&cfg, 1, 3000, 1, |_| {}).unwrap();
     let cell = visuomotor::setup::build_cell(&cfg);
-    let sc = cfg
-        .scenarios
-        .iter()
-        .find(|s| s.name == "one-map")
-        .unwrap()
-        .clone();
-    let start = supervisor::start_pose(&cfg, &file, sc.start_m).unwrap();
+    let (sc, start) = control::scenario(&cfg, &file, "one-map");
     let n = cfg.arm.joints.len();
     let (mut ctl, planner) = control::controller(&cfg, &file, control::careful(&cfg));
     let mut theta = [0.0; MAX_JOINTS];
