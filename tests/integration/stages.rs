@@ -129,6 +129,7 @@ fn the_controller_step_follows_the_two_map_route_without_collision() {
             end_effector: cell.see_point(ee),
             target: cell.see_point(sc.goal_m),
             joint_rad,
+            fresh: [true; 3],
         });
         if let Some(request) = step.request {
             planner
@@ -217,6 +218,7 @@ impl OneMap {
             end_effector: ee,
             target,
             joint_rad: self.theta,
+            fresh: stale.map(|s| !s),
         }
     }
 
@@ -372,12 +374,27 @@ fn a_new_goal_is_planned_for_once_its_view_holds_still() {
     c.plan(request);
     assert_eq!(c.ctl.route().unwrap().legs[0].map, 0, "map 1 plans one-map");
 
-    // A camera that is down sees nothing, steadily: the goal is planned
-    // without it after the same settle time.
+    // Only cycles in which every camera delivered count: camera 2 misses
+    // every other frame (its tracker cannot search then) and has not found
+    // the target yet; it sees nothing either way, but the settle time runs
+    // at half speed.
+    let mut c = OneMap::new();
+    let first = (0..4 * settle)
+        .find(|&i| {
+            let mut s = c.sense([false, i % 2 == 0, false]);
+            s.target[1] = None;
+            c.ctl.step(&s).request.is_some()
+        })
+        .expect("planned once enough full cycles had passed");
+    assert_eq!(first, 2 * settle - 1, "counted only the full cycles");
+
+    // A camera that is down sees nothing, steadily: after the settle time
+    // it is taken as down, and the goal is planned without it one settle
+    // time later.
     let mut c = OneMap::new();
     let down = c.sense([false, true, false]);
-    let first = (0..=settle)
+    let first = (0..4 * settle)
         .find(|_| c.ctl.step(&down).request.is_some())
         .expect("planned without the camera that is down");
-    assert_eq!(first, settle);
+    assert_eq!(first, 2 * settle - 1);
 }

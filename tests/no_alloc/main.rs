@@ -125,6 +125,7 @@ fn the_controller_step_does_not_allocate_while_following() {
         end_effector: cell.see_point(cell.arm().end_effector(&theta[..n])),
         target: goal,
         joint_rad: *theta,
+        fresh: [true; 3],
     };
     for _ in 0..50 {
         let s = sensed(&theta);

@@ -243,6 +243,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 end_effector: std::array::from_fn(|c| usable(c, &obs.end_effector[c])),
                 target: std::array::from_fn(|c| usable(c, &obs.target[c])),
                 joint_rad: js.joint_rad,
+                fresh: obs.stale.map(|s| s == 0),
             };
             let step = controller.step(&sensed);
             if let Some(request) = step.request {

@@ -68,6 +68,8 @@ pub struct Sensed {
     pub target: [Sighting; NUM_CAMERAS],
     /// The arm's joint angles, rad (entries past the joint count are 0).
     pub joint_rad: [f64; MAX_JOINTS],
+    /// Which cameras delivered their frame this cycle (not stale).
+    pub fresh: [bool; NUM_CAMERAS],
 }
 
 /// A route request for the planner thread.
@@ -127,6 +129,8 @@ pub struct Controller {
     switches: u64,
     /// The target's view a steady run began with, and the run's length.
     steady: ([Sighting; NUM_CAMERAS], u32),
+    /// Cycles each camera has been stale in a row.
+    stale_for: [u32; NUM_CAMERAS],
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -157,6 +161,7 @@ impl Controller {
             last_jump_rad: 0.0,
             switches: 0,
             steady: ([None; NUM_CAMERAS], 0),
+            stale_for: [0; NUM_CAMERAS],
         }
     }
 
@@ -199,21 +204,35 @@ impl Controller {
     /// see a new goal changes in its first cycles (a frame that missed its
     /// deadline, a tracker still finding the marker in one camera), and a
     /// route planned from such a cycle would differ (another front camera,
-    /// another map, no goal for the other map). A camera that is down sees
-    /// nothing steadily and does not hold the goal up.
-    fn goal_settled(&mut self, now: &[Sighting; NUM_CAMERAS]) -> bool {
+    /// another map, no goal for the other map).
+    ///
+    /// Only cycles in which every camera delivered count: a stale camera
+    /// sees nothing, like one whose tracker has not found the marker yet,
+    /// and its tracker does not search while no frame comes. A camera
+    /// stale for longer than the settle time is taken as down; it sees
+    /// nothing steadily and no longer holds the goal up.
+    fn goal_settled(&mut self, now: &[Sighting; NUM_CAMERAS], fresh: &[bool; NUM_CAMERAS]) -> bool {
+        let settle = self.params.goal_settle_cycles;
+        for c in 0..NUM_CAMERAS {
+            self.stale_for[c] = if fresh[c] {
+                0
+            } else {
+                self.stale_for[c].saturating_add(1)
+            };
+        }
+        let counts = (0..NUM_CAMERAS).all(|c| fresh[c] || self.stale_for[c] > settle);
         let tol = self.params.goal_change_px;
         let same = (0..NUM_CAMERAS).all(|c| match (self.steady.0[c], now[c]) {
             (Some(a), Some(b)) => dist(a, b) <= tol,
             (None, None) => true,
             _ => false,
         });
-        if same {
-            self.steady.1 = self.steady.1.saturating_add(1);
-        } else {
+        if !same {
             self.steady = (*now, 0);
+        } else if counts {
+            self.steady.1 = self.steady.1.saturating_add(1);
         }
-        self.steady.1 >= self.params.goal_settle_cycles
+        self.steady.1 >= settle
     }
 
     fn active_map(&self) -> Option<usize> {
@@ -273,7 +292,7 @@ impl Controller {
             self.initialized = true;
         }
         let mut request = None;
-        let settled = self.goal_settled(&s.target);
+        let settled = self.goal_settled(&s.target, &s.fresh);
         if self.pending.is_none() && settled && self.goal_moved(&s.target) {
             // Plan from where the end effector is seen now.
             let seen_by_a_map = self
