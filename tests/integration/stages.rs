@@ -341,6 +341,15 @@ fn a_goal_the_other_map_missed_at_planning_is_taken_from_a_later_cycle() {
     let step = c.ctl.step(&c.sense([true, false, false]));
     assert!(step.request.is_none(), "a replan instead of a handover");
     assert_eq!((step.mode, step.map), (Mode::Following, 2));
+    assert_eq!(c.ctl.map_switches(), 1);
+    // Camera 1 is back (it had dropped one frame): map 1, which planned the
+    // leg, takes it back at once.
+    let step = c.ctl.step(&c.sense(ALL));
+    assert_eq!((step.mode, step.map), (Mode::Following, 1));
+    assert_eq!(c.ctl.map_switches(), 1, "a hand-back is not a switch");
+    // And the route goes on to the goal.
+    c.run(20_000, |c| c.sense(ALL));
+    assert_eq!(c.ctl.mode(), Mode::Reached, "{:?}", c.ctl);
 }
 
 #[test]

@@ -131,6 +131,9 @@ pub struct Controller {
     steady: ([Sighting; NUM_CAMERAS], u32),
     /// Cycles each camera has been stale in a row.
     stale_for: [u32; NUM_CAMERAS],
+    /// The map the current leg was planned with (a handover is undone once
+    /// it sees the end effector again).
+    planned_map: Option<usize>,
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -162,6 +165,7 @@ impl Controller {
             switches: 0,
             steady: ([None; NUM_CAMERAS], 0),
             stale_for: [0; NUM_CAMERAS],
+            planned_map: None,
         }
     }
 
@@ -326,8 +330,22 @@ impl Controller {
         // of the planned path (through the database), it takes over at once;
         // else, if it sees the end effector and the goal, it replans from
         // here; otherwise the command stays frozen.
-        if request.is_none() && self.mode == Mode::Holding && self.pending.is_none() {
-            self.hand_over(s);
+        if request.is_none()
+            && self.mode == Mode::Holding
+            && self.pending.is_none()
+            && self.hand_over(s)
+        {
+            self.switches += 1;
+        }
+        // Back to the planned map once it sees the end effector again: the
+        // handover is a fallback, and one dropped frame must not leave the
+        // arm on the other map for the rest of the leg.
+        if request.is_none() && self.mode == Mode::Following && self.pending.is_none() {
+            if let (Some(active), Some(planned)) = (self.active_map(), self.planned_map) {
+                if active != planned && self.maps[planned].input_from(&s.end_effector).is_some() {
+                    self.hand_over(s);
+                }
+            }
         }
         if request.is_none() && self.mode == Mode::Holding && self.pending.is_none() {
             if let Some(active) = self.active_map() {
@@ -395,22 +413,23 @@ impl Controller {
 
     /// Switches the current leg to the other map if that map sees the end
     /// effector and every remaining mid-target has a counterpart in its
-    /// space. No allocation: the two sets of mid-targets swap in place.
-    fn hand_over(&mut self, s: &Sensed) {
+    /// space; true if it did. No allocation: the two sets of mid-targets
+    /// swap in place.
+    fn hand_over(&mut self, s: &Sensed) -> bool {
         let Some(active) = self.active_map() else {
-            return;
+            return false;
         };
         let other = 1 - active;
         if self.maps[other].input_from(&s.end_effector).is_none() {
-            return;
+            return false;
         }
         let (leg_i, mid) = (self.leg, self.mid);
         let Some(leg) = self.route.as_mut().and_then(|r| r.legs.get_mut(leg_i)) else {
-            return;
+            return false;
         };
         let n = leg.mids.len();
         if leg.alt_mids.len() != n || leg.alt_mids[n - 1].is_none() {
-            return;
+            return false;
         }
         // A mid-target the other map's cameras did not see when it was
         // learned is skipped for the next one, but no more than
@@ -420,7 +439,7 @@ impl Controller {
         for a in &leg.alt_mids[mid..] {
             gap = if a.is_none() { gap + 1 } else { 0 };
             if gap > MAX_SKIPPED {
-                return;
+                return false;
             }
         }
         let mut next = leg.alt_mids[n - 1].expect("checked above");
@@ -431,9 +450,9 @@ impl Controller {
             leg.mids[i] = alt;
         }
         leg.map = other;
-        self.switches += 1;
         self.set_aim_from_output();
         self.mode = Mode::Following;
+        true
     }
 
     fn follow(&mut self, s: &Sensed) {
@@ -495,6 +514,7 @@ impl Controller {
             // Changeover: the next leg's map takes over from here.
             self.leg += 1;
             self.mid = 0;
+            self.planned_map = self.active_map();
             let before = self.command;
             self.set_aim_from_output();
             self.last_jump_rad = (0..self.n_joints)
@@ -517,6 +537,7 @@ impl Controller {
                 let old = self.route.replace(route);
                 self.leg = 0;
                 self.mid = 0;
+                self.planned_map = self.active_map();
                 self.set_aim_from_output();
                 self.mode = Mode::Following;
                 old
