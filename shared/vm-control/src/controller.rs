@@ -217,12 +217,8 @@ impl Controller {
     /// nothing steadily and no longer holds the goal up.
     fn goal_settled(&mut self, now: &[Sighting; NUM_CAMERAS], fresh: &[bool; NUM_CAMERAS]) -> bool {
         let settle = self.params.goal_settle_cycles;
-        for c in 0..NUM_CAMERAS {
-            self.stale_for[c] = if fresh[c] {
-                0
-            } else {
-                self.stale_for[c].saturating_add(1)
-            };
+        for (k, &f) in self.stale_for.iter_mut().zip(fresh) {
+            *k = if f { 0 } else { k.saturating_add(1) };
         }
         let counts = (0..NUM_CAMERAS).all(|c| fresh[c] || self.stale_for[c] > settle);
         let tol = self.params.goal_change_px;
