@@ -43,13 +43,14 @@ impl Isolated {
         Self { prefix, root }
     }
 
-    /// Runs `supervisor run` with `args`, killing it after `limit`.
-    pub fn supervisor(
-        &self,
-        args: &[&str],
-        limit: Duration,
-    ) -> (i32, String, String, serde_json::Value) {
-        let report = self.root.with_extension("report.json");
+    /// Where `supervisor run` writes this run's report.
+    fn report_path(&self) -> PathBuf {
+        self.root.with_extension("report.json")
+    }
+
+    /// `supervisor run` with `args` on this run's prefix and root, writing
+    /// its report to [`Self::report_path`], quiet, without figures.
+    pub fn supervisor_command(&self, args: &[&str]) -> Command {
         let mut cmd = Command::new(bin_dir().join("supervisor"));
         cmd.arg("run")
             .args(args)
@@ -61,14 +62,27 @@ impl Isolated {
             ])
             .args([
                 "--report",
-                report.to_str().unwrap(),
+                self.report_path().to_str().unwrap(),
                 "--quiet",
                 "--no-figures",
             ])
-            .current_dir(repo())
+            .current_dir(repo());
+        cmd
+    }
+
+    /// Runs `supervisor run` with `args`, killing it after `limit`.
+    pub fn supervisor(
+        &self,
+        args: &[&str],
+        limit: Duration,
+    ) -> (i32, String, String, serde_json::Value) {
+        let report = self.report_path();
+        let mut child = self
+            .supervisor_command(args)
             .stdout(Stdio::piped())
-            .stderr(Stdio::piped());
-        let mut child = cmd.spawn().expect("supervisor starts");
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("supervisor starts");
         let t = Instant::now();
         let status = loop {
             if let Some(s) = child.try_wait().unwrap() {
@@ -255,24 +269,15 @@ fn the_maps_learn_online_through_the_group() {
 /// Starts `supervisor run --scenario idle` in the background; returns the
 /// child once all six members run.
 fn start_idle(run: &Isolated, maps: &Path, seconds: &str) -> std::process::Child {
-    let report = run.root.with_extension("report.json");
-    let child = Command::new(bin_dir().join("supervisor"))
-        .arg("run")
-        .args(["--scenario", "idle", "--duration-s", seconds])
-        .args(["--maps", maps.to_str().unwrap()])
-        .args([
-            "--ipc-prefix",
-            &run.prefix,
-            "--ipc-root",
-            run.root.to_str().unwrap(),
+    let child = run
+        .supervisor_command(&[
+            "--scenario",
+            "idle",
+            "--duration-s",
+            seconds,
+            "--maps",
+            maps.to_str().unwrap(),
         ])
-        .args([
-            "--report",
-            report.to_str().unwrap(),
-            "--quiet",
-            "--no-figures",
-        ])
-        .current_dir(repo())
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -343,7 +348,7 @@ fn a_hung_member_is_detected_by_its_heartbeat_and_restarted() {
     unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
     let out = sup.wait_with_output().unwrap();
     assert!(out.status.success());
-    let report = run.root.with_extension("report.json");
+    let report = run.report_path();
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     let events = r["events"].as_array().unwrap();

@@ -74,6 +74,13 @@ pub struct Fault {
     pub at_s: f64,
 }
 
+impl Fault {
+    /// The camera (1–3) the fault hits, if it hits one.
+    pub fn camera(&self) -> Option<usize> {
+        self.process.strip_prefix("camera")?.parse().ok()
+    }
+}
+
 impl std::str::FromStr for Fault {
     type Err = String;
 
@@ -578,8 +585,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                             };
                             // SAFETY: plain syscall.
                             unsafe { libc::kill(pid as i32, sig) };
-                            if let Some(c) = p.fault.process.strip_prefix("camera") {
-                                let c: usize = c.parse().expect("camera1..3");
+                            if let Some(c) = p.fault.camera() {
                                 metrics.first_stale_seq[c - 1] = 0;
                             }
                             metrics.first_map_change = None;
@@ -613,11 +619,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                         };
                         p.report.detected_after_ms = after("exited").or_else(|| after("hung"));
                         p.report.restarted_after_ms = after("restarted");
-                        let cam = p
-                            .fault
-                            .process
-                            .strip_prefix("camera")
-                            .and_then(|c| c.parse::<usize>().ok());
+                        let cam = p.fault.camera();
                         if let Some(c) = cam {
                             // Counted from the first cycle that began after
                             // the kill (that one is cycle 1).

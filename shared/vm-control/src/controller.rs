@@ -283,6 +283,22 @@ impl Controller {
         (0..self.n_joints).all(|j| (joint_rad[j] - self.command[j]).abs() <= self.params.settle_rad)
     }
 
+    /// A route from where the end effector is seen now to the goal as seen
+    /// now; the command holds while it is planned.
+    fn ask_route(&mut self, s: &Sensed) -> RouteRequest {
+        let id = self.next_id;
+        self.next_id += 1;
+        self.pending = Some(id);
+        self.goal_view = Some(s.target);
+        self.mode = Mode::Planning;
+        self.aim = self.command;
+        RouteRequest {
+            id,
+            from: s.end_effector,
+            to: s.target,
+        }
+    }
+
     /// One cycle.
     pub fn step(&mut self, s: &Sensed) -> Step {
         let n = self.n_joints;
@@ -300,17 +316,7 @@ impl Controller {
                 .iter()
                 .any(|m| m.input_from(&s.end_effector).is_some());
             if seen_by_a_map {
-                let id = self.next_id;
-                self.next_id += 1;
-                self.pending = Some(id);
-                self.goal_view = Some(s.target);
-                request = Some(RouteRequest {
-                    id,
-                    from: s.end_effector,
-                    to: s.target,
-                });
-                self.mode = Mode::Planning;
-                self.aim = self.command; // hold while planning
+                request = Some(self.ask_route(s));
             } else {
                 self.mode = Mode::Holding;
             }
@@ -348,18 +354,8 @@ impl Controller {
                 let other = 1 - active;
                 let sees = |v: &[Sighting; NUM_CAMERAS]| self.maps[other].input_from(v).is_some();
                 if sees(&s.end_effector) && sees(&s.target) {
-                    let id = self.next_id;
-                    self.next_id += 1;
-                    self.pending = Some(id);
-                    self.goal_view = Some(s.target);
                     self.switches += 1;
-                    request = Some(RouteRequest {
-                        id,
-                        from: s.end_effector,
-                        to: s.target,
-                    });
-                    self.mode = Mode::Planning;
-                    self.aim = self.command;
+                    request = Some(self.ask_route(s));
                 }
             }
         }
