@@ -41,7 +41,7 @@ fn assert_recovered(r: &serde_json::Value, process: &str) -> f64 {
 
 #[test]
 fn killing_camera_1_keeps_the_goal_and_the_camera_comes_back() {
-    let (code, out, r, run) = one_map_with("kcam1", &["kill:camera1@0.3s"]);
+    let (code, out, r, run) = one_map_with("kcam1", &["kill:camera1@moving+0.2s"]);
     assert_eq!(code, 0, "{out}");
     let back_ms = assert_recovered(&r, "camera1");
     let f = &r["faults"][0];

@@ -70,8 +70,13 @@ pub struct Fault {
     pub action: String,
     /// The member (`servo`, `camera1`…`camera3`, `tracker`, `controller`).
     pub process: String,
-    /// Seconds after the group is up.
+    /// Seconds after the group is up, or after the arm first follows a
+    /// route (`moving`).
     pub at_s: f64,
+    /// Count `at_s` from the first cycle the controller follows a route
+    /// (`kill:camera1@moving+0.2s`): a fault meant to hit a moving arm does
+    /// not depend on how long start-up and planning took.
+    pub moving: bool,
 }
 
 impl Fault {
@@ -84,10 +89,11 @@ impl Fault {
 impl std::str::FromStr for Fault {
     type Err = String;
 
-    /// `kill:camera1@2.0s` (the `s` is optional).
+    /// `kill:camera1@2.0s` or `kill:camera1@moving+0.2s` (the `s` is
+    /// optional).
     fn from_str(text: &str) -> Result<Self, String> {
         let bad = || {
-            format!("{text:?}: expected ACTION:PROCESS@SECONDS, e.g. kill:camera1@2.0s (actions kill, stop, term)")
+            format!("{text:?}: expected ACTION:PROCESS@SECONDS or ACTION:PROCESS@moving+SECONDS, e.g. kill:camera1@2.0s (actions kill, stop, term)")
         };
         let (action, rest) = text.split_once(':').ok_or_else(bad)?;
         let (process, at) = rest.split_once('@').ok_or_else(bad)?;
@@ -100,6 +106,10 @@ impl std::str::FromStr for Fault {
                 MEMBERS.map(|m| m.0).join(", ")
             ));
         }
+        let (moving, at) = match at.strip_prefix("moving+") {
+            Some(rest) => (true, rest),
+            None => (false, at),
+        };
         let at_s: f64 = at.trim_end_matches('s').parse().map_err(|_| bad())?;
         if !(at_s >= 0.0 && at_s.is_finite()) {
             return Err(bad());
@@ -108,6 +118,7 @@ impl std::str::FromStr for Fault {
             action: action.into(),
             process: process.into(),
             at_s,
+            moving,
         })
     }
 }
@@ -506,6 +517,8 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         report: FaultReport,
     }
     let mut last_injected: Option<Instant> = None;
+    // When the controller first followed a route, s after the start.
+    let mut moving_since: Option<f64> = None;
     let map_cameras = cfg.som.map_cameras;
     let mut pending: Vec<Pending> = opts
         .inject
@@ -515,7 +528,13 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
             done: false,
             injected: None,
             report: FaultReport {
-                fault: format!("{}:{}@{}s", f.action, f.process, f.at_s),
+                fault: format!(
+                    "{}:{}@{}{}s",
+                    f.action,
+                    f.process,
+                    if f.moving { "moving+" } else { "" },
+                    f.at_s
+                ),
                 injected_s: f.at_s,
                 detected_after_ms: None,
                 restarted_after_ms: None,
@@ -565,12 +584,20 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
             }
             // Faults by hand: signal the member at its time, then follow it.
             let since = t_run.elapsed().as_secs_f64();
+            if moving_since.is_none() && ctrl.0 == cs::FOLLOWING {
+                moving_since = Some(since);
+            }
             for p in pending.iter_mut().filter(|p| !p.done) {
                 let i = group
                     .index_by_name(&p.fault.process)
                     .expect("checked on parse");
+                let due = match (p.fault.moving, moving_since) {
+                    (false, _) => since >= p.fault.at_s,
+                    (true, Some(t)) => since >= t + p.fault.at_s,
+                    (true, None) => false,
+                };
                 match p.injected {
-                    None if since >= p.fault.at_s => {
+                    None if due => {
                         // One fault per running instance: a member that is
                         // down or not ready yet gets it once it is back.
                         let pid = group
@@ -898,4 +925,25 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         }
     }
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Fault;
+
+    #[test]
+    fn faults_parse_at_a_time_or_after_the_arm_starts_moving() {
+        let f: Fault = "kill:camera1@2.0s".parse().unwrap();
+        assert_eq!((f.at_s, f.moving, f.camera()), (2.0, false, Some(1)));
+        let f: Fault = "stop:tracker@moving+0.25".parse().unwrap();
+        assert_eq!((f.at_s, f.moving, f.camera()), (0.25, true, None));
+        for bad in [
+            "kill:camera1@moving",
+            "kill:camera1@-1s",
+            "kill:camera9@1s",
+            "nap:servo@1s",
+        ] {
+            assert!(bad.parse::<Fault>().is_err(), "{bad} was taken");
+        }
+    }
 }

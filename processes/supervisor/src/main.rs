@@ -82,7 +82,9 @@ enum Cmd {
         #[arg(long, default_value = "out/learned.vmmap")]
         learn_save: PathBuf,
         /// Inject a fault: ACTION:PROCESS@SECONDS, e.g. kill:camera1@2.0s
-        /// (actions kill, stop, term; seconds after the group is up).
+        /// (actions kill, stop, term; seconds after the group is up), or
+        /// ACTION:PROCESS@moving+SECONDS (seconds after the arm first
+        /// follows a route).
         /// Repeatable; each appears in the report with its detection,
         /// restart and recovery times.
         #[arg(long)]
