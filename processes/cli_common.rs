@@ -7,13 +7,21 @@
 
 use std::process::Command;
 
+/// Runs the binary as its supervisor would start it (with a run id).
 fn run(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(BIN)
-        .args(args)
+    run_with(args, Some("00000000000000a1"))
+}
+
+fn run_with(args: &[&str], run_id: Option<&str>) -> (i32, String, String) {
+    let mut cmd = Command::new(BIN);
+    cmd.args(args)
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
         .env("VM_IPC_PREFIX", format!("vmcli{}_", std::process::id()))
-        .output()
-        .expect("runs");
+        .env_remove("VM_RUN_ID");
+    if let Some(id) = run_id {
+        cmd.env("VM_RUN_ID", id);
+    }
+    let out = cmd.output().expect("runs");
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -74,6 +82,21 @@ fn a_missing_config_exits_2() {
     let (code, _, err) = run(&with_args(&["--config", "/nonexistent/cell.toml"]));
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("/nonexistent/cell.toml"), "{err}");
+}
+
+#[test]
+fn a_member_started_without_a_supervisor_refuses_to_run_loose() {
+    if NAME == "supervisor" {
+        return; // the supervisor draws the run id itself
+    }
+    let (code, _, err) = run_with(&with_args(&[]), None);
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    assert!(err.contains("--standalone") && err.contains("VM_RUN_ID"), "{err}");
+    // A run id that is not one is bad input too.
+    let (code, _, err) = run_with(&with_args(&[]), Some("not-hex"));
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("VM_RUN_ID"), "{err}");
 }
 
 #[test]

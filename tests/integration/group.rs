@@ -130,10 +130,16 @@ impl Isolated {
         vm_ipc::run_config(&self.prefix, Some(self.root.to_str().unwrap())).unwrap()
     }
 
+    /// The supervisor's run lock of this prefix.
+    pub fn lock_path(&self) -> PathBuf {
+        supervisor::lock::lock_path(Path::new(supervisor::lock::LOCK_DIR), &self.prefix)
+    }
+
     /// Asserts that the run left nothing behind.
     pub fn assert_clean(&self) {
         let procs = self.leftover_processes();
         assert!(procs.is_empty(), "processes left running: {procs:?}");
+        assert!(!self.lock_path().exists(), "the run lock was left");
         let alive = vm_ipc::alive_nodes(&self.ipc_config());
         assert_eq!(alive, 0, "live iceoryx2 nodes left");
         let shm = vm_ipc::shm_files(&self.prefix);
@@ -148,6 +154,9 @@ impl Drop for Isolated {
             unsafe { libc::kill(pid as i32, libc::SIGKILL) };
         }
         vm_ipc::remove_run_files(&self.prefix, Some(self.root.to_str().unwrap()));
+        // A killed supervisor's (unlocked) file; no supervisor of this
+        // prefix is left to hold it.
+        let _ = std::fs::remove_file(self.lock_path());
     }
 }
 
@@ -311,7 +320,13 @@ fn no_member_outlives_a_killed_supervisor() {
         );
         std::thread::sleep(Duration::from_millis(10));
     }
-    // The next start is not stopped by what the killed run left.
+    // The next start is not stopped by what the killed run left: its lock
+    // file is still there, but the kernel released the lock with the process.
+    assert!(
+        run.lock_path().exists(),
+        "a killed supervisor cannot remove it"
+    );
+    let t = Instant::now();
     let (code, out, err, r) = run.supervisor(
         &[
             "--scenario",
@@ -324,7 +339,10 @@ fn no_member_outlives_a_killed_supervisor() {
         Duration::from_secs(60),
     );
     assert_eq!(code, 0, "{out}{err}");
+    assert!(!err.contains("another group"), "{err}");
     assert!(r["cycles"].as_u64().unwrap() > 300);
+    // Start-up, 0.5 s of running and the stop; generous for a debug build.
+    assert!(t.elapsed() < Duration::from_secs(20), "{:?}", t.elapsed());
     run.assert_clean();
 }
 
@@ -370,5 +388,176 @@ fn a_hung_member_is_detected_by_its_heartbeat_and_restarted() {
     );
     assert_eq!(r["restarts"]["tracker"], 1, "{events:?}");
     assert_eq!(r["collisions"], 0);
+    run.assert_clean();
+}
+
+/// The pid of a running supervisor for this run (the one whose lock it is).
+fn holder_pid(run: &Isolated) -> u32 {
+    let text = std::fs::read_to_string(run.lock_path()).expect("the lock names its holder");
+    text.split_whitespace()
+        .nth(1)
+        .and_then(|p| p.trim_end_matches(',').parse().ok())
+        .unwrap_or_else(|| panic!("no pid in {text:?}"))
+}
+
+#[test]
+fn a_second_supervisor_on_a_live_prefix_is_refused_and_the_first_run_is_untouched() {
+    // Two terminals on one machine: `run --scenario idle`, then a second
+    // `run --scenario two-map` on the same prefix. Before the run lock the
+    // two groups joined each other's services and the first arm was driven
+    // into the pillar (17 collisions).
+    let maps = crate::shared_map_file();
+    let run = Isolated::new("twice");
+    let t_first = Instant::now();
+    let first = start_idle(&run, &maps, "4");
+    let pid = holder_pid(&run);
+    assert_eq!(pid, first.id());
+    let t = Instant::now();
+    let (code, out, err, _) = run.supervisor(
+        &["--scenario", "two-map", "--maps", maps.to_str().unwrap()],
+        Duration::from_secs(30),
+    );
+    let refused_after = t.elapsed();
+    assert_eq!(code, 2, "{out}{err}");
+    assert!(
+        refused_after < Duration::from_secs(1),
+        "refused only after {refused_after:?}"
+    );
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    for want in [
+        "another group runs".to_string(),
+        format!("pid {pid}"),
+        "scenario idle".to_string(),
+        "started 20".to_string(),
+        "--ipc-prefix".to_string(),
+    ] {
+        assert!(err.contains(&want), "{want:?} not in: {err}");
+    }
+    let out = first.wait_with_output().unwrap();
+    let ran_ms = t_first.elapsed().as_millis() as u64;
+    assert!(out.status.success());
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.report_path()).unwrap()).unwrap();
+    let _ = std::fs::remove_file(run.report_path());
+    assert_eq!(r["ended"], "duration elapsed", "{r}");
+    assert_eq!(r["collisions"], 0, "{r}");
+    for (p, n) in r["restarts"].as_object().unwrap() {
+        assert_eq!(n, 0, "{p} restarted: {}", r["events"]);
+    }
+    // One servo at 1 kHz cannot report more cycles than the milliseconds
+    // its supervisor ran; a second servo on the services would double it.
+    let cycles = r["cycles"].as_u64().unwrap();
+    let wall_ms = (r["wall_s"].as_f64().unwrap() * 1e3) as u64;
+    assert!(cycles <= ran_ms, "{cycles} cycles in {ran_ms} ms");
+    assert!(
+        cycles >= wall_ms * 9 / 10,
+        "{cycles} cycles in {wall_ms} ms"
+    );
+    for (p, d) in r["dropped_messages"].as_object().unwrap() {
+        assert_eq!(d["other_run"], 0, "{p}: {d}");
+    }
+    run.assert_clean();
+}
+
+#[test]
+fn a_stray_publisher_cannot_move_the_arm_and_is_counted() {
+    use vm_msgs::{service, Header, JointCommand, JointState, RunId, Sender, PROTOCOL_VERSION};
+    let maps = crate::shared_map_file();
+    let run = Isolated::new("stray");
+    let sup = start_idle(&run, &maps, "4");
+    // This test process is the stray: same user, same prefix and root.
+    let ipc = vm_ipc::Ipc::with_config("stray", &run.ipc_config()).unwrap();
+    let states = ipc.subscriber::<JointState>(service::JOINT_STATE).unwrap();
+    let commands = ipc
+        .publisher::<JointCommand>(service::JOINT_COMMAND)
+        .unwrap();
+    let wake = ipc.notifier(service::event::JOINT_COMMAND).unwrap();
+    let newest = || {
+        let mut last = None;
+        while let Ok(Some(s)) = states.receive() {
+            last = Some(*s.payload());
+        }
+        last
+    };
+    let t = Instant::now();
+    let first = loop {
+        if let Some(js) = newest() {
+            break js;
+        }
+        assert!(t.elapsed() < Duration::from_secs(10), "no joint state");
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    // The run id is no secret: it is in every message.
+    let run_id = RunId(first.header.run_id);
+    let n = first.n_joints as usize;
+    let pose0 = first.joint_rad;
+    let mut moved = 0.0f64;
+    let mut sent = 0u32;
+    let t = Instant::now();
+    let mut k = 0usize;
+    while t.elapsed() < Duration::from_millis(1500) {
+        let Some(js) = newest() else {
+            std::thread::sleep(Duration::from_micros(200));
+            continue;
+        };
+        let drift = js.joint_rad[..n].iter().zip(&pose0[..n]);
+        moved = drift.fold(moved, |m, (a, b)| m.max((a - b).abs()));
+        // Five kinds, in a rotating order so that each is the newest in
+        // the servo's buffer now and then. All but the NaN one ask for a
+        // real move of 0.3 rad per joint.
+        for i in 0..5 {
+            let mut c = JointCommand::zeroed(run_id);
+            c.n_joints = n as u32;
+            for j in 0..n {
+                c.joint_rad[j] = js.joint_rad[j] + 0.3;
+            }
+            c.map = 1;
+            match (k + i) % 5 {
+                0 => c.header = Header::new(RunId(run_id.0 ^ 0x5a5a), Sender::Controller, 0, 0),
+                1 => c.joint_rad[1] = f64::NAN,
+                2 => c.map = 7,
+                3 => c.header = Header::new(run_id, Sender::Camera1, 0, 0),
+                _ => c.header.protocol = PROTOCOL_VERSION + 7,
+            }
+            c.header.seq = js.header.seq;
+            c.header.stamp_ns = vm_ipc::now_ns();
+            if vm_ipc::send(&commands, c) {
+                sent += 1;
+            }
+            let _ = wake.notify();
+        }
+        k += 1;
+        std::thread::sleep(Duration::from_micros(300));
+    }
+    drop((states, commands, wake, ipc));
+    let out = sup.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.report_path()).unwrap()).unwrap();
+    let _ = std::fs::remove_file(run.report_path());
+    assert!(sent > 1000, "only {sent} stray commands sent");
+    assert!(
+        moved < 1e-9,
+        "the arm moved {moved} rad under stray commands"
+    );
+    assert_eq!(r["collisions"], 0, "{r}");
+    for (p, n) in r["restarts"].as_object().unwrap() {
+        assert_eq!(n, 0, "{p} restarted: {}", r["events"]);
+    }
+    let d = &r["dropped_messages"]["servo"];
+    eprintln!(
+        "stray: {sent} commands sent; the servo dropped {d}, refused {} ticks; largest motion {moved} rad",
+        r["rejected_commands"]
+    );
+    for field in ["other_run", "wrong_sender", "malformed"] {
+        assert!(
+            d[field].as_u64().unwrap() > 0,
+            "servo dropped no {field}: {d}"
+        );
+    }
     run.assert_clean();
 }

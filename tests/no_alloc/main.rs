@@ -62,10 +62,10 @@ fn cfg() -> vm_config::Config {
 fn the_servo_tick_does_not_allocate() {
     let cfg = cfg();
     let mut hw = servo_sim::Hardware::new(&cfg, &[0.1, 0.8, 1.2, 0.5]);
-    let mut cmd = JointCommand::zeroed();
+    let mut cmd = JointCommand::zeroed(vm_msgs::RunId(1));
     cmd.n_joints = 4;
     cmd.joint_rad[..4].copy_from_slice(&[0.2, 0.9, 1.1, 0.6]);
-    cmd.header = vm_msgs::Header::new(Sender::Controller, 1, 1);
+    cmd.header = vm_msgs::Header::new(vm_msgs::RunId(1), Sender::Controller, 1, 1);
     hw.tick(Some(&cmd), true, 1);
     let n = count(|| {
         for k in 0..2000 {

@@ -22,6 +22,10 @@ struct Args {
     /// Publish frames without rendering (the bare-chain benchmark).
     #[arg(long)]
     bare: bool,
+    /// Run without a supervisor (for debugging by hand): it then renders
+    /// only for a standalone servo, never for a supervised run.
+    #[arg(long)]
+    standalone: bool,
 }
 
 fn main() {
@@ -33,6 +37,7 @@ fn main() {
 }
 
 fn run(args: &Args) -> anyhow::Result<()> {
+    let run = vm_ipc::member_run_id("camera_sim", args.standalone)?;
     let cfg = vm_ipc::load_config(&args.config)?;
     let k = args.camera as usize;
     let term = Termination::install();
@@ -50,7 +55,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let wake = ipc.listener(service::event::JOINT_STATE)?;
     let frames = ipc.publisher::<CameraFrame>(service::CAMERA_FRAME[k - 1])?;
     let done = ipc.notifier(service::event::CAMERA_FRAME)?;
-    let mut hb = Heartbeater::new(&ipc, sender)?;
+    let mut hb = Heartbeater::new(&ipc, run, sender)?;
     let event = vm_ipc::camera_event(k);
     let n = cfg.arm.joints.len();
     let mut last_seq = 0u64;
@@ -65,7 +70,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
             hb.keep_alive(last_seq, 5_000_000);
             continue;
         }
-        let Some(js) = vm_ipc::latest(&states) else {
+        let Some(js) = vm_ipc::latest_from(&states, run, Sender::Servo, &mut hb.dropped) else {
             continue;
         };
         let t_in = now_ns();
@@ -100,7 +105,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         f.state_sent_ns = js.header.stamp_ns;
         let t_out = now_ns();
         f.exec_ns = t_out - t_in;
-        f.header = vm_msgs::Header::new(sender, js.header.seq, t_out);
+        f.header = vm_msgs::Header::new(run, sender, js.header.seq, t_out);
         f.header.input_ns = t_in;
         if sample.send().is_ok() {
             let _ = done.notify_with_custom_event_id(event);

@@ -115,7 +115,7 @@ impl Hardware {
             .link_clearances(&tick.joint_rad[..self.n], &mut clearance);
         let collision = clearance[..self.n].iter().any(|&c| c <= 0.0);
         JointState {
-            header: Header::new(Sender::Servo, seq, 0),
+            header: Header::new(vm_msgs::RunId::STANDALONE, Sender::Servo, seq, 0),
             joint_rad: tick.joint_rad,
             joint_velocity_radps: tick.velocity_radps,
             clearance_m: clearance,
@@ -142,7 +142,7 @@ mod tests {
     }
 
     fn command(theta: &[f64]) -> JointCommand {
-        let mut c = JointCommand::zeroed();
+        let mut c = JointCommand::zeroed(vm_msgs::RunId::STANDALONE);
         c.n_joints = theta.len() as u32;
         c.joint_rad[..theta.len()].copy_from_slice(theta);
         c

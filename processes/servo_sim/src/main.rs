@@ -35,6 +35,11 @@ struct Args {
     /// Joint speed limit, deg/s (default: group.servo_max_velocity_degps).
     #[arg(long)]
     max_velocity_degps: Option<f64>,
+    /// Run without a supervisor (for debugging by hand): the run id is then
+    /// the standalone one, so this servo takes commands only from other
+    /// standalone members, never from a supervised run.
+    #[arg(long)]
+    standalone: bool,
 }
 
 fn main() {
@@ -46,6 +51,7 @@ fn main() {
 }
 
 fn run(args: &Args) -> anyhow::Result<()> {
+    let run = vm_ipc::member_run_id("servo_sim", args.standalone)?;
     let cfg = vm_ipc::load_config(&args.config)?;
     let n = cfg.arm.joints.len();
     let start = match &args.start_rad {
@@ -73,7 +79,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let command_came = ipc.listener(service::event::JOINT_COMMAND)?;
     let goals = ipc.subscriber::<SceneGoal>(service::SCENE_GOAL)?;
     let reports = ipc.publisher::<CycleReport>(service::CYCLE_REPORT)?;
-    let mut hb = Heartbeater::new(&ipc, Sender::Servo)?;
+    let mut hb = Heartbeater::new(&ipc, run, Sender::Servo)?;
     let period_ns = cfg.group.period_us * 1000;
     let mut engaged = false; // the loop has closed once: misses count from then
     let mut last_cmd: Option<(JointCommand, u64)> = None;
@@ -95,9 +101,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
             deadline += period_ns;
         }
         deadline += period_ns;
-        if let Some(g) = vm_ipc::latest(&goals) {
-            if g.validate().is_ok() {
-                hw.set_goal(g.goal_m, g.goal_id);
+        if let Some(g) = vm_ipc::latest_from(&goals, run, Sender::Supervisor, &mut hb.dropped) {
+            match g.validate() {
+                Ok(()) => hw.set_goal(g.goal_m, g.goal_id),
+                Err(_) => hb.dropped.invalid(),
             }
         }
         // The command answering the last tick, if it came in time.
@@ -117,7 +124,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 .fold(f64::INFINITY, f64::min);
             min_clear = min_clear.min(clear);
             let report = CycleReport {
-                header: Header::new(Sender::Servo, seq, t_tick),
+                header: Header::new(run, Sender::Servo, seq, t_tick),
                 trace,
                 joint_rad: prev.joint_rad,
                 command_rad: answered.map_or([0.0; MAX_JOINTS], |(c, _)| c.joint_rad),
@@ -129,7 +136,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 collision: prev.collision,
                 missed: (engaged && answered.is_none()) as u32,
                 n_joints: n as u32,
-                map: answered.map_or(0, |(c, _)| c.map),
+                // A refused command's map may be anything: none then.
+                map: answered
+                    .filter(|(c, _)| c.validate(n).is_ok())
+                    .map_or(0, |(c, _)| c.map),
             };
             vm_ipc::send(&reports, report);
         }
@@ -145,7 +155,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 hw.tick(answered.as_ref().map(|(c, _)| c), engaged, seq)
             }
         };
-        js.header = Header::new(Sender::Servo, seq, 0);
+        js.header = Header::new(run, Sender::Servo, seq, 0);
         let (goal_m, goal_id) = hw.goal();
         js.goal_m = goal_m;
         js.goal_id = goal_id;
@@ -155,7 +165,13 @@ fn run(args: &Args) -> anyhow::Result<()> {
         vm_ipc::send(&states, js);
         let _ = wake.notify();
         last_state = Some(js);
-        // Wait for this tick's command until the next deadline.
+        // Wait for this tick's command until the next deadline. Only this
+        // run's controller commands; anything else on the service (another
+        // group on the same prefix, a stray publisher) is dropped and
+        // counted. A malformed command of this run is counted as dropped
+        // and does not end the wait: a valid one for the tick still wins,
+        // and if none comes the malformed one is refused (counted in
+        // `rejected_commands`, the arm holds).
         loop {
             let now = now_ns();
             if now >= deadline {
@@ -165,9 +181,21 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 let t_in = now_ns();
                 let mut got = false;
                 while let Ok(Some(c)) = commands.receive() {
-                    if c.header.seq == seq {
+                    if let Err(why) = c.header.check_origin(run, Sender::Controller) {
+                        hb.dropped.foreign(why);
+                        continue;
+                    }
+                    if c.header.seq != seq {
+                        continue;
+                    }
+                    let valid = c.validate(n).is_ok();
+                    if !valid {
+                        hb.dropped.invalid();
+                    }
+                    if !got {
+                        // A malformed one stays only as the tick's fallback.
                         last_cmd = Some((*c, t_in));
-                        got = true;
+                        got = valid;
                     }
                 }
                 if got {

@@ -12,7 +12,7 @@ use vm_control::{Controller, Mode, PlanJob, PlannerThread, RouteContext, Sensed}
 use vm_ipc::{now_ns, BadInput, Heartbeater, Ipc, ParentWatch, Termination};
 use vm_msgs::{
     controller_state as cs, pixel, service, CameraFrame, Header, JointCommand, JointState,
-    Observation, Sender, FRAME_PIXELS, FRAME_SIDE_PX,
+    Observation, RunId, Sender, FRAME_PIXELS, FRAME_SIDE_PX,
 };
 use vm_planner::Mask;
 
@@ -48,6 +48,10 @@ struct Args {
     /// With --learn: the learner's seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Run without a supervisor (for debugging by hand): it then reads and
+    /// commands only standalone members, never a supervised run.
+    #[arg(long)]
+    standalone: bool,
 }
 
 mod learn;
@@ -62,8 +66,11 @@ fn main() {
 
 /// The controller's side of the cycle: wait for the next `Observation`
 /// (newer by its JointState's stamp, as a restarted servo counts from 0),
-/// pair it with the latest `JointState`, and answer with the command.
+/// pair it with the latest `JointState`, and answer with the command. Only
+/// this run's tracker and servo are heard; anything else is dropped and
+/// counted in the heartbeat.
 struct CycleIo {
+    run: RunId,
     observations: vm_ipc::Sub<Observation>,
     wake: vm_ipc::Listen,
     states: vm_ipc::Sub<JointState>,
@@ -77,14 +84,15 @@ struct CycleIo {
 }
 
 impl CycleIo {
-    fn open(ipc: &Ipc, n: usize) -> anyhow::Result<Self> {
+    fn open(ipc: &Ipc, run: RunId, n: usize) -> anyhow::Result<Self> {
         Ok(Self {
+            run,
             observations: ipc.subscriber::<Observation>(service::OBSERVATION)?,
             wake: ipc.listener(service::event::OBSERVATION)?,
             states: ipc.subscriber::<JointState>(service::JOINT_STATE)?,
             commands: ipc.publisher::<JointCommand>(service::JOINT_COMMAND)?,
             done: ipc.notifier(service::event::JOINT_COMMAND)?,
-            hb: Heartbeater::new(ipc, Sender::Controller)?,
+            hb: Heartbeater::new(ipc, run, Sender::Controller)?,
             joint_state: None,
             n,
             seq: 0,
@@ -100,12 +108,17 @@ impl CycleIo {
             self.hb.keep_alive(self.seq, 5_000_000);
             return None;
         }
-        let obs = vm_ipc::latest(&self.observations)?;
+        let dropped = &mut self.hb.dropped;
+        let obs = vm_ipc::latest_from(&self.observations, self.run, Sender::Tracker, dropped)?;
         let t_in = now_ns();
-        if let Some(js) = vm_ipc::latest(&self.states) {
+        if let Some(js) = vm_ipc::latest_from(&self.states, self.run, Sender::Servo, dropped) {
             self.joint_state = Some(js);
         }
-        if obs.validate().is_err() || obs.trace.state_sent_ns <= self.last_stamp {
+        if obs.validate().is_err() {
+            dropped.invalid();
+            return None;
+        }
+        if obs.trace.state_sent_ns <= self.last_stamp {
             return None;
         }
         self.seq = obs.header.seq;
@@ -125,7 +138,7 @@ impl CycleIo {
         state: u32,
         values: [f64; 4],
     ) {
-        let mut cmd = JointCommand::zeroed();
+        let mut cmd = JointCommand::zeroed(self.run);
         cmd.trace = obs.trace;
         cmd.trace.controller_in_ns = t_in;
         cmd.n_joints = self.n as u32;
@@ -134,7 +147,7 @@ impl CycleIo {
         let t_out = now_ns();
         cmd.trace.controller_sent_ns = t_out;
         cmd.trace.controller_exec_ns = t_out - t_in;
-        cmd.header = Header::new(Sender::Controller, self.seq, t_out);
+        cmd.header = Header::new(self.run, Sender::Controller, self.seq, t_out);
         cmd.header.input_ns = t_in;
         if vm_ipc::send(&self.commands, cmd) {
             let _ = self.done.notify();
@@ -156,9 +169,10 @@ fn mode_code(m: Mode) -> u32 {
 }
 
 fn run(args: &Args) -> anyhow::Result<()> {
+    let run = vm_ipc::member_run_id("som_controller", args.standalone)?;
     let cfg = vm_ipc::load_config(&args.config)?;
     if let Some(total) = args.learn {
-        return run_learning(args, &cfg, total);
+        return run_learning(args, &cfg, run, total);
     }
     let file = vm_mapfile::MapFile::load(&args.maps).map_err(|e| {
         anyhow::Error::new(BadInput(format!("map file {}: {e}", args.maps.display())))
@@ -197,7 +211,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
         Some(Box::new(std::array::from_fn(|_| vec![0u8; FRAME_PIXELS])));
 
     let ipc = Ipc::from_env("controller")?;
-    let mut io = CycleIo::open(&ipc, n)?;
+    let mut io = CycleIo::open(&ipc, run, n)?;
+    let camera_sender = [Sender::Camera1, Sender::Camera2, Sender::Camera3];
     let frames: Vec<_> = (0..NUM_CAMERAS)
         .map(|c| ipc.subscriber::<CameraFrame>(service::CAMERA_FRAME[c]))
         .collect::<Result<_, _>>()?;
@@ -264,7 +279,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 for c in 0..NUM_CAMERAS {
                     let mut newest = None;
                     while let Ok(Some(s)) = frames[c].receive() {
-                        newest = Some(s);
+                        match s.payload().header.check_origin(run, camera_sender[c]) {
+                            Ok(()) => newest = Some(s),
+                            Err(why) => io.hb.dropped.foreign(why),
+                        }
                     }
                     if let Some(s) = newest {
                         buf[c].copy_from_slice(&s.payload().pixels);
@@ -310,7 +328,12 @@ fn run(args: &Args) -> anyhow::Result<()> {
 
 /// `--learn`: the cycle thread answers every observation with the pose the
 /// learner thread asked for.
-fn run_learning(args: &Args, cfg: &vm_config::Config, total: usize) -> anyhow::Result<()> {
+fn run_learning(
+    args: &Args,
+    cfg: &vm_config::Config,
+    run: RunId,
+    total: usize,
+) -> anyhow::Result<()> {
     if total == 0 {
         return Err(BadInput("--learn needs at least one target".into()).into());
     }
@@ -329,7 +352,7 @@ fn run_learning(args: &Args, cfg: &vm_config::Config, total: usize) -> anyhow::R
     let (to, from) = learn::spawn(setup, n, start, total, args.seed, args.save.clone());
     let mut lp = learn::LearnLoop::new(to, from, n);
     let ipc = Ipc::from_env("controller")?;
-    let mut io = CycleIo::open(&ipc, n)?;
+    let mut io = CycleIo::open(&ipc, run, n)?;
     vm_ipc::enter_realtime();
     let mut reported = false;
     io.hb.beat(0, 0, cs::LEARNING, 0, [0.0; 4]);

@@ -4,10 +4,11 @@
 
 pub mod figure;
 pub mod group;
+pub mod lock;
 pub mod metrics;
 
 use group::{Group, Policy, MEMBERS};
-use metrics::{Metrics, Percentiles};
+use metrics::{DropTally, DroppedReport, Metrics, Percentiles};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -17,7 +18,7 @@ use vm_config::Config;
 use vm_ipc::{Ipc, Termination};
 use vm_mapfile::MapFile;
 use vm_msgs::{
-    controller_state as cs, service, CycleReport, Header, Heartbeat, SceneGoal, Sender,
+    controller_state as cs, service, CycleReport, Dropped, Header, Heartbeat, SceneGoal, Sender,
     TrackerReport,
 };
 use vm_world::Vec3;
@@ -223,6 +224,11 @@ pub struct RunReport {
     /// The `learn` scenario: the learned maps evaluated on test targets
     /// (ground truth), as `visuomotor eval` reports it.
     pub learned: Option<serde_json::Value>,
+    /// The run id every member's messages carried (hex).
+    pub run_id: String,
+    /// Messages each member (and the supervisor itself) dropped: of another
+    /// run, from an unexpected sender, or malformed. Summed over restarts.
+    pub dropped_messages: BTreeMap<String, DroppedReport>,
 }
 
 /// Tracker accuracy.
@@ -323,6 +329,13 @@ struct Goals {
 /// Runs the group through a scenario and returns its report. The group is
 /// stopped on return, whatever happened.
 pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Result<RunReport> {
+    // Before anything starts (training included): one group per prefix.
+    let _lock = lock::RunLock::acquire(&opts.ipc_prefix, &lock::describe_run(&opts.scenario))
+        .map_err(|e| match e {
+            lock::LockError::Busy { .. } => anyhow::Error::new(vm_ipc::BadInput(e.to_string())),
+            lock::LockError::Io { .. } => anyhow::Error::new(e),
+        })?;
+    let run_id = vm_ipc::draw_run_id();
     if let Some(p) = opts.period_us {
         cfg.group.period_us = p;
         if !(100..=100_000).contains(&p) {
@@ -387,7 +400,11 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
     if cleaned > 0 {
         tracing::info!("removed the resources of {cleaned} dead node(s) of an earlier run");
     }
-    let mut env = vec![(vm_ipc::ENV_PREFIX.to_string(), opts.ipc_prefix.clone())];
+    let mut env = vec![
+        (vm_ipc::ENV_PREFIX.to_string(), opts.ipc_prefix.clone()),
+        // Restarted members get it too: the group's environment is fixed.
+        (vm_ipc::ENV_RUN_ID.to_string(), run_id.to_string()),
+    ];
     if let Some(r) = &opts.ipc_root {
         env.push((vm_ipc::ENV_ROOT.to_string(), r.clone()));
     }
@@ -482,20 +499,62 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
     let mut group = Group::new(&opts.bin_dir, member_args, env, policy)?;
     let mut metrics = Metrics::new();
     let mut ctrl = (cs::IDLE, 0u32, [f64::NAN; 4]);
-    let drain = |group: &mut Group, metrics: &mut Metrics, ctrl: &mut (u32, u32, [f64; 4])| {
+    // Per member, and the supervisor's own (last): what each dropped.
+    let mut dropped = [DropTally::default(); MEMBERS.len() + 1];
+    let drain = |group: &mut Group,
+                 metrics: &mut Metrics,
+                 ctrl: &mut (u32, u32, [f64; 4]),
+                 dropped: &mut [DropTally; MEMBERS.len() + 1]| {
+        let mut own = Dropped::default();
         while let Ok(Some(h)) = heartbeats.receive() {
-            if let Some(i) = group.index_of(h.header.sender) {
-                group.heartbeat(i, h.header.stamp_ns);
+            let sender = match h.header.origin(run_id) {
+                Ok(s) => s,
+                Err(why) => {
+                    own.foreign(why);
+                    continue;
+                }
+            };
+            let Some(i) = group.index_of(sender as u32) else {
+                own.wrong_sender += 1;
+                continue;
+            };
+            group.heartbeat(i, h.header.stamp_ns);
+            if dropped[i].update(group.members[i].restarts, h.dropped) {
+                tracing::warn!(
+                    "{}: drops messages not meant for it ({:?}); is another group or a stray publisher on prefix {:?}?",
+                    group.members[i].name,
+                    h.dropped,
+                    opts.ipc_prefix
+                );
             }
-            if h.header.sender == Sender::Controller as u32 {
+            if sender == Sender::Controller {
                 *ctrl = (h.state, h.detail, h.values);
             }
         }
         while let Ok(Some(r)) = cycle_reports.receive() {
-            metrics.cycle(&r);
+            match r.header.check_origin(run_id, Sender::Servo) {
+                Ok(()) => metrics.cycle(&r),
+                Err(why) => own.foreign(why),
+            }
         }
         while let Ok(Some(r)) = tracker_reports.receive() {
-            metrics.tracker(&r);
+            match r.header.check_origin(run_id, Sender::Tracker) {
+                Ok(()) => metrics.tracker(&r),
+                Err(why) => own.foreign(why),
+            }
+        }
+        if own.total() > 0 {
+            let sup = &mut dropped[MEMBERS.len()];
+            let mut sum = sup.total();
+            sum.other_run += own.other_run;
+            sum.wrong_sender += own.wrong_sender;
+            sum.malformed += own.malformed;
+            if sup.update(0, sum) {
+                tracing::warn!(
+                    "supervisor: drops messages of another run on prefix {:?} ({own:?})",
+                    opts.ipc_prefix
+                );
+            }
         }
     };
     let mut goals = Goals {
@@ -552,7 +611,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
     let result = (|| -> anyhow::Result<String> {
         for i in 0..MEMBERS.len() {
             group.spawn(i)?;
-            group.wait_ready(i, |g| drain(g, &mut metrics, &mut ctrl))?;
+            group.wait_ready(i, |g| drain(g, &mut metrics, &mut ctrl, &mut dropped))?;
         }
         if opts.verbose {
             eprintln!(
@@ -566,7 +625,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         let mut last_goal_send = Instant::now() - Duration::from_secs(1);
         let mut last_node_check = Instant::now();
         loop {
-            drain(&mut group, &mut metrics, &mut ctrl);
+            drain(&mut group, &mut metrics, &mut ctrl, &mut dropped);
             let last_pose = metrics.last_joint_rad.clone();
             group.watch(|m| {
                 vm_ipc::cleanup_dead_nodes(&ipc_config);
@@ -730,7 +789,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                 {
                     let p = goals.list[k as usize - 1];
                     let g = SceneGoal {
-                        header: Header::new(Sender::Supervisor, k, vm_ipc::now_ns()),
+                        header: Header::new(run_id, Sender::Supervisor, k, vm_ipc::now_ns()),
                         goal_m: [p.x, p.y, p.z],
                         goal_id: k,
                     };
@@ -761,7 +820,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                 // Sent again every 100 ms, so a restarted servo gets it too.
                 if last_goal_send.elapsed() > Duration::from_millis(100) {
                     let g = SceneGoal {
-                        header: Header::new(Sender::Supervisor, goals.id, vm_ipc::now_ns()),
+                        header: Header::new(run_id, Sender::Supervisor, goals.id, vm_ipc::now_ns()),
                         goal_m: [p.x, p.y, p.z],
                         goal_id: goals.id,
                     };
@@ -814,7 +873,14 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
     let wall_s = t_run.elapsed().as_secs_f64();
     group.stop();
     std::thread::sleep(Duration::from_millis(5));
-    drain(&mut group, &mut metrics, &mut ctrl);
+    drain(&mut group, &mut metrics, &mut ctrl, &mut dropped);
+    let dropped_messages: BTreeMap<String, DroppedReport> = MEMBERS
+        .iter()
+        .map(|m| m.0)
+        .chain(["supervisor"])
+        .zip(dropped.iter())
+        .map(|(name, t)| (name.to_string(), t.total().into()))
+        .collect();
     let restarts: BTreeMap<String, u32> = group
         .members
         .iter()
@@ -841,7 +907,8 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                 (0, 0) => 1,
                 (0, m) | (m, _) => m,
             };
-            let cams = cfg.som.map_cameras[map as usize - 1];
+            // `map` is 1 or 2: the metrics take no other value.
+            let cams = cfg.som.map_cameras[map.clamp(1, 2) as usize - 1];
             visuomotor::eval::true_error_px(&cell, theta, goal, cams)
         }
         _ => f64::NAN,
@@ -906,6 +973,8 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         faults: fault_reports,
         map_switches,
         dead_nodes_cleaned: dead_nodes,
+        run_id: run_id.to_string(),
+        dropped_messages,
         realtime_priority: if realtime { g_rt } else { 0 },
     };
     let mut report = report;

@@ -200,6 +200,18 @@ fn main() {
                         }
                     );
                 }
+                let drops: Vec<String> = r
+                    .dropped_messages
+                    .iter()
+                    .filter(|(_, d)| d.other_run + d.wrong_sender + d.malformed > 0)
+                    .map(|(k, d)| format!("{k} {}/{}/{}", d.other_run, d.wrong_sender, d.malformed))
+                    .collect();
+                if !drops.is_empty() {
+                    println!(
+                        "dropped messages (another run / unexpected sender / malformed): {}",
+                        drops.join(", ")
+                    );
+                }
                 if r.map_switches > 0 {
                     println!("map switches after a lost camera: {}", r.map_switches);
                 }

@@ -3,7 +3,65 @@
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
-use vm_msgs::{CycleReport, TrackerReport, NUM_CAMERAS};
+use vm_msgs::{CycleReport, Dropped, TrackerReport, NUM_CAMERAS};
+
+/// What one process dropped, for the report.
+#[derive(Clone, Copy, Debug, Serialize, Default, PartialEq)]
+pub struct DroppedReport {
+    /// Messages of another run.
+    pub other_run: u64,
+    /// Messages from a sender that does not publish on that service.
+    pub wrong_sender: u64,
+    /// Messages of another protocol version or that failed validation.
+    pub malformed: u64,
+}
+
+impl From<Dropped> for DroppedReport {
+    fn from(d: Dropped) -> Self {
+        Self {
+            other_run: d.other_run,
+            wrong_sender: d.wrong_sender,
+            malformed: d.malformed,
+        }
+    }
+}
+
+/// A member's dropped messages summed over its restarts: a restarted member
+/// counts from 0 again.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct DropTally {
+    earlier: Dropped,
+    current: Dropped,
+    instance: u32,
+}
+
+impl DropTally {
+    /// The counts of instance `instance` (the member's restart count) are
+    /// now `d`. True when this is the first time anything was dropped.
+    pub fn update(&mut self, instance: u32, d: Dropped) -> bool {
+        let before = self.total().total();
+        if instance != self.instance {
+            self.earlier = add(self.earlier, self.current);
+            self.current = Dropped::default();
+            self.instance = instance;
+        }
+        self.current = d;
+        before == 0 && self.total().total() > 0
+    }
+
+    /// Everything dropped so far.
+    pub fn total(&self) -> Dropped {
+        add(self.earlier, self.current)
+    }
+}
+
+fn add(a: Dropped, b: Dropped) -> Dropped {
+    Dropped {
+        other_run: a.other_run + b.other_run,
+        wrong_sender: a.wrong_sender + b.wrong_sender,
+        malformed: a.malformed + b.malformed,
+    }
+}
 
 /// Percentiles of one latency, µs.
 #[derive(Clone, Debug, Serialize, Default)]
@@ -194,7 +252,9 @@ impl Metrics {
         {
             self.first_cycle_after = r.header.seq;
         }
-        if r.map != 0 {
+        // The servo reports only a valid command's map (1 or 2); anything
+        // else is taken as none.
+        if (1..=2).contains(&r.map) {
             if self.last_map != 0 && r.map != self.last_map && self.first_map_change.is_none() {
                 self.first_map_change = Some((r.header.seq, r.map));
             }
@@ -277,5 +337,31 @@ impl Metrics {
                 self.first_stale_seq[c] = r.header.seq;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn d(other_run: u64, malformed: u64) -> Dropped {
+        Dropped {
+            other_run,
+            wrong_sender: 0,
+            malformed,
+        }
+    }
+
+    #[test]
+    fn dropped_messages_add_up_over_a_members_restarts() {
+        let mut t = DropTally::default();
+        assert!(!t.update(0, d(0, 0)), "nothing dropped yet");
+        assert!(t.update(0, d(5, 1)), "the first drop is news");
+        assert!(!t.update(0, d(7, 1)), "more of the same is not");
+        // Restarted: the new instance counts from 0.
+        t.update(1, d(2, 0));
+        assert_eq!(t.total(), d(9, 1));
+        t.update(1, d(3, 0));
+        assert_eq!(t.total(), d(10, 1));
     }
 }

@@ -22,6 +22,10 @@ struct Args {
     /// Forward frames without looking at them (the bare-chain benchmark).
     #[arg(long)]
     bare: bool,
+    /// Run without a supervisor (for debugging by hand): it then reads
+    /// only standalone cameras, never a supervised run's.
+    #[arg(long)]
+    standalone: bool,
 }
 
 fn main() {
@@ -51,14 +55,15 @@ fn publish(
     hb: &mut Heartbeater,
 ) -> (u64, u64) {
     let t_out = now_ns();
-    k.obs.header = Header::new(Sender::Tracker, k.seq, t_out);
+    let run = hb.run();
+    k.obs.header = Header::new(run, Sender::Tracker, k.seq, t_out);
     k.obs.header.input_ns = k.obs.trace.tracker_in_ns;
     k.obs.trace.tracker_sent_ns = t_out;
     k.obs.trace.tracker_exec_ns = k.exec_ns;
     if vm_ipc::send(observations, k.obs) {
         let _ = done.notify();
     }
-    k.report.header = Header::new(Sender::Tracker, k.seq, t_out);
+    k.report.header = Header::new(run, Sender::Tracker, k.seq, t_out);
     k.report.stale_mask = (0..NUM_CAMERAS)
         .filter(|&c| !k.have[c])
         .fold(0, |m, c| m | (1 << c));
@@ -69,6 +74,7 @@ fn publish(
 }
 
 fn run(args: &Args) -> anyhow::Result<()> {
+    let run = vm_ipc::member_run_id("tracker", args.standalone)?;
     let cfg = vm_ipc::load_config(&args.config)?;
     let term = Termination::install();
     let mut parent = ParentWatch::new();
@@ -84,11 +90,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let observations = ipc.publisher::<Observation>(service::OBSERVATION)?;
     let reports = ipc.publisher::<TrackerReport>(service::TRACKER_REPORT)?;
     let done = ipc.notifier(service::event::OBSERVATION)?;
-    let mut hb = Heartbeater::new(&ipc, Sender::Tracker)?;
+    let mut hb = Heartbeater::new(&ipc, run, Sender::Tracker)?;
     let mut trackers = [MarkerTracker::new(params); NUM_CAMERAS];
     let deadline_ns = (cfg.group.frame_deadline_ratio * cfg.group.period_us as f64 * 1e3) as u64;
     let empty = Observation {
-        header: Header::new(Sender::Tracker, 0, 0),
+        header: Header::new(run, Sender::Tracker, 0, 0),
         trace: Trace::default(),
         end_effector: [MarkerSighting::NONE; NUM_CAMERAS],
         target: [MarkerSighting::NONE; NUM_CAMERAS],
@@ -96,11 +102,12 @@ fn run(args: &Args) -> anyhow::Result<()> {
         reserved: 0,
     };
     let empty_report = TrackerReport {
-        header: Header::new(Sender::Tracker, 0, 0),
+        header: Header::new(run, Sender::Tracker, 0, 0),
         error_px: [f64::NAN; 2 * NUM_CAMERAS],
         partial: 0,
         stale_mask: 0,
     };
+    let camera_sender = [Sender::Camera1, Sender::Camera2, Sender::Camera3];
     let mut cur: Option<Cycle> = None;
     let mut published = 0u64;
     let mut published_stamp = 0u64;
@@ -117,11 +124,17 @@ fn run(args: &Args) -> anyhow::Result<()> {
         for c in 0..NUM_CAMERAS {
             while let Ok(Some(sample)) = frames[c].receive() {
                 let f = sample.payload();
+                // Only this run's camera c (checked in place: a frame is
+                // 256 KiB and is never copied).
+                if let Err(why) = f.header.check_origin(run, camera_sender[c]) {
+                    hb.dropped.foreign(why);
+                    continue;
+                }
                 let seq = f.header.seq;
                 // Cycles are told apart by the JointState's send stamp, which
                 // keeps increasing when a restarted servo counts from 0 again.
                 let stamp = f.state_sent_ns;
-                if stamp <= published_stamp || f.header.protocol != vm_msgs::PROTOCOL_VERSION {
+                if stamp <= published_stamp {
                     continue;
                 }
                 if cur.as_ref().is_none_or(|k| stamp > k.stamp) {

@@ -9,6 +9,9 @@
 //! - the clock ([`now_ns`]) and absolute-deadline sleep ([`sleep_until_ns`]);
 //! - [`Termination`] (SIGTERM/SIGINT as a flag) and [`ParentWatch`] (exit
 //!   when the supervisor is gone, besides `PR_SET_PDEATHSIG`);
+//! - the run's [`RunId`] ([`ENV_RUN_ID`], [`member_run_id`]) and
+//!   [`latest_from`], which takes only the run's own messages from the
+//!   expected sender and counts the rest;
 //! - [`cleanup_dead_nodes`] and [`remove_run_files`] for the supervisor and
 //!   tests.
 //!
@@ -22,6 +25,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
+use vm_msgs::{Dropped, Message, RunId, Sender};
 
 /// Environment variable with the iceoryx2 file prefix of the run.
 pub const ENV_PREFIX: &str = "VM_IPC_PREFIX";
@@ -309,13 +313,78 @@ pub fn wait_event_until(listener: &Listen, deadline_ns: u64) -> bool {
     }
 }
 
-/// Drains a subscriber and returns the newest sample's payload, if any.
-pub fn latest<T: Copy + core::fmt::Debug + ZeroCopySend>(sub: &Sub<T>) -> Option<T> {
+/// Drains a subscriber and returns the newest sample of run `run` from
+/// `from`, if any. Every other sample (another run, another sender, another
+/// protocol version) is dropped and counted in `dropped`: a stray publisher
+/// on the service cannot hide the real sender's sample, since every sample
+/// is looked at.
+pub fn latest_from<T: Message>(
+    sub: &Sub<T>,
+    run: RunId,
+    from: Sender,
+    dropped: &mut Dropped,
+) -> Option<T> {
     let mut last = None;
     while let Ok(Some(s)) = sub.receive() {
-        last = Some(*s.payload());
+        match s.payload().header().check_origin(run, from) {
+            Ok(()) => last = Some(*s.payload()),
+            Err(why) => dropped.foreign(why),
+        }
     }
     last
+}
+
+/// Environment variable with the run id (hex) the supervisor hands every
+/// member it starts.
+pub const ENV_RUN_ID: &str = "VM_RUN_ID";
+
+/// The run id in `text` (16 hex digits, as [`RunId`] prints).
+pub fn parse_run_id(text: &str) -> Result<RunId, BadInput> {
+    u64::from_str_radix(text.trim(), 16)
+        .map(RunId)
+        .map_err(|_| {
+            BadInput(format!(
+                "{ENV_RUN_ID}={text:?} is not a run id (hex digits)"
+            ))
+        })
+}
+
+/// A fresh run id for a supervisor: random, never [`RunId::STANDALONE`].
+pub fn draw_run_id() -> RunId {
+    let mut v = 0u64;
+    while v == RunId::STANDALONE.0 {
+        let mut b = [0u8; 8];
+        // SAFETY: a valid buffer of its length; getrandom fills it or fails.
+        let r = unsafe { libc::getrandom(b.as_mut_ptr().cast(), b.len(), 0) };
+        v = if r == 8 {
+            u64::from_ne_bytes(b)
+        } else {
+            // No getrandom: the clock and pid still differ between runs.
+            now_ns() ^ (u64::from(std::process::id()) << 40)
+        };
+    }
+    RunId(v)
+}
+
+/// The run id of a member process: the one its supervisor handed down in
+/// [`ENV_RUN_ID`]. Without one, a member refuses to run (bad input, exit 2)
+/// unless `standalone` (its `--standalone` flag, for debugging by hand):
+/// then it is [`RunId::STANDALONE`], so it talks only to other standalone
+/// members, never to a supervised run.
+pub fn member_run_id(program: &str, standalone: bool) -> Result<RunId, BadInput> {
+    match std::env::var(ENV_RUN_ID) {
+        Ok(v) => parse_run_id(&v),
+        Err(_) if standalone => {
+            tracing::warn!(
+                "{program}: standalone, run id {}: no supervisor watches this process",
+                RunId::STANDALONE
+            );
+            Ok(RunId::STANDALONE)
+        }
+        Err(_) => Err(BadInput(format!(
+            "started without a supervisor's run id ({ENV_RUN_ID}): {program} is a member of the group that `supervisor run` starts; pass --standalone to run it alone for debugging"
+        ))),
+    }
 }
 
 /// Publishes one value (a copy into a loaned sample).
@@ -524,20 +593,31 @@ pub fn remove_run_files(prefix: &str, root: Option<&str>) {
 /// Publishes a process's [`vm_msgs::Heartbeat`]s.
 pub struct Heartbeater {
     publisher: Pub<vm_msgs::Heartbeat>,
-    sender: vm_msgs::Sender,
+    run: RunId,
+    sender: Sender,
     cycles: u64,
     last_ns: u64,
+    /// The messages this process dropped, sent with every heartbeat: the
+    /// process counts into it as it receives.
+    pub dropped: Dropped,
 }
 
 impl Heartbeater {
-    /// A heartbeat publisher for `sender`.
-    pub fn new(ipc: &Ipc, sender: vm_msgs::Sender) -> Result<Self, IpcError> {
+    /// A heartbeat publisher for `sender` of run `run`.
+    pub fn new(ipc: &Ipc, run: RunId, sender: Sender) -> Result<Self, IpcError> {
         Ok(Self {
             publisher: ipc.publisher(vm_msgs::service::HEARTBEAT)?,
+            run,
             sender,
             cycles: 0,
             last_ns: 0,
+            dropped: Dropped::default(),
         })
+    }
+
+    /// The run this process belongs to.
+    pub fn run(&self) -> RunId {
+        self.run
     }
 
     /// Cycles counted so far.
@@ -556,12 +636,13 @@ impl Heartbeater {
         let now = now_ns();
         self.last_ns = now;
         let hb = vm_msgs::Heartbeat {
-            header: vm_msgs::Header::new(self.sender, seq, now),
+            header: vm_msgs::Header::new(self.run, self.sender, seq, now),
             execution_ns,
             cycles: self.cycles,
             state,
             detail,
             values,
+            dropped: self.dropped,
         };
         send(&self.publisher, hb);
     }
@@ -733,6 +814,59 @@ mod tests {
         // host).
         assert!(slept[0] >= 300, "woke early: {slept:?}");
         assert!(slept[10] < 3_000, "median {} µs: {slept:?}", slept[10]);
+    }
+
+    #[test]
+    fn only_the_runs_own_samples_from_the_expected_sender_are_taken() {
+        let (ipc, prefix, root) = node("run");
+        let sub = ipc
+            .subscriber::<vm_msgs::SceneGoal>(vm_msgs::service::SCENE_GOAL)
+            .expect("subscriber");
+        let ours = ipc
+            .publisher::<vm_msgs::SceneGoal>(vm_msgs::service::SCENE_GOAL)
+            .expect("publisher");
+        let stray = ipc
+            .publisher::<vm_msgs::SceneGoal>(vm_msgs::service::SCENE_GOAL)
+            .expect("a second publisher");
+        let run = RunId(0xabc);
+        let goal = |run: RunId, from: Sender, id: u64| vm_msgs::SceneGoal {
+            header: vm_msgs::Header::new(run, from, id, now_ns()),
+            goal_m: [0.1, 0.2, 0.3],
+            goal_id: id,
+        };
+        // The real one first, then strays published after it, so a plain
+        // "newest sample" would return a stray.
+        assert!(send(&ours, goal(run, Sender::Supervisor, 1)));
+        assert!(send(&stray, goal(RunId(0xdef), Sender::Supervisor, 2)));
+        assert!(send(&stray, goal(run, Sender::Camera1, 3)));
+        let mut dropped = Dropped::default();
+        let got = latest_from(&sub, run, Sender::Supervisor, &mut dropped);
+        let none = latest_from(&sub, run, Sender::Supervisor, &mut dropped);
+        drop((sub, ours, stray, ipc));
+        remove_run_files(&prefix, Some(&root));
+        assert_eq!(got.map(|g| g.goal_id), Some(1));
+        assert_eq!(none, None, "drained");
+        assert_eq!(
+            dropped,
+            Dropped {
+                other_run: 1,
+                wrong_sender: 1,
+                malformed: 0
+            }
+        );
+    }
+
+    #[test]
+    fn a_member_without_a_run_id_refuses_unless_standalone() {
+        // The only test in this binary that touches VM_RUN_ID.
+        std::env::remove_var(ENV_RUN_ID);
+        let e = member_run_id("servo_sim", false).unwrap_err().0;
+        assert!(e.contains("--standalone") && e.contains(ENV_RUN_ID), "{e}");
+        assert_eq!(member_run_id("servo_sim", true).unwrap(), RunId::STANDALONE);
+        let r = draw_run_id();
+        assert_ne!(r, RunId::STANDALONE);
+        assert_eq!(parse_run_id(&r.to_string()).unwrap(), r);
+        assert!(parse_run_id("xyz").is_err());
     }
 
     #[test]

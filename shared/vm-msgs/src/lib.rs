@@ -5,16 +5,26 @@
 //! Every message is `#[repr(C)]`, `Copy` and `ZeroCopySend`, made of numbers
 //! and arrays only, and starts with the same [`Header`]. Units are in the
 //! field names. A compile-time assertion pins each message's size, so a
-//! change of layout is a decision, not an accident. One cycle (see
-//! DESIGN.md): `servo_sim` publishes [`JointState`] k; each `camera_sim`
+//! change of layout is a decision, not an accident. One cycle:
+//! `servo_sim` publishes [`JointState`] k; each `camera_sim`
 //! renders a [`CameraFrame`] k; `tracker` publishes [`Observation`] k;
 //! `som_controller` answers with [`JointCommand`] k; every process sends a
 //! [`Heartbeat`].
 //!
+//! Every header carries the [`RunId`] the supervisor drew for its run. A
+//! receiver takes a message only from its own run and from the sender it
+//! expects ([`Header::check_origin`]); whatever else arrives on a service is
+//! dropped and counted in [`Dropped`], which every process reports in its
+//! heartbeat. Two groups that share a prefix by mistake, a member started by
+//! hand beside a live group, or a stray publisher cannot steer the arm.
+//!
 //! ```
-//! use vm_msgs::{Header, JointCommand, Sender};
-//! let cmd = JointCommand { header: Header::new(Sender::Controller, 7, 1_000), ..JointCommand::zeroed() };
+//! use vm_msgs::{Foreign, Header, JointCommand, RunId, Sender};
+//! let run = RunId(0x5eed);
+//! let cmd = JointCommand { header: Header::new(run, Sender::Controller, 7, 1_000), ..JointCommand::zeroed(run) };
 //! assert_eq!(cmd.header.seq, 7);
+//! assert_eq!(cmd.header.check_origin(run, Sender::Controller), Ok(()));
+//! assert_eq!(cmd.header.check_origin(RunId(1), Sender::Controller), Err(Foreign::OtherRun(0x5eed)));
 //! assert!(cmd.validate(4).is_err(), "a zero command names no joints");
 //! ```
 #![deny(missing_docs)]
@@ -26,7 +36,8 @@ mod trace;
 pub use trace::{CycleReport, Trace, TrackerReport};
 
 /// Version of this contract; a process refuses messages of another version.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// Version 2 added [`Header::run_id`].
+pub const PROTOCOL_VERSION: u32 = 2;
 
 pub use vm_cell::FRAME_SIDE_PX;
 
@@ -149,9 +160,29 @@ impl Sender {
     }
 }
 
+/// The run a message belongs to: a random number the supervisor draws at
+/// start and hands to every member it starts (restarted members keep it).
+/// It scopes messages to one run; it is not a credential (any process of the
+/// same user can read it from a message and use it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct RunId(pub u64);
+
+impl RunId {
+    /// The run of members started by hand with `--standalone` (no
+    /// supervisor). A supervisor never draws it, so standalone members never
+    /// talk to a supervised run.
+    pub const STANDALONE: Self = Self(0);
+}
+
+impl core::fmt::Display for RunId {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "{:016x}", self.0)
+    }
+}
+
 /// The common header of every message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("VmHeaderV1")]
+#[type_name("VmHeaderV2")]
 #[repr(C)]
 pub struct Header {
     /// Cycle sequence number: the `JointState` tick this message belongs to.
@@ -161,6 +192,8 @@ pub struct Header {
     /// When the sender received its input for this cycle, same clock (0 for
     /// the clock master).
     pub input_ns: u64,
+    /// The sender's [`RunId`].
+    pub run_id: u64,
     /// [`Sender`] as `u32`.
     pub sender: u32,
     /// [`PROTOCOL_VERSION`] of the sender.
@@ -168,17 +201,129 @@ pub struct Header {
 }
 
 impl Header {
-    /// A header for `sender` at cycle `seq`, sent at `stamp_ns`.
-    pub fn new(sender: Sender, seq: u64, stamp_ns: u64) -> Self {
+    /// A header for `sender` of run `run` at cycle `seq`, sent at `stamp_ns`.
+    pub fn new(run: RunId, sender: Sender, seq: u64, stamp_ns: u64) -> Self {
         Self {
             seq,
             stamp_ns,
             input_ns: 0,
+            run_id: run.0,
             sender: sender as u32,
             protocol: PROTOCOL_VERSION,
         }
     }
+
+    /// The sender, when the message is of this protocol version and of run
+    /// `run`. What every receiver checks first.
+    pub fn origin(&self, run: RunId) -> Result<Sender, Foreign> {
+        if self.protocol != PROTOCOL_VERSION {
+            return Err(Foreign::Protocol(self.protocol));
+        }
+        if self.run_id != run.0 {
+            return Err(Foreign::OtherRun(self.run_id));
+        }
+        Sender::from_u32(self.sender).ok_or(Foreign::Sender(self.sender))
+    }
+
+    /// Ok when the message is of this protocol version, of run `run`, and
+    /// from `from`.
+    pub fn check_origin(&self, run: RunId, from: Sender) -> Result<(), Foreign> {
+        match self.origin(run)? {
+            s if s == from => Ok(()),
+            s => Err(Foreign::Sender(s as u32)),
+        }
+    }
 }
+
+/// Why a received message is not for this receiver at all.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Foreign {
+    /// Another run (its run id).
+    OtherRun(u64),
+    /// Not the sender this service expects (the sender's raw value).
+    Sender(u32),
+    /// Another protocol version.
+    Protocol(u32),
+}
+
+impl core::fmt::Display for Foreign {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::OtherRun(r) => write!(f, "from another run ({r:016x})"),
+            Self::Sender(s) => write!(f, "from an unexpected sender ({s})"),
+            Self::Protocol(v) => write!(f, "protocol version {v}, expected {PROTOCOL_VERSION}"),
+        }
+    }
+}
+
+/// Messages a receiver dropped, by cause. Every process counts its own and
+/// reports them in its [`Heartbeat`]; the supervisor's report lists them
+/// per member.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("VmDroppedV1")]
+#[repr(C)]
+pub struct Dropped {
+    /// Messages of another run (another group on the same prefix, a member
+    /// started by hand, a stray publisher).
+    pub other_run: u64,
+    /// Messages of this run from a sender that does not publish on that
+    /// service.
+    pub wrong_sender: u64,
+    /// Messages of another protocol version, or that failed validation
+    /// (NaN, counts out of range).
+    pub malformed: u64,
+}
+
+impl Dropped {
+    /// Counts one message refused for `why`.
+    #[inline]
+    pub fn foreign(&mut self, why: Foreign) {
+        match why {
+            Foreign::OtherRun(_) => self.other_run += 1,
+            Foreign::Sender(_) => self.wrong_sender += 1,
+            Foreign::Protocol(_) => self.malformed += 1,
+        }
+    }
+
+    /// Counts one message that failed validation.
+    #[inline]
+    pub fn invalid(&mut self) {
+        self.malformed += 1;
+    }
+
+    /// All dropped messages.
+    pub fn total(&self) -> u64 {
+        self.other_run + self.wrong_sender + self.malformed
+    }
+}
+
+/// A message with the common [`Header`] (every message of this contract).
+pub trait Message: Copy + core::fmt::Debug + ZeroCopySend + 'static {
+    /// The header.
+    fn header(&self) -> &Header;
+}
+
+macro_rules! message {
+    ($($t:ty),* $(,)?) => {$(
+        impl Message for $t {
+            #[inline]
+            fn header(&self) -> &Header {
+                &self.header
+            }
+        }
+    )*};
+}
+
+message!(
+    JointState,
+    CameraFrame,
+    Observation,
+    JointCommand,
+    SceneGoal,
+    Heartbeat,
+    CycleReport,
+    TrackerReport
+);
 
 /// Why a received message was refused.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -224,7 +369,7 @@ fn check_finite(field: &'static str, v: &[f64]) -> Result<(), Invalid> {
 /// controller reads the joint angles and the link clearances, which a real
 /// cell measures too).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmJointStateV1")]
+#[type_name("VmJointStateV2")]
 #[repr(C)]
 pub struct JointState {
     /// Common header; `seq` is the tick.
@@ -268,7 +413,7 @@ pub struct FrameTruth {
 
 /// One camera image, rendered straight into the loaned sample.
 #[derive(Clone, Copy, ZeroCopySend)]
-#[type_name("VmCameraFrameV1")]
+#[type_name("VmCameraFrameV2")]
 #[repr(C)]
 pub struct CameraFrame {
     /// Common header; `seq` is the `JointState` tick it shows, `input_ns`
@@ -336,7 +481,7 @@ impl MarkerSighting {
 
 /// What the tracker found in the cycle's frames.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmObservationV1")]
+#[type_name("VmObservationV2")]
 #[repr(C)]
 pub struct Observation {
     /// Common header; `seq` is the `JointState` tick.
@@ -392,7 +537,7 @@ pub mod controller_state {
 
 /// The controller's command for one tick.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmJointCommandV1")]
+#[type_name("VmJointCommandV2")]
 #[repr(C)]
 pub struct JointCommand {
     /// Common header; `seq` is the `JointState` tick it answers.
@@ -408,10 +553,10 @@ pub struct JointCommand {
 }
 
 impl JointCommand {
-    /// All zeros.
-    pub fn zeroed() -> Self {
+    /// All zeros, from the controller of run `run`.
+    pub fn zeroed(run: RunId) -> Self {
         Self {
-            header: Header::new(Sender::Controller, 0, 0),
+            header: Header::new(run, Sender::Controller, 0, 0),
             trace: Trace::default(),
             joint_rad: [0.0; MAX_JOINTS],
             n_joints: 0,
@@ -435,7 +580,7 @@ impl JointCommand {
 
 /// A new goal for the cell: where the target marker stands.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmSceneGoalV1")]
+#[type_name("VmSceneGoalV2")]
 #[repr(C)]
 pub struct SceneGoal {
     /// Common header.
@@ -456,7 +601,7 @@ impl SceneGoal {
 
 /// Liveness and state, from every process at least every wait timeout.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmHeartbeatV1")]
+#[type_name("VmHeartbeatV2")]
 #[repr(C)]
 pub struct Heartbeat {
     /// Common header; `seq` is the last tick handled.
@@ -474,20 +619,23 @@ pub struct Heartbeat {
     /// changeover in rad, and the replans after a lost map; while learning
     /// online: moves measured, -, -, the target number wanted).
     pub values: [f64; 4],
+    /// Messages this process dropped since it started.
+    pub dropped: Dropped,
 }
 
-const _: () = assert!(core::mem::size_of::<Header>() == 32);
-const _: () = assert!(core::mem::size_of::<JointState>() == 32 + 3 * 64 + 24 + 8 + 24);
+const _: () = assert!(core::mem::size_of::<Header>() == 40);
+const _: () = assert!(core::mem::size_of::<Dropped>() == 24);
+const _: () = assert!(core::mem::size_of::<JointState>() == 40 + 3 * 64 + 24 + 8 + 24);
 const _: () = assert!(core::mem::size_of::<FrameTruth>() == 40);
-const _: () = assert!(core::mem::size_of::<CameraFrame>() == 32 + 32 + 40 + FRAME_PIXELS);
+const _: () = assert!(core::mem::size_of::<CameraFrame>() == 40 + 32 + 40 + FRAME_PIXELS);
 const _: () = assert!(core::mem::size_of::<MarkerSighting>() == 24);
-const _: () = assert!(core::mem::size_of::<Observation>() == 32 + 144 + 6 * 24 + 16);
-const _: () = assert!(core::mem::size_of::<JointCommand>() == 32 + 144 + 64 + 8);
-const _: () = assert!(core::mem::size_of::<SceneGoal>() == 32 + 24 + 8);
-const _: () = assert!(core::mem::size_of::<Heartbeat>() == 32 + 16 + 8 + 32);
+const _: () = assert!(core::mem::size_of::<Observation>() == 40 + 144 + 6 * 24 + 16);
+const _: () = assert!(core::mem::size_of::<JointCommand>() == 40 + 144 + 64 + 8);
+const _: () = assert!(core::mem::size_of::<SceneGoal>() == 40 + 24 + 8);
+const _: () = assert!(core::mem::size_of::<Heartbeat>() == 40 + 16 + 8 + 32 + 24);
 const _: () = assert!(core::mem::size_of::<Trace>() == 18 * 8);
-const _: () = assert!(core::mem::size_of::<CycleReport>() == 32 + 144 + 2 * 64 + 8 + 24 + 24 + 16);
-const _: () = assert!(core::mem::size_of::<TrackerReport>() == 32 + 48 + 8);
+const _: () = assert!(core::mem::size_of::<CycleReport>() == 40 + 144 + 2 * 64 + 8 + 24 + 24 + 16);
+const _: () = assert!(core::mem::size_of::<TrackerReport>() == 40 + 48 + 8);
 
 #[cfg(test)]
 mod tests {
@@ -495,20 +643,20 @@ mod tests {
 
     #[test]
     fn messages_have_their_expected_sizes() {
-        assert_eq!(core::mem::size_of::<JointState>(), 280);
-        assert_eq!(core::mem::size_of::<CameraFrame>(), 262_248);
-        assert_eq!(core::mem::size_of::<Observation>(), 336);
-        assert_eq!(core::mem::size_of::<JointCommand>(), 248);
-        assert_eq!(core::mem::size_of::<SceneGoal>(), 64);
-        assert_eq!(core::mem::size_of::<Heartbeat>(), 88);
+        assert_eq!(core::mem::size_of::<JointState>(), 288);
+        assert_eq!(core::mem::size_of::<CameraFrame>(), 262_256);
+        assert_eq!(core::mem::size_of::<Observation>(), 344);
+        assert_eq!(core::mem::size_of::<JointCommand>(), 256);
+        assert_eq!(core::mem::size_of::<SceneGoal>(), 72);
+        assert_eq!(core::mem::size_of::<Heartbeat>(), 120);
         assert_eq!(core::mem::size_of::<Trace>(), 144);
-        assert_eq!(core::mem::size_of::<CycleReport>(), 376);
-        assert_eq!(core::mem::size_of::<TrackerReport>(), 88);
+        assert_eq!(core::mem::size_of::<CycleReport>(), 384);
+        assert_eq!(core::mem::size_of::<TrackerReport>(), 96);
     }
 
     #[test]
     fn nan_and_foreign_commands_are_refused() {
-        let mut c = JointCommand::zeroed();
+        let mut c = JointCommand::zeroed(RunId(3));
         c.n_joints = 4;
         assert_eq!(c.validate(4), Ok(()));
         c.joint_rad[2] = f64::NAN;
@@ -521,6 +669,54 @@ mod tests {
         assert_eq!(c.validate(4), Err(Invalid::Sender(99)));
         c.header.sender = Sender::Controller as u32;
         assert_eq!(c.validate(5), Err(Invalid::Count("n_joints", 4)));
+    }
+
+    #[test]
+    fn only_this_runs_messages_from_the_expected_sender_are_taken() {
+        let run = RunId(0xfeed);
+        let h = Header::new(run, Sender::Controller, 1, 1);
+        assert_eq!(h.check_origin(run, Sender::Controller), Ok(()));
+        assert_eq!(
+            h.check_origin(RunId(0xbeef), Sender::Controller),
+            Err(Foreign::OtherRun(0xfeed))
+        );
+        assert_eq!(
+            h.check_origin(RunId::STANDALONE, Sender::Controller),
+            Err(Foreign::OtherRun(0xfeed)),
+            "standalone members never take a supervised run's messages"
+        );
+        assert_eq!(
+            h.check_origin(run, Sender::Servo),
+            Err(Foreign::Sender(Sender::Controller as u32))
+        );
+        let mut old = h;
+        old.protocol = 1;
+        assert_eq!(
+            old.check_origin(run, Sender::Controller),
+            Err(Foreign::Protocol(1))
+        );
+        let mut junk = h;
+        junk.sender = 77;
+        assert_eq!(junk.origin(run), Err(Foreign::Sender(77)));
+        let mut d = Dropped::default();
+        for why in [
+            Foreign::OtherRun(1),
+            Foreign::OtherRun(2),
+            Foreign::Sender(5),
+            Foreign::Protocol(1),
+        ] {
+            d.foreign(why);
+        }
+        d.invalid();
+        assert_eq!(
+            d,
+            Dropped {
+                other_run: 2,
+                wrong_sender: 1,
+                malformed: 2
+            }
+        );
+        assert_eq!(d.total(), 5);
     }
 
     #[test]

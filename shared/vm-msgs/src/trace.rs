@@ -42,7 +42,7 @@ pub struct Trace {
 /// One finished cycle, from `servo_sim` to the supervisor: the stamps, the
 /// ground truth and the counters.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmCycleReportV2")]
+#[type_name("VmCycleReportV3")]
 #[repr(C)]
 pub struct CycleReport {
     /// Common header; `seq` is the tick.
@@ -76,7 +76,7 @@ pub struct CycleReport {
 /// The tracker's error against ground truth for one cycle, to the
 /// supervisor.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmTrackerReportV1")]
+#[type_name("VmTrackerReportV2")]
 #[repr(C)]
 pub struct TrackerReport {
     /// Common header; `seq` is the tick.
