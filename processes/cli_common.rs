@@ -59,16 +59,22 @@ fn help_explains_the_process() {
 
 #[test]
 fn bad_config_values_exit_2_with_one_line_naming_the_field() {
-    for (old, new, field) in [
-        ("period_us = 1000", "period_us = 0", "group.period_us"),
-        ("d0_m = 0.05", "d0_m = nan", "som.d0_m"),
+    // A process validates only the parts it reads (`PARTS`), but every
+    // process parses the whole file, so an unknown key anywhere is an error.
+    for (part, old, new, field) in [
+        ("group", "period_us = 1000", "period_us = 0", "group.period_us"),
+        ("som", "d0_m = 0.05", "d0_m = nan", "som.d0_m"),
         (
+            "world",
             "resolution_px = [512, 512]",
             "resolution_px = [640, 480]",
             "resolution_px",
         ),
-        ("[training]", "[training]\nbogus = 1", "bogus"),
+        ("file", "[training]", "[training]\nbogus = 1", "bogus"),
     ] {
+        if part != "file" && !PARTS.contains(&part) {
+            continue;
+        }
         let cfg = bad_config("bad.toml", old, new);
         let (code, _, err) = run(&with_args(&["--config", cfg.as_str()]));
         assert_eq!(code, 2, "{field}: {err}");

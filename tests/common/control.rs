@@ -8,7 +8,7 @@ use vm_mapfile::MapFile;
 
 /// A controller with `params` and a planner thread for `file`'s maps.
 pub fn controller(
-    cfg: &vm_config::Config,
+    cfg: &vm_sim::Config,
     file: &MapFile,
     params: ControlParams,
 ) -> (Controller, PlannerThread) {
@@ -31,10 +31,10 @@ pub fn controller(
 /// The config's scenario `name` and the arm's start pose for it (joint
 /// angles, from `file`'s maps, as the supervisor starts the servo).
 pub fn scenario(
-    cfg: &vm_config::Config,
+    cfg: &vm_sim::Config,
     file: &MapFile,
     name: &str,
-) -> (vm_config::Scenario, [f64; vm_msgs::MAX_JOINTS]) {
+) -> (vm_sim::Scenario, [f64; vm_msgs::MAX_JOINTS]) {
     let sc = cfg
         .scenarios
         .iter()
@@ -46,7 +46,7 @@ pub fn scenario(
 }
 
 /// Slow, precise settings for stepping the controller by hand.
-pub fn careful(cfg: &vm_config::Config) -> ControlParams {
+pub fn careful(cfg: &vm_sim::Config) -> ControlParams {
     ControlParams {
         feedback_steps: 2,
         reach_tolerance_px: 0.5,

@@ -1,6 +1,6 @@
 use rand::{Rng, SeedableRng};
 use vm_cell::{Cell, MAX_JOINTS};
-use vm_config::Config;
+use vm_sim::Config;
 use vm_som::{widrow_hoff_delta, InVec, Jacobian, JointVec};
 
 fn default_config() -> Config {

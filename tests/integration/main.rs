@@ -4,6 +4,7 @@
 #[path = "../common/control.rs"]
 mod control;
 mod faults;
+mod graph;
 mod group;
 mod learning;
 mod planning;
@@ -17,7 +18,7 @@ use std::sync::OnceLock;
 pub fn shared_map_file() -> PathBuf {
     static PATH: OnceLock<PathBuf> = OnceLock::new();
     PATH.get_or_init(|| {
-        let cfg = vm_config::Config::load(concat!(
+        let cfg = vm_sim::Config::load(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../config/default.toml"
         ))

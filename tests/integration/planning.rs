@@ -1,4 +1,4 @@
-use vm_config::Config;
+use vm_sim::Config;
 
 fn default_config() -> Config {
     Config::load(concat!(

@@ -8,20 +8,20 @@ use vm_control::{Mode, PlanJob, Sensed};
 use vm_msgs::FRAME_PIXELS;
 use vm_world::{Arm, Camera, Scene, Servo, Vec3};
 
-fn cfg() -> vm_config::Config {
-    vm_config::Config::load(concat!(
+fn cfg() -> vm_sim::Config {
+    vm_sim::Config::load(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../config/default.toml"
     ))
     .unwrap()
 }
 
-fn renderers(cfg: &vm_config::Config) -> Vec<camera_sim::Renderer> {
+fn renderers(cfg: &vm_sim::Config) -> Vec<vm_render::Renderer> {
     let arm = Arm::new(cfg.arm.clone());
     let scene = Scene::new(cfg.obstacles.clone());
     (0..3)
         .map(|k| {
-            camera_sim::Renderer::new(
+            vm_render::Renderer::new(
                 Camera::new(cfg.cameras[k].clone()),
                 arm.clone(),
                 &scene,

@@ -50,8 +50,8 @@ fn count(f: impl FnOnce()) -> u64 {
     allocations() - before
 }
 
-fn cfg() -> vm_config::Config {
-    vm_config::Config::load(concat!(
+fn cfg() -> vm_sim::Config {
+    vm_sim::Config::load(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../config/default.toml"
     ))
@@ -61,7 +61,7 @@ fn cfg() -> vm_config::Config {
 #[test]
 fn the_servo_tick_does_not_allocate() {
     let cfg = cfg();
-    let mut hw = servo_sim::Hardware::new(&cfg, &[0.1, 0.8, 1.2, 0.5]);
+    let mut hw = servo_sim::Hardware::new(&cfg.world(), &cfg.group, &[0.1, 0.8, 1.2, 0.5]);
     let mut cmd = JointCommand::zeroed(vm_msgs::RunId(1));
     cmd.n_joints = 4;
     cmd.joint_rad[..4].copy_from_slice(&[0.2, 0.9, 1.1, 0.6]);
@@ -86,14 +86,14 @@ fn camera_rendering_and_tracking_do_not_allocate() {
         partial_ratio: cfg.group.tracker_partial_ratio,
     };
     for k in 0..3 {
-        let r = camera_sim::Renderer::new(
+        let r = vm_render::Renderer::new(
             Camera::new(cfg.cameras[k].clone()),
             arm.clone(),
             &scene,
             cfg.group.marker_radius_m,
         );
         let mut frames = [vec![0u8; FRAME_PIXELS], vec![0u8; FRAME_PIXELS]];
-        let mut dirty = camera_sim::DirtyTable::new(4);
+        let mut dirty = vm_render::DirtyTable::new(4);
         let mut t = tracker::MarkerTracker::new(params);
         let goal = Some(Vec3::new(0.45, 0.05, 0.15));
         let mut step = |i: usize| {

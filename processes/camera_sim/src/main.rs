@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 use vm_ipc::{now_ns, Heartbeater, Ipc, ParentWatch, Termination};
 use vm_msgs::{service, CameraFrame, JointState, Sender, FRAME_SIDE_PX};
-use vm_world::{Arm, Camera, Scene, Vec3};
+use vm_world::{Arm, Camera, Scene, Vec3, WorldSpec};
 
 /// A simulated camera of the visuo-motor cell (started by the supervisor).
 #[derive(Parser, Debug)]
@@ -38,16 +38,18 @@ fn main() {
 
 fn run(args: &Args) -> anyhow::Result<()> {
     let run = vm_ipc::member_run_id("camera_sim", args.standalone)?;
-    let cfg = vm_ipc::load_config(&args.config)?;
+    let doc = vm_ipc::load_document(&args.config)?;
+    let world = vm_ipc::config_part(WorldSpec::from_document(&doc))?;
+    let group = vm_ipc::load_group(&doc)?;
     let k = args.camera as usize;
     let term = Termination::install();
     let mut parent = ParentWatch::new();
-    let camera = Camera::new(cfg.cameras[k - 1].clone());
-    let renderer = camera_sim::Renderer::new(
+    let camera = Camera::new(world.cameras[k - 1].clone());
+    let renderer = vm_render::Renderer::new(
         camera,
-        Arm::new(cfg.arm.clone()),
-        &Scene::new(cfg.obstacles.clone()),
-        cfg.group.marker_radius_m,
+        Arm::new(world.arm.clone()),
+        &Scene::new(world.obstacles.clone()),
+        group.marker_radius_m,
     );
     let sender = [Sender::Camera1, Sender::Camera2, Sender::Camera3][k - 1];
     let ipc = Ipc::from_env(&format!("camera{k}"))?;
@@ -57,10 +59,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let done = ipc.notifier(service::event::CAMERA_FRAME)?;
     let mut hb = Heartbeater::new(&ipc, run, sender)?;
     let event = vm_ipc::camera_event(k);
-    let n = cfg.arm.joints.len();
+    let n = world.arm.joints.len();
     let mut last_seq = 0u64;
     let mut last_stamp = 0u64;
-    let mut dirty = camera_sim::DirtyTable::new(64);
+    let mut dirty = vm_render::DirtyTable::new(64);
     let mut fresh_buffers = 0u64;
     vm_ipc::enter_realtime();
     hb.beat(0, 0, 0, 0, [0.0; 4]); // ready

@@ -4,6 +4,8 @@
 const BIN: &str = env!("CARGO_BIN_EXE_camera_sim");
 const NAME: &str = "camera_sim";
 const ARGS: &[&str] = &["--camera", "1"];
+/// The parts of the config it validates (it reads only those).
+const PARTS: &[&str] = &["group", "world"];
 const HELP: &[&str] = &["--help"];
 
 include!("../../cli_common.rs");

@@ -3,9 +3,9 @@
 //! (clearance per link, collision) and fill in the `JointState`.
 
 use vm_cell::MAX_JOINTS;
-use vm_config::Config;
+use vm_config::GroupConfig;
 use vm_msgs::{Header, JointCommand, JointState, Sender};
-use vm_world::{Arm, Camera, Refusal, Scene, Servo, SimCell, TickInput};
+use vm_world::{Arm, Camera, Refusal, Scene, Servo, SimCell, TickInput, WorldSpec};
 
 /// The simulated hardware.
 pub struct Hardware {
@@ -33,28 +33,29 @@ pub fn parse_pose(text: &str, n_joints: usize) -> Result<[f64; MAX_JOINTS], Stri
 }
 
 impl Hardware {
-    /// The cell of `cfg`, the arm at rest at `start_rad`.
-    pub fn new(cfg: &Config, start_rad: &[f64]) -> Self {
-        let arm = Arm::new(cfg.arm.clone());
+    /// The cell of `world` with the servo settings of `group`, the arm at
+    /// rest at `start_rad`.
+    pub fn new(world: &WorldSpec, group: &GroupConfig, start_rad: &[f64]) -> Self {
+        let arm = Arm::new(world.arm.clone());
         let n = arm.n_joints();
         let mut vmax = [0.0; MAX_JOINTS];
-        vmax[..n].fill(cfg.group.servo_max_velocity_radps);
+        vmax[..n].fill(group.servo_max_velocity_radps);
         let servo = Servo::new(
             arm.clone(),
             vmax,
-            cfg.group.servo_range_tolerance_rad,
+            group.servo_range_tolerance_rad,
             start_rad,
         );
         let cell = SimCell::new(
             arm,
-            cfg.cameras.clone().map(Camera::new),
-            Scene::new(cfg.obstacles.clone()),
+            world.cameras.clone().map(Camera::new),
+            Scene::new(world.obstacles.clone()),
         );
         Self {
             servo,
             cell,
             n,
-            dt_s: cfg.group.period_us as f64 * 1e-6,
+            dt_s: group.period_us as f64 * 1e-6,
             goal_m: [f64::NAN; 3],
             goal_id: 0,
             clamp: false,
@@ -133,12 +134,14 @@ impl Hardware {
 mod tests {
     use super::*;
 
-    fn cfg() -> Config {
-        Config::load(concat!(
+    fn hardware(start_rad: &[f64]) -> Hardware {
+        let doc = vm_config::Document::load(concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../../config/default.toml"
         ))
-        .unwrap()
+        .unwrap();
+        let world = WorldSpec::from_document(&doc).unwrap();
+        Hardware::new(&world, &doc.group().unwrap(), start_rad)
     }
 
     fn command(theta: &[f64]) -> JointCommand {
@@ -150,7 +153,7 @@ mod tests {
 
     #[test]
     fn nan_and_out_of_range_commands_are_refused_counted_and_held() {
-        let mut hw = Hardware::new(&cfg(), &[0.1, 0.8, 1.2, 0.5]);
+        let mut hw = hardware(&[0.1, 0.8, 1.2, 0.5]);
         let held = hw
             .tick(Some(&command(&[0.1, 0.8, 1.2, 0.5])), true, 1)
             .joint_rad;
@@ -173,7 +176,7 @@ mod tests {
 
     #[test]
     fn a_missing_command_is_a_deadline_miss_once_the_loop_runs() {
-        let mut hw = Hardware::new(&cfg(), &[0.0; 4]);
+        let mut hw = hardware(&[0.0; 4]);
         assert_eq!(
             hw.tick(None, false, 1).deadline_misses,
             0,

@@ -11,6 +11,7 @@ use vm_ipc::{now_ns, BadInput, Heartbeater, Ipc, ParentWatch, Termination};
 use vm_msgs::{
     service, CycleReport, Header, JointCommand, JointState, SceneGoal, Sender, Trace, MAX_JOINTS,
 };
+use vm_world::WorldSpec;
 
 /// The joint servo simulator of the visuo-motor cell (started by the supervisor).
 #[derive(Parser, Debug)]
@@ -52,8 +53,10 @@ fn main() {
 
 fn run(args: &Args) -> anyhow::Result<()> {
     let run = vm_ipc::member_run_id("servo_sim", args.standalone)?;
-    let cfg = vm_ipc::load_config(&args.config)?;
-    let n = cfg.arm.joints.len();
+    let doc = vm_ipc::load_document(&args.config)?;
+    let world = vm_ipc::config_part(WorldSpec::from_document(&doc))?;
+    let mut group = vm_ipc::load_group(&doc)?;
+    let n = world.arm.joints.len();
     let start = match &args.start_rad {
         Some(t) => servo_sim::parse_pose(t, n)
             .map_err(|e| anyhow::Error::new(BadInput(format!("--start-rad: {e}"))))?,
@@ -61,16 +64,15 @@ fn run(args: &Args) -> anyhow::Result<()> {
     };
     let term = Termination::install();
     let mut parent = ParentWatch::new();
-    let mut cfg = cfg;
     if let Some(v) = args.max_velocity_degps {
         if !(v > 0.0 && v <= 36_000.0) {
             return Err(
                 BadInput(format!("--max-velocity-degps {v}: must be in (0, 36000]")).into(),
             );
         }
-        cfg.group.servo_max_velocity_radps = v.to_radians();
+        group.servo_max_velocity_radps = v.to_radians();
     }
-    let mut hw = servo_sim::Hardware::new(&cfg, &start[..n]);
+    let mut hw = servo_sim::Hardware::new(&world, &group, &start[..n]);
     hw.set_clamp(args.clamp_commands);
     let ipc = Ipc::from_env("servo")?;
     let states = ipc.publisher::<JointState>(service::JOINT_STATE)?;
@@ -80,7 +82,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let goals = ipc.subscriber::<SceneGoal>(service::SCENE_GOAL)?;
     let reports = ipc.publisher::<CycleReport>(service::CYCLE_REPORT)?;
     let mut hb = Heartbeater::new(&ipc, run, Sender::Servo)?;
-    let period_ns = cfg.group.period_us * 1000;
+    let period_ns = group.period_us * 1000;
     let mut engaged = false; // the loop has closed once: misses count from then
     let mut last_cmd: Option<(JointCommand, u64)> = None;
     let mut seq = 0u64;

@@ -8,13 +8,14 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 use vm_cell::{Sighting, MAX_JOINTS, NUM_CAMERAS};
-use vm_control::{Controller, Mode, PlanJob, PlannerThread, RouteContext, Sensed};
+use vm_control::{Controller, Mode, PlanJob, PlannerConfig, PlannerThread, RouteContext, Sensed};
 use vm_ipc::{now_ns, BadInput, Heartbeater, Ipc, ParentWatch, Termination};
 use vm_msgs::{
     controller_state as cs, pixel, service, CameraFrame, Header, JointCommand, JointState,
     Observation, RunId, Sender, FRAME_PIXELS, FRAME_SIDE_PX,
 };
 use vm_planner::Mask;
+use vm_som::SomConfig;
 
 /// The SOM controller of the visuo-motor cell (started by the supervisor).
 #[derive(Parser, Debug)]
@@ -168,16 +169,39 @@ fn mode_code(m: Mode) -> u32 {
     }
 }
 
+/// The parts of the config the controller reads: the joint count, the
+/// maps', the planner's and the group's. Never the arm's geometry nor the
+/// cameras' poses: those parts are not even validated here.
+struct Settings {
+    n: usize,
+    som: SomConfig,
+    planner: PlannerConfig,
+    group: vm_config::GroupConfig,
+}
+
+impl Settings {
+    fn load(path: &std::path::Path) -> anyhow::Result<Self> {
+        let doc = vm_ipc::load_document(path)?;
+        let n = vm_ipc::config_part(doc.n_joints())?;
+        Ok(Self {
+            n,
+            som: vm_ipc::config_part(SomConfig::from_document(&doc, n))?,
+            planner: vm_ipc::config_part(PlannerConfig::from_document(&doc))?,
+            group: vm_ipc::load_group(&doc)?,
+        })
+    }
+}
+
 fn run(args: &Args) -> anyhow::Result<()> {
     let run = vm_ipc::member_run_id("som_controller", args.standalone)?;
-    let cfg = vm_ipc::load_config(&args.config)?;
+    let cfg = Settings::load(&args.config)?;
     if let Some(total) = args.learn {
         return run_learning(args, &cfg, run, total);
     }
     let file = vm_mapfile::MapFile::load(&args.maps).map_err(|e| {
         anyhow::Error::new(BadInput(format!("map file {}: {e}", args.maps.display())))
     })?;
-    let n = cfg.arm.joints.len();
+    let n = cfg.n;
     if file.maps[0].n_joints() != n {
         return Err(anyhow::Error::new(BadInput(format!(
             "map file {} is for {} joints, the config has {n}",
@@ -187,7 +211,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     }
     let term = Termination::install();
     let mut parent = ParentWatch::new();
-    let params = cfg.control_params();
+    let params = vm_control::control_params(&cfg.som, &cfg.planner, &cfg.group);
     let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
     let maps = Arc::new(file.maps);
     let side = FRAME_SIDE_PX;
@@ -328,16 +352,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
 
 /// `--learn`: the cycle thread answers every observation with the pose the
 /// learner thread asked for.
-fn run_learning(
-    args: &Args,
-    cfg: &vm_config::Config,
-    run: RunId,
-    total: usize,
-) -> anyhow::Result<()> {
+fn run_learning(args: &Args, cfg: &Settings, run: RunId, total: usize) -> anyhow::Result<()> {
     if total == 0 {
         return Err(BadInput("--learn needs at least one target".into()).into());
     }
-    let n = cfg.arm.joints.len();
+    let n = cfg.n;
     let start = if args.learn_from_maps {
         let file = vm_mapfile::MapFile::load(&args.maps).map_err(|e| {
             anyhow::Error::new(BadInput(format!("map file {}: {e}", args.maps.display())))
@@ -346,7 +365,7 @@ fn run_learning(
     } else {
         None
     };
-    let setup = cfg.learn_setup();
+    let setup = vm_control::LearnSetup::from_som(&cfg.som);
     let term = Termination::install();
     let mut parent = ParentWatch::new();
     let (to, from) = learn::spawn(setup, n, start, total, args.seed, args.save.clone());

@@ -4,6 +4,8 @@
 const BIN: &str = env!("CARGO_BIN_EXE_som_controller");
 const NAME: &str = "som_controller";
 const ARGS: &[&str] = &[];
+/// The parts of the config it validates (it reads only those).
+const PARTS: &[&str] = &["group", "som"];
 const HELP: &[&str] = &["--help"];
 
 include!("../../cli_common.rs");

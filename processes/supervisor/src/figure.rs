@@ -3,9 +3,9 @@
 //! drawn over it.
 
 use std::path::Path;
-use vm_config::Config;
 use vm_msgs::pixel;
 use vm_raster::{Canvas, Rgb};
+use vm_sim::Config;
 use vm_world::{Arm, Camera, Scene, Vec3};
 
 fn colour(code: u8) -> Rgb {
@@ -33,7 +33,7 @@ pub fn trajectories(
     };
     for (k, spec) in cfg.cameras.iter().enumerate() {
         let camera = Camera::new(spec.clone());
-        let r = camera_sim::Renderer::new(
+        let r = vm_render::Renderer::new(
             camera.clone(),
             arm.clone(),
             &scene,

@@ -14,13 +14,13 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 use vm_cell::MAX_JOINTS;
-use vm_config::Config;
 use vm_ipc::{Ipc, Termination};
 use vm_mapfile::MapFile;
 use vm_msgs::{
     controller_state as cs, service, CycleReport, Dropped, Header, Heartbeat, SceneGoal, Sender,
     TrackerReport,
 };
+use vm_sim::Config;
 use vm_world::Vec3;
 
 /// What to run.
@@ -256,11 +256,11 @@ pub fn start_pose(
     file: &MapFile,
     start_m: Vec3,
 ) -> anyhow::Result<[f64; MAX_JOINTS]> {
-    let cell = visuomotor::setup::build_cell(cfg);
+    let cell = vm_sim::setup::build_cell(cfg);
     let view = vm_cell::TargetView {
         image: cell.see_point(start_m),
     };
-    let (m, u) = visuomotor::eval::choose_map(&file.maps, &view)
+    let (m, u) = vm_sim::eval::choose_map(&file.maps, &view)
         .ok_or_else(|| anyhow::anyhow!("no map sees the scenario's start {start_m:?}"))?;
     let out = vm_som::OutputParams { ..cfg.som.output };
     let mut ranking = vm_som::Ranking::with_capacity(file.maps[m].len());
@@ -299,7 +299,7 @@ pub fn ensure_maps(cfg: &Config, path: &Path, seed: u64, verbose: bool) -> anyho
         if !verbose {
             bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
         }
-        let (file, report) = visuomotor::train::train(cfg, seed, cfg.training.targets, 30, |d| {
+        let (file, report) = vm_sim::train::train(cfg, seed, cfg.training.targets, 30, |d| {
             bar.set_position(d as u64)
         })?;
         bar.finish_and_clear();
@@ -359,18 +359,18 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
         (_, Some(s)) => (Some(s.start_m), vec![s.goal_m], s.plan_camera),
         ("learn", None) => {
             // The targets offline training would draw for this seed.
-            let (t, _) = visuomotor::train::sample_targets(
+            let (t, _) = vm_sim::train::sample_targets(
                 &cfg,
-                visuomotor::streams::derive(opts.seed, visuomotor::streams::TRAIN_TARGETS),
+                vm_sim::streams::derive(opts.seed, vm_sim::streams::TRAIN_TARGETS),
                 learn_targets,
             )?;
             (None, t.iter().map(|t| t.position_m).collect(), None)
         }
         ("random", None) => {
             let n = 200;
-            let (t, _) = visuomotor::train::sample_targets(
+            let (t, _) = vm_sim::train::sample_targets(
                 &cfg,
-                visuomotor::streams::derive(opts.seed, visuomotor::streams::EVAL_TARGETS),
+                vm_sim::streams::derive(opts.seed, vm_sim::streams::EVAL_TARGETS),
                 n + 1,
             )?;
             let pts: Vec<Vec3> = t.iter().map(|t| t.position_m).collect();
@@ -901,7 +901,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
     // Ground truth at the end: the end effector against the goal.
     let final_error_px = match (&metrics.last_joint_rad, current) {
         (Some(theta), Some(goal)) => {
-            let cell = visuomotor::setup::build_cell(&cfg);
+            let cell = vm_sim::setup::build_cell(&cfg);
             // In the cameras of the map that gave the last command.
             let map = match (metrics.last_map, last_map_seen) {
                 (0, 0) => 1,
@@ -909,7 +909,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
             };
             // `map` is 1 or 2: the metrics take no other value.
             let cams = cfg.som.map_cameras[map.clamp(1, 2) as usize - 1];
-            visuomotor::eval::true_error_px(&cell, theta, goal, cams)
+            vm_sim::eval::true_error_px(&cell, theta, goal, cams)
         }
         _ => f64::NAN,
     };
@@ -985,7 +985,7 @@ pub fn run(mut cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Re
                 opts.learn_save.display()
             )
         })?;
-        let (eval, _) = visuomotor::eval::evaluate(&cfg, &file, cfg.eval.targets, 2)?;
+        let (eval, _) = vm_sim::eval::evaluate(&cfg, &file, cfg.eval.targets, 2)?;
         report.learned = Some(serde_json::to_value(&eval)?);
     }
     if let Some(dir) = &opts.figures {

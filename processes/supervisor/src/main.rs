@@ -127,7 +127,9 @@ fn main() {
                         .into());
                     }
                 }
-                let cfg = vm_ipc::load_config(&config)?;
+                let doc = vm_ipc::load_document(&config)?;
+                let mut cfg = vm_ipc::config_part(vm_sim::Config::from_document(&doc))?;
+                cfg.group = vm_ipc::load_group(&doc)?;
                 let bin_dir = match bin_dir {
                     Some(d) => d,
                     None => std::env::current_exe()?

@@ -4,6 +4,8 @@
 const BIN: &str = env!("CARGO_BIN_EXE_supervisor");
 const NAME: &str = "supervisor";
 const ARGS: &[&str] = &["run", "--scenario", "two-map"];
+/// The parts of the config it validates (it reads only those).
+const PARTS: &[&str] = &["group", "som", "world"];
 const HELP: &[&str] = &["run", "--help"];
 
 include!("../../cli_common.rs");

@@ -4,7 +4,7 @@ use std::time::Instant;
 use vm_world::{Arm, Camera, Scene, Vec3};
 
 fn main() {
-    let cfg = vm_config::Config::load("config/default.toml").expect("config");
+    let cfg = vm_sim::Config::load("config/default.toml").expect("config");
     let arm = Arm::new(cfg.arm.clone());
     let scene = Scene::new(cfg.obstacles.clone());
     let params = tracker::TrackParams {
@@ -12,7 +12,7 @@ fn main() {
         partial_ratio: cfg.group.tracker_partial_ratio,
     };
     for k in 0..3 {
-        let r = camera_sim::Renderer::new(
+        let r = vm_render::Renderer::new(
             Camera::new(cfg.cameras[k].clone()),
             arm.clone(),
             &scene,

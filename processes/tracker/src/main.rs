@@ -75,12 +75,13 @@ fn publish(
 
 fn run(args: &Args) -> anyhow::Result<()> {
     let run = vm_ipc::member_run_id("tracker", args.standalone)?;
-    let cfg = vm_ipc::load_config(&args.config)?;
+    let doc = vm_ipc::load_document(&args.config)?;
+    let group = vm_ipc::load_group(&doc)?;
     let term = Termination::install();
     let mut parent = ParentWatch::new();
     let params = TrackParams {
-        search_radius_px: cfg.group.tracker_search_radius_px,
-        partial_ratio: cfg.group.tracker_partial_ratio,
+        search_radius_px: group.tracker_search_radius_px,
+        partial_ratio: group.tracker_partial_ratio,
     };
     let ipc = Ipc::from_env("tracker")?;
     let frames: Vec<_> = (0..NUM_CAMERAS)
@@ -92,7 +93,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let done = ipc.notifier(service::event::OBSERVATION)?;
     let mut hb = Heartbeater::new(&ipc, run, Sender::Tracker)?;
     let mut trackers = [MarkerTracker::new(params); NUM_CAMERAS];
-    let deadline_ns = (cfg.group.frame_deadline_ratio * cfg.group.period_us as f64 * 1e3) as u64;
+    let deadline_ns = (group.frame_deadline_ratio * group.period_us as f64 * 1e3) as u64;
     let empty = Observation {
         header: Header::new(run, Sender::Tracker, 0, 0),
         trace: Trace::default(),

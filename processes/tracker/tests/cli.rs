@@ -4,6 +4,8 @@
 const BIN: &str = env!("CARGO_BIN_EXE_tracker");
 const NAME: &str = "tracker";
 const ARGS: &[&str] = &[];
+/// The parts of the config it validates (it reads only those).
+const PARTS: &[&str] = &["group"];
 const HELP: &[&str] = &["--help"];
 
 include!("../../cli_common.rs");

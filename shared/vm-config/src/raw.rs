@@ -1,8 +1,10 @@
-//! The file's schema, exactly as written. Units are in the key names.
+//! The file's schema, exactly as written (the `Raw` structs reject unknown
+//! keys). Units are in the key names. Each part is validated by the crate
+//! that owns its typed spec.
 
 use serde::Deserialize;
 
-#[derive(Deserialize, Debug)]
+#[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RawConfig {
     pub arm: RawArm,
@@ -22,7 +24,7 @@ pub struct RawConfig {
 
 /// The real-time process group. Every key has the default written in
 /// `config/default.toml`, so configs made for learning alone still load.
-#[derive(Deserialize, Debug)]
+#[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawGroup {
     pub period_us: u64,
@@ -74,7 +76,7 @@ impl Default for RawGroup {
     }
 }
 
-#[derive(Deserialize, Debug)]
+#[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RawPlanner {
     pub margin_px: f64,
@@ -87,7 +89,7 @@ pub struct RawPlanner {
     pub reach_tolerance_px: f64,
 }
 
-#[derive(Deserialize, Debug)]
+#[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RawScenario {
     pub name: String,
@@ -97,14 +99,14 @@ pub struct RawScenario {
     pub plan_camera: Option<usize>,
 }
 
-#[derive(Deserialize, Debug)]
+#[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RawArm {
     pub base_m: [f64; 3],
     pub joints: Vec<RawJoint>,
 }
 
-#[derive(Deserialize, Debug)]
+#[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RawJoint {
     pub name: String,
@@ -114,7 +116,7 @@ pub struct RawJoint {
     pub limits_deg: [f64; 2],
 }
 
-#[derive(Deserialize, Debug)]
+#[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RawCamera {
     pub name: String,
@@ -126,7 +128,7 @@ pub struct RawCamera {
     pub resolution_px: [u32; 2],
 }
 
-#[derive(Deserialize, Debug)]
+#[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RawObstacle {
     /// For people reading the file; not used.
@@ -138,7 +140,7 @@ pub struct RawObstacle {
     pub yaw_deg: f64,
 }
 
-#[derive(Deserialize, Debug)]
+#[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RawWorkspace {
     pub min_m: [f64; 3],
@@ -149,7 +151,7 @@ pub struct RawWorkspace {
     pub max_draws_per_target: usize,
 }
 
-#[derive(Deserialize, Debug)]
+#[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RawSom {
     pub neurons: usize,
@@ -178,7 +180,7 @@ pub struct RawSom {
     pub schedule: RawSchedules,
 }
 
-#[derive(Deserialize, Debug)]
+#[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RawSchedules {
     pub eps_w: [f64; 2],
@@ -192,13 +194,13 @@ pub struct RawSchedules {
     pub explore_null_rad: [f64; 2],
 }
 
-#[derive(Deserialize, Debug)]
+#[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RawTraining {
     pub targets: usize,
 }
 
-#[derive(Deserialize, Debug)]
+#[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 pub struct RawEval {
     pub targets: usize,

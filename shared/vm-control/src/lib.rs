@@ -7,6 +7,7 @@
 //! the number of joints and nothing else of the arm or the cameras.
 #![deny(missing_docs)]
 
+mod config;
 mod controller;
 pub mod learn;
 /// Seeds of the random streams, derived from one user seed, so that
@@ -31,6 +32,7 @@ pub mod streams {
 pub mod route;
 mod worker;
 
+pub use config::{control_params, validate_planner, PlannerConfig};
 pub use controller::{ControlParams, Controller, Mode, RouteRequest, Sensed, Step};
 pub use learn::{learn_stream, LearnSetup};
 pub use route::{plan_route, Leg, Route, RouteContext, RouteParams};

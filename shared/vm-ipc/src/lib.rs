@@ -682,12 +682,21 @@ pub fn run_main(program: &str, body: impl FnOnce() -> anyhow::Result<()>) -> ! {
     }
 }
 
-/// Loads and validates a config file, as bad input on failure.
-/// The supervisor may override the cycle period for a run with the
-/// environment variable [`ENV_PERIOD_US`].
-pub fn load_config(path: &std::path::Path) -> anyhow::Result<vm_config::Config> {
-    let mut cfg =
-        vm_config::Config::load(path).map_err(|e| anyhow::Error::new(BadInput(e.to_string())))?;
+/// Reads and parses a config file, as bad input on failure. A process then
+/// validates only the parts it uses ([`config_part`], [`load_group`]).
+pub fn load_document(path: &std::path::Path) -> anyhow::Result<vm_config::Document> {
+    config_part(vm_config::Document::load(path))
+}
+
+/// A validated part of the config, as bad input on failure.
+pub fn config_part<T>(part: Result<T, vm_config::ConfigError>) -> anyhow::Result<T> {
+    part.map_err(|e| anyhow::Error::new(BadInput(e.to_string())))
+}
+
+/// The group's settings of `doc`. The supervisor may override the cycle
+/// period for a run with the environment variable [`ENV_PERIOD_US`].
+pub fn load_group(doc: &vm_config::Document) -> anyhow::Result<vm_config::GroupConfig> {
+    let mut group = config_part(doc.group())?;
     if let Ok(v) = std::env::var(ENV_PERIOD_US) {
         let p: u64 = v
             .parse()
@@ -695,9 +704,9 @@ pub fn load_config(path: &std::path::Path) -> anyhow::Result<vm_config::Config> 
         if !(100..=100_000).contains(&p) {
             return Err(BadInput(format!("{ENV_PERIOD_US}={p}: must be in [100, 100000]")).into());
         }
-        cfg.group.period_us = p;
+        group.period_us = p;
     }
-    Ok(cfg)
+    Ok(group)
 }
 
 /// Environment variable overriding `group.period_us` for a run.

@@ -20,10 +20,12 @@
 //! ```
 #![deny(missing_docs)]
 
+mod config;
 mod learn;
 mod linalg;
 mod map;
 
+pub use config::{validate_som, SomConfig};
 pub use learn::{
     image_error_px, obstacle_term, widrow_hoff_delta, Anchor, CoupledLearner, LearnParams,
     LearnStats, Manipulability, Schedule, Schedules, StepOutcome,

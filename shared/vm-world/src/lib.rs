@@ -5,7 +5,7 @@
 //! shapes ([`Scene`]), the target sampler ([`TargetSampler`]), the joint
 //! servo ([`Servo`]: velocity and joint limits, command checks) and
 //! [`SimCell`], which answers the learner's [`vm_cell::Cell`] calls from all
-//! of these.
+//! of these. It also owns the world's part of the config ([`WorldSpec`]).
 //!
 //! It does not learn, plan or do I/O, and reads no clock. Nothing in the
 //! learner or the controller may depend on this crate: ground truth is for
@@ -34,6 +34,7 @@ mod cell;
 mod sampler;
 mod scene;
 mod servo;
+mod spec;
 
 pub use arm::{Arm, ArmSpec, JointSpec};
 pub use camera::{Camera, CameraSpec};
@@ -41,6 +42,7 @@ pub use cell::SimCell;
 pub use sampler::{SampleCounts, SampledTarget, SamplerSpec, TargetSampler};
 pub use scene::{ObstacleSpec, Scene};
 pub use servo::{Refusal, Servo, ServoTick, TickInput};
+pub use spec::{validate_world, WorldSpec};
 
 /// The scalar type of the simulator.
 pub type Real = f64;

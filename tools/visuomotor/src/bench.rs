@@ -7,7 +7,7 @@ use crate::train::{learn, sample_targets};
 use serde::Serialize;
 use std::hint::black_box;
 use std::time::Instant;
-use vm_config::Config;
+use vm_sim::Config;
 use vm_som::{InVec, OutputParams, OutputRule, Ranking};
 
 /// Summary statistics of repeated timings.

@@ -4,8 +4,8 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use vm_config::Config;
 use vm_mapfile::MapFile;
+use vm_sim::Config;
 
 #[derive(Parser)]
 #[command(

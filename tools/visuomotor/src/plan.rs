@@ -267,10 +267,11 @@ fn estimate_sweeps(problem: &Problem, solver: Solver, cap_s: f64) -> usize {
 
 use crate::eval::true_error_px;
 use vm_cell::{Sighting, MAX_JOINTS, NUM_CAMERAS};
-use vm_config::{Config, PlannerConfig};
+use vm_control::PlannerConfig;
 use vm_control::{plan_route, RouteContext};
 use vm_mapfile::MapFile;
 use vm_planner::Potential;
+use vm_sim::Config;
 use vm_som::{InVec, JointVec, Map, OutputParams, Ranking};
 use vm_world::Vec3;
 

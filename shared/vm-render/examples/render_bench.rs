@@ -1,21 +1,21 @@
 //! Times one camera's frame rendering on the default config:
-//! `cargo run --release -p camera_sim --example render_bench`.
+//! `cargo run --release -p vm-render --example render_bench`.
 use std::time::Instant;
 use vm_world::{Arm, Camera, Scene, Vec3};
 
 fn main() {
-    let cfg = vm_config::Config::load("config/default.toml").expect("config");
+    let cfg = vm_sim::Config::load("config/default.toml").expect("config");
     let arm = Arm::new(cfg.arm.clone());
     let scene = Scene::new(cfg.obstacles.clone());
     for k in 0..3 {
-        let r = camera_sim::Renderer::new(
+        let r = vm_render::Renderer::new(
             Camera::new(cfg.cameras[k].clone()),
             arm.clone(),
             &scene,
             cfg.group.marker_radius_m,
         );
         let mut px = vec![0u8; 512 * 512];
-        let mut dirty = camera_sim::DirtyTable::new(4);
+        let mut dirty = vm_render::DirtyTable::new(4);
         let theta = [0.3, 0.9, 1.2, 0.6];
         let goal = Some(Vec3::new(0.45, 0.05, 0.15));
         let mut times = Vec::new();

@@ -1,6 +1,6 @@
 //! Config → simulated cell and fresh maps.
 
-use vm_config::Config;
+use crate::Config;
 use vm_world::{Arm, Camera, Scene, SimCell, TargetSampler};
 
 /// The simulated cell described by a config.

@@ -1,4 +1,4 @@
-//! The camera simulator's renderer: one frame of pixel codes
+//! [internal] The camera simulator's renderer: one frame of pixel codes
 //! ([`vm_msgs::pixel`]) from the arm's joint angles and the goal marker.
 //!
 //! The obstacles are static, so their image and their depth per pixel are

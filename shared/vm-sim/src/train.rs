@@ -3,13 +3,13 @@
 
 use crate::setup::{build_cell, build_sampler};
 use crate::streams;
+use crate::Config;
 use anyhow::Context;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
 use serde::Serialize;
 use std::time::Instant;
 use vm_cell::TargetView;
-use vm_config::Config;
 use vm_mapfile::MapFile;
 use vm_som::{LearnStats, Map, StepOutcome};
 use vm_world::{SampleCounts, SampledTarget};

@@ -3,9 +3,9 @@
 use crate::setup::build_cell;
 use crate::streams;
 use crate::train::{sample_targets, SamplerCounts};
+use crate::Config;
 use serde::Serialize;
 use vm_cell::{TargetView, NUM_CAMERAS};
-use vm_config::Config;
 use vm_mapfile::MapFile;
 use vm_som::{InVec, JointVec, Map, Ranking};
 use vm_world::{SampledTarget, SimCell, Vec3};

@@ -1,0 +1,163 @@
+//! The real-time process group's settings (`[group]`): the cycle, each
+//! stage's settings and the supervisor's policy.
+
+use crate::check::{err, range, VResult};
+use crate::raw::RawGroup;
+
+/// The real-time process group: its cycle, each stage's settings and the
+/// supervisor's policy.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GroupConfig {
+    /// Cycle period of the servo (the clock master), µs.
+    pub period_us: u64,
+    /// Largest joint speed of the servo, rad/s.
+    pub servo_max_velocity_radps: f64,
+    /// A command beyond a joint limit by more than this is refused, rad.
+    pub servo_range_tolerance_rad: f64,
+    /// Radius of the end-effector and target markers (lamps), m.
+    pub marker_radius_m: f64,
+    /// A frame that has not reached the tracker this share of the period
+    /// after the `JointState` was sent makes its camera stale for the cycle.
+    pub frame_deadline_ratio: f64,
+    /// The servo's joint speed limit while the maps learn online (the
+    /// learner commands poses directly, not paths), rad/s.
+    pub learn_servo_max_velocity_radps: f64,
+    /// The tracker looks for a marker within its last extent plus this, px.
+    pub tracker_search_radius_px: f64,
+    /// A blob whose second moment exceeds a disc's of the same area by this
+    /// ratio is flagged partial.
+    pub tracker_partial_ratio: f64,
+    /// The controller ramps its joint command at most this fast, rad/s.
+    pub controller_max_joint_speed_radps: f64,
+    /// The arm has settled on a command within this, rad.
+    pub controller_settle_rad: f64,
+    /// A target sighting that moves this far is a new goal, px.
+    pub goal_change_px: f64,
+    /// A new goal is planned for once its view has held still this many
+    /// cycles.
+    pub goal_settle_cycles: u32,
+    /// A process silent this long is hung, ms.
+    pub heartbeat_deadline_ms: u64,
+    /// Each process must report ready within this, s.
+    pub ready_timeout_s: f64,
+    /// Between SIGTERM and SIGKILL on stop, ms.
+    pub stop_grace_ms: u64,
+    /// Restart delay: first, and the cap it doubles up to, ms.
+    pub restart_backoff_ms: [u64; 2],
+    /// At most this many restarts of one process ...
+    pub max_restarts: u32,
+    /// ... within this window, s; past that the group stops.
+    pub restart_window_s: f64,
+    /// `SCHED_FIFO` priority of the members where allowed (0: normal
+    /// scheduling).
+    pub realtime_priority: u32,
+    /// For this long after a member's (re)start, its heartbeat deadline is
+    /// at least this long, ms.
+    pub startup_grace_ms: u64,
+}
+
+impl GroupConfig {
+    /// Validates `[group]`.
+    pub fn validate(g: &RawGroup) -> VResult<Self> {
+        validate_group(g)
+    }
+}
+
+fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
+    let period_us = range("group.period_us", g.period_us as f64, 100.0, 100_000.0)? as u64;
+    let frame_deadline_ratio = range(
+        "group.frame_deadline_ratio",
+        g.frame_deadline_ratio,
+        0.05,
+        0.95,
+    )?;
+    let [b0, b1] = g.restart_backoff_ms;
+    if b0 == 0 || b0 > b1 || b1 > 60_000 {
+        return err(
+            "group.restart_backoff_ms",
+            format!("must be [first, cap] with 0 < first <= cap <= 60000, got [{b0}, {b1}]"),
+        );
+    }
+    Ok(GroupConfig {
+        period_us,
+        servo_max_velocity_radps: range(
+            "group.servo_max_velocity_degps",
+            g.servo_max_velocity_degps,
+            1.0,
+            3600.0,
+        )?
+        .to_radians(),
+        servo_range_tolerance_rad: range(
+            "group.servo_range_tolerance_deg",
+            g.servo_range_tolerance_deg,
+            0.0,
+            45.0,
+        )?
+        .to_radians(),
+        marker_radius_m: range("group.marker_radius_m", g.marker_radius_m, 1e-4, 0.2)?,
+        frame_deadline_ratio,
+        learn_servo_max_velocity_radps: range(
+            "group.learn_servo_max_velocity_degps",
+            g.learn_servo_max_velocity_degps,
+            1.0,
+            36_000.0,
+        )?
+        .to_radians(),
+        tracker_search_radius_px: range(
+            "group.tracker_search_radius_px",
+            g.tracker_search_radius_px,
+            1.0,
+            512.0,
+        )?,
+        tracker_partial_ratio: range(
+            "group.tracker_partial_ratio",
+            g.tracker_partial_ratio,
+            1.0,
+            10.0,
+        )?,
+        controller_max_joint_speed_radps: range(
+            "group.controller_max_joint_speed_degps",
+            g.controller_max_joint_speed_degps,
+            0.1,
+            3600.0,
+        )?
+        .to_radians(),
+        controller_settle_rad: range(
+            "group.controller_settle_deg",
+            g.controller_settle_deg,
+            1e-4,
+            10.0,
+        )?
+        .to_radians(),
+        goal_change_px: range("group.goal_change_px", g.goal_change_px, 0.1, 512.0)?,
+        goal_settle_cycles: range(
+            "group.goal_settle_cycles",
+            g.goal_settle_cycles as f64,
+            0.0,
+            100_000.0,
+        )? as u32,
+        heartbeat_deadline_ms: range(
+            "group.heartbeat_deadline_ms",
+            g.heartbeat_deadline_ms as f64,
+            5.0,
+            60_000.0,
+        )? as u64,
+        ready_timeout_s: range("group.ready_timeout_s", g.ready_timeout_s, 0.1, 600.0)?,
+        stop_grace_ms: range("group.stop_grace_ms", g.stop_grace_ms as f64, 0.0, 60_000.0)? as u64,
+        restart_backoff_ms: [b0, b1],
+        max_restarts: range("group.max_restarts", g.max_restarts as f64, 0.0, 1000.0)? as u32,
+        restart_window_s: range("group.restart_window_s", g.restart_window_s, 0.1, 86_400.0)?,
+        realtime_priority: range(
+            "group.realtime_priority",
+            g.realtime_priority as f64,
+            0.0,
+            99.0,
+        )? as u32,
+        startup_grace_ms: range(
+            "group.startup_grace_ms",
+            g.startup_grace_ms as f64,
+            0.0,
+            60_000.0,
+        )? as u64,
+    })
+}
