@@ -13,7 +13,7 @@
 //!    towards poses the commander chose, the two maps come to give the same
 //!    pose for targets both see.
 //!
-//! Readings of the printed equations (DESIGN.md, "traps"):
+//! Readings of the printed equations (README, "Reading the paper"):
 //! - Eq. (10) adds θ_i twice as printed. We read it as the evident
 //!   visual-feedback step `θ1 = θ0 + Σ g J_i† (u_t − v0) / Σ g`.
 //! - Eq. (17) mixes θ^out and θ^n in its superscripts. We read

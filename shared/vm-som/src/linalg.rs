@@ -1,6 +1,6 @@
 //! Pseudo-inverse and manipulability of a 4 × n image Jacobian.
 //!
-//! Trap in the paper (see DESIGN.md): the 4-D image vector of a 3-D point has
+//! Trap in the paper (README, "Reading the paper"): the 4-D image vector of a 3-D point has
 //! only 3 degrees of freedom, so the true image Jacobian has rank 3 and
 //! `det(J Jᵀ)` of Eq. (4) is identically zero. We therefore work on the
 //! eigen-decomposition of the 4 × 4 matrix `J Jᵀ` (cheap whatever n is),
