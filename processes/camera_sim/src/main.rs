@@ -65,7 +65,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let mut dirty = vm_render::DirtyTable::new(64);
     let mut fresh_buffers = 0u64;
     vm_ipc::enter_realtime();
-    hb.beat(0, 0, 0, 0, [0.0; 4]); // ready
+    hb.beat(0, 0); // ready
     tracing::debug!(camera = k, "ready");
     while !term.requested() && !parent.orphaned() {
         if !vm_ipc::wait_event(&wake, Duration::from_millis(5)) {
@@ -76,7 +76,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
             continue;
         };
         let t_in = now_ns();
-        if js.header.stamp_ns <= last_stamp || js.n_joints as usize != n {
+        if js.validate().is_err() || js.n_joints as usize != n {
+            hb.dropped.invalid();
+            continue;
+        }
+        if js.header.stamp_ns <= last_stamp {
             continue;
         }
         last_seq = js.header.seq;
@@ -113,13 +117,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
             let _ = done.notify_with_custom_event_id(event);
         }
         hb.cycle();
-        hb.beat(
-            last_seq,
-            t_out - t_in,
-            0,
-            0,
-            [fresh_buffers as f64, 0.0, 0.0, 0.0],
-        );
+        hb.beat(last_seq, t_out - t_in);
     }
     tracing::debug!(camera = k, frames = hb.cycles(), fresh_buffers, "stopped");
     drop(ipc);

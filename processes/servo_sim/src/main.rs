@@ -88,12 +88,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let mut seq = 0u64;
     let mut deadline = now_ns() + period_ns;
     let mut exec_ns = 0u64;
-    let mut min_clear = f64::INFINITY;
     let mut last_state: Option<JointState> = None;
     let mut precomputed: Option<(JointState, u64)> = None;
     let mut pre_ns = 0u64;
     vm_ipc::enter_realtime();
-    hb.beat(0, 0, 0, 0, [0.0; 4]);
+    hb.beat(0, 0);
     while !term.requested() && !parent.orphaned() {
         vm_ipc::sleep_until_ns(deadline);
         let t_tick = now_ns();
@@ -124,7 +123,6 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 .iter()
                 .copied()
                 .fold(f64::INFINITY, f64::min);
-            min_clear = min_clear.min(clear);
             let report = CycleReport {
                 header: Header::new(run, Sender::Servo, seq, t_tick),
                 trace,
@@ -212,7 +210,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
             }
         }
         hb.cycle();
-        hb.beat(seq, exec_ns, engaged as u32, 0, [min_clear, 0.0, 0.0, 0.0]);
+        hb.beat(seq, exec_ns);
     }
     Ok(())
 }

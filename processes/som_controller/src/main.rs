@@ -11,8 +11,8 @@ use vm_cell::{Sighting, MAX_JOINTS, NUM_CAMERAS};
 use vm_control::{Controller, Mode, PlanJob, PlannerConfig, PlannerThread, RouteContext, Sensed};
 use vm_ipc::{now_ns, BadInput, Heartbeater, Ipc, ParentWatch, Termination};
 use vm_msgs::{
-    controller_state as cs, pixel, service, CameraFrame, Header, JointCommand, JointState,
-    Observation, RunId, Sender, FRAME_PIXELS, FRAME_SIDE_PX,
+    controller_state as cs, pixel, service, CameraFrame, ControllerStatus, Header, JointCommand,
+    JointState, Observation, RunId, Sender, FRAME_PIXELS, FRAME_SIDE_PX,
 };
 use vm_planner::Mask;
 use vm_som::SomConfig;
@@ -77,6 +77,7 @@ struct CycleIo {
     states: vm_ipc::Sub<JointState>,
     commands: vm_ipc::Pub<JointCommand>,
     done: vm_ipc::Notify,
+    status: vm_ipc::Pub<ControllerStatus>,
     hb: Heartbeater,
     joint_state: Option<JointState>,
     n: usize,
@@ -93,6 +94,7 @@ impl CycleIo {
             states: ipc.subscriber::<JointState>(service::JOINT_STATE)?,
             commands: ipc.publisher::<JointCommand>(service::JOINT_COMMAND)?,
             done: ipc.notifier(service::event::JOINT_COMMAND)?,
+            status: ipc.publisher::<ControllerStatus>(service::CONTROLLER_STATUS)?,
             hb: Heartbeater::new(ipc, run, Sender::Controller)?,
             joint_state: None,
             n,
@@ -113,7 +115,10 @@ impl CycleIo {
         let obs = vm_ipc::latest_from(&self.observations, self.run, Sender::Tracker, dropped)?;
         let t_in = now_ns();
         if let Some(js) = vm_ipc::latest_from(&self.states, self.run, Sender::Servo, dropped) {
-            self.joint_state = Some(js);
+            match js.validate() {
+                Ok(()) => self.joint_state = Some(js),
+                Err(_) => dropped.invalid(),
+            }
         }
         if obs.validate().is_err() {
             dropped.invalid();
@@ -128,17 +133,16 @@ impl CycleIo {
         Some((obs, t_in, js))
     }
 
-    /// Sends the command for `obs` and a heartbeat with `state`, `map` and
-    /// `values`.
+    /// Sends the command for `obs` (from map `status.map`), then `status`
+    /// and a heartbeat.
     fn answer(
         &mut self,
         obs: &Observation,
         t_in: u64,
         joint_rad: [f64; MAX_JOINTS],
-        map: u32,
-        state: u32,
-        values: [f64; 4],
+        mut status: ControllerStatus,
     ) {
+        let map = status.map;
         let mut cmd = JointCommand::zeroed(self.run);
         cmd.trace = obs.trace;
         cmd.trace.controller_in_ns = t_in;
@@ -153,8 +157,25 @@ impl CycleIo {
         if vm_ipc::send(&self.commands, cmd) {
             let _ = self.done.notify();
         }
+        status.header = Header::new(self.run, Sender::Controller, self.seq, now_ns());
+        vm_ipc::send(&self.status, status);
         self.hb.cycle();
-        self.hb.beat(self.seq, t_out - t_in, state, map, values);
+        self.hb.beat(self.seq, t_out - t_in);
+    }
+}
+
+/// A status with no goal yet, for `state`.
+fn status(state: u32, map: u32) -> ControllerStatus {
+    ControllerStatus {
+        header: Header::new(RunId::STANDALONE, Sender::Controller, 0, 0),
+        error_px: f64::NAN,
+        last_plan_ms: 0.0,
+        changeover_jump_rad: 0.0,
+        map_switches: 0,
+        learn_moves: 0,
+        learn_target: 0,
+        state,
+        map,
     }
 }
 
@@ -244,7 +265,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let mut waiting: Option<vm_control::RouteRequest> = None;
     let mut have_mask = [false; NUM_CAMERAS];
     vm_ipc::enter_realtime();
-    io.hb.beat(0, 0, cs::IDLE, 0, [f64::NAN; 4]);
+    io.hb.beat(0, 0);
     while !term.requested() && !parent.orphaned() {
         let Some((obs, t_in, joint_state)) = io.next() else {
             continue;
@@ -303,8 +324,12 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 for c in 0..NUM_CAMERAS {
                     let mut newest = None;
                     while let Ok(Some(s)) = frames[c].receive() {
-                        match s.payload().header.check_origin(run, camera_sender[c]) {
-                            Ok(()) => newest = Some(s),
+                        let f = s.payload();
+                        match f.header.check_origin(run, camera_sender[c]) {
+                            Ok(()) if f.validate().is_ok() && f.camera as usize == c + 1 => {
+                                newest = Some(s)
+                            }
+                            Ok(()) => io.hb.dropped.invalid(),
                             Err(why) => io.hb.dropped.foreign(why),
                         }
                     }
@@ -333,19 +358,18 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 step.error_px,
             )
         };
-        io.answer(
-            &obs,
-            t_in,
-            joint_rad,
-            map,
-            state,
-            [
-                error_px,
-                last_plan_ms,
-                controller.last_changeover_jump_rad(),
-                controller.map_switches() as f64,
-            ],
-        );
+        let s = ControllerStatus {
+            error_px: if error_px.is_finite() {
+                error_px
+            } else {
+                f64::NAN
+            },
+            last_plan_ms,
+            changeover_jump_rad: controller.last_changeover_jump_rad(),
+            map_switches: controller.map_switches() as u64,
+            ..status(state, map)
+        };
+        io.answer(&obs, t_in, joint_rad, s);
     }
     Ok(())
 }
@@ -374,7 +398,7 @@ fn run_learning(args: &Args, cfg: &Settings, run: RunId, total: usize) -> anyhow
     let mut io = CycleIo::open(&ipc, run, n)?;
     vm_ipc::enter_realtime();
     let mut reported = false;
-    io.hb.beat(0, 0, cs::LEARNING, 0, [0.0; 4]);
+    io.hb.beat(0, 0);
     while !term.requested() && !parent.orphaned() {
         let Some((obs, t_in, Some(js))) = io.next() else {
             continue;
@@ -389,8 +413,12 @@ fn run_learning(args: &Args, cfg: &Settings, run: RunId, total: usize) -> anyhow
             tracing::error!("online learning failed: {e}");
             reported = true;
         }
-        let values = [lp.moves as f64, 0.0, 0.0, lp.wanted() as f64];
-        io.answer(&obs, t_in, joint_rad, 0, state, values);
+        let s = ControllerStatus {
+            learn_moves: lp.moves,
+            learn_target: lp.wanted(),
+            ..status(state, 0)
+        };
+        io.answer(&obs, t_in, joint_rad, s);
     }
     Ok(())
 }

@@ -21,13 +21,14 @@ fn colour(code: u8) -> Rgb {
 /// Writes `camera{k}-run.png` for each camera into `dir`.
 pub fn trajectories(
     cfg: &Config,
-    poses: &[Vec<f64>],
+    poses: &[[f64; vm_msgs::MAX_JOINTS]],
     goal: Option<Vec3>,
     dir: &Path,
 ) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir)?;
     let arm = Arm::new(cfg.arm.clone());
     let scene = Scene::new(cfg.obstacles.clone());
+    let n = cfg.arm.joints.len();
     let Some(last) = poses.last() else {
         return Ok(());
     };
@@ -41,14 +42,14 @@ pub fn trajectories(
         );
         let side = vm_msgs::FRAME_SIDE_PX;
         let mut codes = vec![0u8; side * side];
-        r.render(last, goal, &mut codes);
+        r.render(&last[..n], goal, &mut codes);
         let mut canvas = Canvas::new(side as u32, side as u32, Rgb(255, 255, 255));
         for (i, &c) in codes.iter().enumerate() {
             canvas.blend((i % side) as i64, (i / side) as i64, colour(c), 1.0);
         }
         let pts: Vec<[f64; 2]> = poses
             .iter()
-            .filter_map(|p| camera.project_point(arm.end_effector(p)))
+            .filter_map(|p| camera.project_point(arm.end_effector(&p[..n])))
             .collect();
         for w in pts.windows(2) {
             canvas.line(w[0], w[1], 2.0, Rgb(30, 60, 220), 0.9);

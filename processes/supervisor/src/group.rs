@@ -1,6 +1,10 @@
 //! The process table: spawning in dependency order, readiness, liveness
-//! (exit, heartbeat deadline), the restart policy and the stop sequence.
+//! (exit, heartbeat deadline), restarts and the stop sequence. The decisions
+//! are [`crate::policy`]'s; this module gathers their inputs and carries
+//! them out.
 
+use crate::launch::Launch;
+use crate::policy::{self, AfterLoss, Policy};
 use std::collections::VecDeque;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -18,29 +22,20 @@ pub const MEMBERS: [(&str, Sender); 6] = [
     ("controller", Sender::Controller),
 ];
 
-/// The restart policy: backoff doubling from `first` to `cap`, at most
-/// `max` restarts within `window`.
-#[derive(Clone, Copy, Debug)]
-pub struct Policy {
-    /// First restart delay.
-    pub first: Duration,
-    /// Largest restart delay.
-    pub cap: Duration,
-    /// Most restarts within the window.
-    pub max: u32,
-    /// The window.
-    pub window: Duration,
-    /// A process silent this long is hung.
-    pub heartbeat_deadline: Duration,
-    /// Ready within this after (re)start.
-    pub ready_timeout: Duration,
-    /// SIGTERM → SIGKILL grace.
-    pub grace: Duration,
-    /// `SCHED_FIFO` priority of the members (0: normal scheduling).
-    pub realtime_priority: i32,
-    /// For this long after a (re)start the heartbeat deadline is at least
-    /// this long.
-    pub startup_grace: Duration,
+/// What happened to a member.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EventKind {
+    /// It exited (or was killed by a signal).
+    Exited,
+    /// It was silent past its deadline and was killed.
+    Hung,
+    /// It was started again.
+    Restarted,
+    /// It failed past the restart intensity: the group stops.
+    GaveUp,
+    /// A fault was injected into it (`--inject`).
+    Injected,
 }
 
 /// What happened to a member, for the report.
@@ -50,8 +45,8 @@ pub struct Event {
     pub t_s: f64,
     /// The member.
     pub process: String,
-    /// What: `exited`, `hung`, `restarted`, `gave-up`.
-    pub what: String,
+    /// What happened.
+    pub what: EventKind,
     /// Detail (exit status, silence).
     pub detail: String,
 }
@@ -63,8 +58,6 @@ pub struct Member {
     /// Its heartbeat sender.
     pub sender: Sender,
     program: PathBuf,
-    /// Arguments of the next start.
-    pub args: Vec<String>,
     child: Option<Child>,
     /// Last heartbeat (or start) time.
     pub last_seen: Instant,
@@ -99,6 +92,8 @@ fn kill_group(pid: u32, sig: libc::c_int) {
 pub struct Group {
     /// The members, in start order.
     pub members: Vec<Member>,
+    /// What the members are started with (read at every start).
+    pub launch: Launch,
     env: Vec<(String, String)>,
     policy: Policy,
     t0: Instant,
@@ -107,11 +102,11 @@ pub struct Group {
 }
 
 impl Group {
-    /// A group of the binaries in `bin_dir`, with per-member arguments and
-    /// the environment every member gets.
+    /// A group of the binaries in `bin_dir`, started with `launch` and the
+    /// environment every member gets.
     pub fn new(
         bin_dir: &Path,
-        args: impl Fn(&str) -> Vec<String>,
+        launch: Launch,
         env: Vec<(String, String)>,
         policy: Policy,
     ) -> anyhow::Result<Self> {
@@ -128,7 +123,6 @@ impl Group {
                 name,
                 sender,
                 program,
-                args: args(name),
                 child: None,
                 last_seen: now,
                 ready: false,
@@ -140,6 +134,7 @@ impl Group {
         }
         Ok(Self {
             members,
+            launch,
             env,
             policy,
             t0: now,
@@ -147,12 +142,13 @@ impl Group {
         })
     }
 
-    fn event(&mut self, process: &str, what: &str, detail: String) {
-        tracing::info!("{process}: {what} {detail}");
+    /// Records what happened to `process`.
+    pub fn event(&mut self, process: &str, what: EventKind, detail: String) {
+        tracing::info!("{process}: {what:?} {detail}");
         self.events.push(Event {
             t_s: self.t0.elapsed().as_secs_f64(),
             process: process.to_string(),
-            what: what.to_string(),
+            what,
             detail,
         });
     }
@@ -164,9 +160,10 @@ impl Group {
 
     /// Starts member `i`.
     pub fn spawn(&mut self, i: usize) -> anyhow::Result<()> {
+        let args = self.launch.args(self.members[i].sender);
         let m = &mut self.members[i];
         let mut cmd = Command::new(&m.program);
-        cmd.args(&m.args).stdin(Stdio::null());
+        cmd.args(&args).stdin(Stdio::null());
         for (k, v) in &self.env {
             cmd.env(k, v);
         }
@@ -223,112 +220,99 @@ impl Group {
     }
 
     /// Checks every member: exits, hangs and due restarts. `before_restart`
-    /// runs before a member is started again (clean up its dead node, update
-    /// its arguments). Returns an error when a member has used up its
-    /// restarts: the group must stop.
-    pub fn watch(&mut self, mut before_restart: impl FnMut(&mut Member)) -> anyhow::Result<()> {
+    /// runs before a member is started again (clean up its dead node, set
+    /// the servo's start pose in the launch settings). Returns an error when
+    /// a member has used up its restarts: the group must stop.
+    pub fn watch(
+        &mut self,
+        mut before_restart: impl FnMut(Sender, &mut Launch),
+    ) -> anyhow::Result<()> {
         let now = Instant::now();
         for i in 0..self.members.len() {
-            let mut lost: Option<(String, String)> = None;
-            {
-                let m = &mut self.members[i];
-                if let Some(child) = m.child.as_mut() {
-                    match child.try_wait() {
-                        Ok(Some(status)) => lost = Some(("exited".into(), status.to_string())),
-                        Ok(None) => {
-                            let silent = now.duration_since(m.last_seen);
-                            // Just after start-up a member may stall once
-                            // (after a killed run, its first sends clear the
-                            // dead ports iceoryx2 still lists): a longer
-                            // deadline applies for the start-up grace.
-                            let limit = if !m.ready {
-                                self.policy.ready_timeout
-                            } else if now.duration_since(m.started) < self.policy.startup_grace {
-                                self.policy
-                                    .heartbeat_deadline
-                                    .max(self.policy.startup_grace)
-                            } else {
-                                self.policy.heartbeat_deadline
-                            };
-                            if silent > limit {
-                                kill_group(child.id(), libc::SIGKILL);
-                                let _ = child.wait();
-                                lost = Some((
-                                    "hung".into(),
-                                    format!("silent for {} ms, killed", silent.as_millis()),
-                                ));
-                            }
-                        }
-                        Err(e) => lost = Some(("exited".into(), e.to_string())),
-                    }
-                }
+            if let Some((what, detail)) = self.check(i, now) {
+                self.lost(i, what, detail, now)?;
             }
-            if let Some((what, detail)) = lost {
-                let name = self.members[i].name;
-                self.members[i].child = None;
-                self.event(name, &what, detail);
-                let p = self.policy;
-                let m = &mut self.members[i];
-                while m
-                    .restarts_at
-                    .front()
-                    .is_some_and(|t| now.duration_since(*t) > p.window)
-                {
-                    m.restarts_at.pop_front();
-                }
-                if m.restarts_at.len() as u32 >= p.max {
-                    let msg = format!(
-                        "{} failed {} times within {:.1} s; giving up",
-                        m.name,
-                        m.restarts_at.len() + 1,
-                        p.window.as_secs_f64()
-                    );
-                    self.event(name, "gave-up", msg.clone());
-                    anyhow::bail!(msg);
-                }
-                let k = m.restarts_at.len() as u32;
-                let delay = p.first.saturating_mul(1 << k.min(16)).min(p.cap);
-                m.restart_due = Some(now + delay);
-            }
-            let due = self.members[i].restart_due.is_some_and(|t| now >= t);
-            if due {
+            if self.members[i].restart_due.is_some_and(|t| now >= t) {
                 let m = &mut self.members[i];
                 m.restart_due = None;
                 m.restarts_at.push_back(now);
                 m.restarts += 1;
-                before_restart(m);
+                before_restart(m.sender, &mut self.launch);
                 self.spawn(i)?;
-                let name = self.members[i].name;
-                self.event(
-                    name,
-                    "restarted",
-                    format!("restart {}", self.members[i].restarts),
-                );
+                let detail = format!("restart {}", self.members[i].restarts);
+                self.event(self.members[i].name, EventKind::Restarted, detail);
             }
         }
         Ok(())
     }
 
-    /// Waits until member `i` has sent a heartbeat (`poll` drains them).
-    pub fn wait_ready(&mut self, i: usize, mut poll: impl FnMut(&mut Self)) -> anyhow::Result<()> {
-        let t = Instant::now();
-        while !self.members[i].ready {
-            poll(self);
-            if let Some(c) = self.members[i].child.as_mut() {
-                if let Ok(Some(status)) = c.try_wait() {
-                    anyhow::bail!("{} exited during start-up: {status}", self.members[i].name);
-                }
+    /// Whether member `i` is lost now: exited, or hung (then it is killed).
+    fn check(&mut self, i: usize, now: Instant) -> Option<(EventKind, String)> {
+        let p = self.policy;
+        let m = &mut self.members[i];
+        let child = m.child.as_mut()?;
+        let lost = match child.try_wait() {
+            Ok(Some(status)) => (EventKind::Exited, status.to_string()),
+            Err(e) => (EventKind::Exited, e.to_string()),
+            Ok(None) => {
+                let silent = policy::hung(&p, m.ready, m.started, m.last_seen, now)?;
+                kill_group(child.id(), libc::SIGKILL);
+                let _ = child.wait();
+                let detail = format!("silent for {} ms, killed", silent.as_millis());
+                (EventKind::Hung, detail)
             }
-            if t.elapsed() > self.policy.ready_timeout {
-                anyhow::bail!(
-                    "{} did not report ready within {:.1} s",
-                    self.members[i].name,
-                    self.policy.ready_timeout.as_secs_f64()
+        };
+        m.child = None;
+        Some(lost)
+    }
+
+    /// Member `i` was lost: schedule its restart, or give up.
+    fn lost(
+        &mut self,
+        i: usize,
+        what: EventKind,
+        detail: String,
+        now: Instant,
+    ) -> anyhow::Result<()> {
+        let name = self.members[i].name;
+        self.event(name, what, detail);
+        let p = self.policy;
+        let m = &mut self.members[i];
+        match policy::after_loss(&p, &mut m.restarts_at, now) {
+            AfterLoss::RestartAfter(delay) => {
+                m.restart_due = Some(now + delay);
+                Ok(())
+            }
+            AfterLoss::GiveUp { failures } => {
+                let msg = format!(
+                    "{name} failed {failures} times within {:.1} s; giving up",
+                    p.window.as_secs_f64()
                 );
+                self.event(name, EventKind::GaveUp, msg.clone());
+                anyhow::bail!(msg)
             }
-            std::thread::sleep(Duration::from_millis(2));
         }
-        Ok(())
+    }
+
+    /// Whether member `i`, started at `since`, has reported ready; an
+    /// error when it exited or did not report within the ready timeout.
+    pub fn check_ready(&mut self, i: usize, since: Instant) -> anyhow::Result<bool> {
+        if self.members[i].ready {
+            return Ok(true);
+        }
+        if let Some(c) = self.members[i].child.as_mut() {
+            if let Ok(Some(status)) = c.try_wait() {
+                anyhow::bail!("{} exited during start-up: {status}", self.members[i].name);
+            }
+        }
+        if since.elapsed() > self.policy.ready_timeout {
+            anyhow::bail!(
+                "{} did not report ready within {:.1} s",
+                self.members[i].name,
+                self.policy.ready_timeout.as_secs_f64()
+            );
+        }
+        Ok(false)
     }
 
     /// Stops every member: SIGTERM to each process group, the grace period,

@@ -3,7 +3,7 @@
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
-use supervisor::{run, RunOptions};
+use supervisor::{supervise, RunOptions};
 use vm_ipc::{BadInput, Termination};
 
 /// Supervisor of the visuo-motor process group: servo_sim, camera_sim ×3,
@@ -156,7 +156,7 @@ fn main() {
                     learn_save,
                     inject,
                 };
-                let r = run(cfg, &opts, &term)?;
+                let r = supervise(cfg, &opts, &term)?;
                 if let Some(path) = &report {
                     if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
                         std::fs::create_dir_all(dir)?;

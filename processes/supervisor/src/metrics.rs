@@ -3,7 +3,66 @@
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
-use vm_msgs::{CycleReport, Dropped, TrackerReport, NUM_CAMERAS};
+use vm_msgs::{CycleReport, Dropped, TrackerReport, MAX_JOINTS, NUM_CAMERAS};
+
+/// The end effector's path for the figures: the joint angles every
+/// `stride` cycles, at most [`Trail::CAP`] of them. When full, every other
+/// one is dropped and the stride doubles, so a run of any length keeps its
+/// whole path, more coarsely, in a fixed amount of memory (allocated once).
+#[derive(Clone, Debug)]
+pub struct Trail {
+    poses: Vec<[f64; MAX_JOINTS]>,
+    stride: u64,
+}
+
+impl Trail {
+    /// Poses kept at most.
+    pub const CAP: usize = 4096;
+
+    /// A trail that keeps every `stride`-th cycle to begin with.
+    pub fn new(stride: u64) -> Self {
+        Self {
+            poses: Vec::with_capacity(Self::CAP),
+            stride: stride.max(1),
+        }
+    }
+
+    /// Takes the pose of cycle `seq`, if the stride keeps that cycle.
+    pub fn push(&mut self, seq: u64, pose: &[f64; MAX_JOINTS]) {
+        if !seq.is_multiple_of(self.stride) {
+            return;
+        }
+        if self.poses.len() == Self::CAP {
+            let mut k = 0;
+            self.poses.retain(|_| {
+                k += 1;
+                k % 2 == 1
+            });
+            self.stride *= 2;
+            if !seq.is_multiple_of(self.stride) {
+                return;
+            }
+        }
+        self.poses.push(*pose);
+    }
+
+    /// The poses kept, oldest first.
+    pub fn poses(&self) -> &[[f64; MAX_JOINTS]] {
+        &self.poses
+    }
+
+    /// Cycles between two kept poses now.
+    pub fn stride(&self) -> u64 {
+        self.stride
+    }
+}
+
+impl Default for Trail {
+    /// Every 10th cycle to begin with.
+    fn default() -> Self {
+        Self::new(10)
+    }
+}
 
 /// What one process dropped, for the report.
 #[derive(Clone, Copy, Debug, Serialize, Default, PartialEq)]
@@ -168,10 +227,10 @@ pub struct Metrics {
     pub tracker_partial: u64,
     /// Camera-cycles marked stale, per camera.
     pub stale: [u64; NUM_CAMERAS],
-    /// The last reported joint angles.
-    pub last_joint_rad: Option<Vec<f64>>,
-    /// The end-effector path: joint angles every few cycles.
-    pub poses: Vec<Vec<f64>>,
+    /// The last reported joint angles (entries past the arm's joints 0).
+    pub last_joint_rad: Option<[f64; MAX_JOINTS]>,
+    /// The end-effector path for the figures.
+    pub poses: Trail,
     /// The latest cycle reported.
     pub last_seq: u64,
     /// When the loop last closed (a command reached the servo), ns.
@@ -240,10 +299,9 @@ impl Metrics {
         self.collisions += r.collision as u64;
         self.min_clearance_m = self.min_clearance_m.min(r.min_clearance_m);
         self.rejected_commands = r.rejected_commands;
-        let pose = r.joint_rad[..n].to_vec();
-        if r.header.seq.is_multiple_of(10) {
-            self.poses.push(pose.clone());
-        }
+        let mut pose = [0.0; MAX_JOINTS];
+        pose[..n].copy_from_slice(&r.joint_rad[..n]);
+        self.poses.push(r.header.seq, &pose);
         self.last_joint_rad = Some(pose);
         self.last_seq = r.header.seq;
         if self.watch_after_ns > 0
@@ -350,6 +408,28 @@ mod tests {
             wrong_sender: 0,
             malformed,
         }
+    }
+
+    #[test]
+    fn the_trail_keeps_the_whole_path_in_fixed_memory() {
+        let mut t = Trail::new(10);
+        let cap = t.poses.capacity();
+        // Ten minutes at 1 kHz.
+        for seq in 0..600_000u64 {
+            let mut p = [0.0; MAX_JOINTS];
+            p[0] = seq as f64;
+            t.push(seq, &p);
+        }
+        assert!(t.poses().len() <= Trail::CAP);
+        assert!(t.poses().len() > Trail::CAP / 2, "{}", t.poses().len());
+        assert_eq!(t.poses.capacity(), cap, "never grown");
+        // Evenly spaced from the start to near the end.
+        let s = t.stride() as f64;
+        assert_eq!(t.poses()[0][0], 0.0);
+        for w in t.poses().windows(2) {
+            assert_eq!(w[1][0] - w[0][0], s);
+        }
+        assert!(t.poses().last().unwrap()[0] > 600_000.0 - s - 1.0);
     }
 
     #[test]

@@ -69,7 +69,7 @@ fn publish(
         .fold(0, |m, c| m | (1 << c));
     vm_ipc::send(reports, k.report);
     hb.cycle();
-    hb.beat(k.seq, k.exec_ns, k.report.stale_mask, 0, [0.0; 4]);
+    hb.beat(k.seq, k.exec_ns);
     (k.seq, k.stamp)
 }
 
@@ -113,7 +113,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let mut published = 0u64;
     let mut published_stamp = 0u64;
     vm_ipc::enter_realtime();
-    hb.beat(0, 0, 0, 0, [0.0; 4]);
+    hb.beat(0, 0);
     while !term.requested() && !parent.orphaned() {
         // Until the frame deadline of the cycle being gathered, else 5 ms
         // (then a keep-alive heartbeat).
@@ -129,6 +129,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 // 256 KiB and is never copied).
                 if let Err(why) = f.header.check_origin(run, camera_sender[c]) {
                     hb.dropped.foreign(why);
+                    continue;
+                }
+                if f.validate().is_err() || f.camera as usize != c + 1 {
+                    hb.dropped.invalid();
                     continue;
                 }
                 let seq = f.header.seq;

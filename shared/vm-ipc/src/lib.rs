@@ -98,7 +98,7 @@ impl Qos {
 pub fn qos_of(service: &str) -> Qos {
     use vm_msgs::service::*;
     match service {
-        CYCLE_REPORT | TRACKER_REPORT | HEARTBEAT => Qos::REPORT,
+        CYCLE_REPORT | TRACKER_REPORT | HEARTBEAT | CONTROLLER_STATUS => Qos::REPORT,
         s if CAMERA_FRAME.contains(&s) => Qos::FRAME,
         _ => Qos::CYCLE,
     }
@@ -631,17 +631,14 @@ impl Heartbeater {
         self.cycles += 1;
     }
 
-    /// Sends a heartbeat.
-    pub fn beat(&mut self, seq: u64, execution_ns: u64, state: u32, detail: u32, values: [f64; 4]) {
+    /// Sends a heartbeat: the last tick handled and its work time.
+    pub fn beat(&mut self, seq: u64, execution_ns: u64) {
         let now = now_ns();
         self.last_ns = now;
         let hb = vm_msgs::Heartbeat {
             header: vm_msgs::Header::new(self.run, self.sender, seq, now),
             execution_ns,
             cycles: self.cycles,
-            state,
-            detail,
-            values,
             dropped: self.dropped,
         };
         send(&self.publisher, hb);
@@ -650,7 +647,7 @@ impl Heartbeater {
     /// Sends a plain heartbeat if none went out for `every_ns`.
     pub fn keep_alive(&mut self, seq: u64, every_ns: u64) {
         if now_ns().saturating_sub(self.last_ns) >= every_ns {
-            self.beat(seq, 0, 0, 0, [0.0; 4]);
+            self.beat(seq, 0);
         }
     }
 }

@@ -119,6 +119,8 @@ pub mod service {
     pub const SCENE_GOAL: &str = "visuomotor/v1/scene_goal";
     /// every process → `supervisor`.
     pub const HEARTBEAT: &str = "visuomotor/v1/heartbeat";
+    /// `som_controller` → `supervisor`: its state each cycle.
+    pub const CONTROLLER_STATUS: &str = "visuomotor/v1/controller_status";
 }
 
 /// Who sent a message.
@@ -321,6 +323,7 @@ message!(
     JointCommand,
     SceneGoal,
     Heartbeat,
+    ControllerStatus,
     CycleReport,
     TrackerReport
 );
@@ -394,6 +397,30 @@ pub struct JointState {
     pub goal_id: u64,
 }
 
+impl JointState {
+    /// Checks the header, the joint count, the angles (finite) and the
+    /// clearances (not NaN; infinite: nothing near), and the flags.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        check_header(&self.header)?;
+        let n = self.n_joints as usize;
+        if n == 0 || n > MAX_JOINTS {
+            return Err(Invalid::Count("n_joints", self.n_joints));
+        }
+        if self.collision > 1 {
+            return Err(Invalid::Count("collision", self.collision));
+        }
+        check_finite("joint_rad", &self.joint_rad[..n])?;
+        check_finite("joint_velocity_radps", &self.joint_velocity_radps[..n])?;
+        if let Some(i) = self.clearance_m[..n].iter().position(|c| c.is_nan()) {
+            return Err(Invalid::NotFinite("clearance_m", i));
+        }
+        if self.goal_id > 0 {
+            check_finite("goal_m", &self.goal_m)?;
+        }
+        Ok(())
+    }
+}
+
 /// Ground truth a camera simulator knows about its frame: where the markers
 /// really project. For the tracker's error metric only.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -435,6 +462,22 @@ pub struct CameraFrame {
     pub truth: FrameTruth,
     /// 8-bit pixel codes (see [`pixel`]), row-major, top-left first.
     pub pixels: [u8; FRAME_PIXELS],
+}
+
+impl CameraFrame {
+    /// Checks the header, the camera number and the image size (the
+    /// pixels are codes; any byte is one).
+    pub fn validate(&self) -> Result<(), Invalid> {
+        check_header(&self.header)?;
+        if self.camera == 0 || self.camera as usize > NUM_CAMERAS {
+            return Err(Invalid::Count("camera", self.camera));
+        }
+        let side = FRAME_SIDE_PX as u32;
+        if self.width_px != side || self.height_px != side {
+            return Err(Invalid::Count("width_px", self.width_px));
+        }
+        Ok(())
+    }
 }
 
 impl core::fmt::Debug for CameraFrame {
@@ -514,7 +557,7 @@ impl Observation {
     }
 }
 
-/// What the controller is doing (`Heartbeat::state` of the controller).
+/// What the controller is doing ([`ControllerStatus::state`]).
 pub mod controller_state {
     /// No goal seen yet.
     pub const IDLE: u32 = 0;
@@ -528,11 +571,59 @@ pub mod controller_state {
     pub const HOLDING: u32 = 4;
     /// Planning failed; holding.
     pub const FAILED: u32 = 5;
-    /// Learning online (`values[3]`: the target number wanted, `values[0]`:
-    /// moves measured).
+    /// Learning online.
     pub const LEARNING: u32 = 6;
     /// Online learning is over and the maps are saved.
     pub const LEARNED: u32 = 7;
+    /// The largest state.
+    pub const MAX: u32 = LEARNED;
+}
+
+/// The controller's state each cycle, to the supervisor: named fields, one
+/// meaning each.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("VmControllerStatusV1")]
+#[repr(C)]
+pub struct ControllerStatus {
+    /// Common header; `seq` is the tick answered.
+    pub header: Header,
+    /// Image error between end effector and goal in the active map's
+    /// cameras, px; NaN when there is no goal or no sighting.
+    pub error_px: f64,
+    /// How long the last route took to plan, ms (0: none yet).
+    pub last_plan_ms: f64,
+    /// The largest joint jump at the last map changeover, rad.
+    pub changeover_jump_rad: f64,
+    /// Map handovers after the active map lost sight, so far.
+    pub map_switches: u64,
+    /// Online learning: moves measured so far.
+    pub learn_moves: u64,
+    /// Online learning: the number of the target it wants shown next
+    /// (1-based; 0 when not learning).
+    pub learn_target: u64,
+    /// [`controller_state`].
+    pub state: u32,
+    /// The map in use: 1, 2, or 0 when holding.
+    pub map: u32,
+}
+
+impl ControllerStatus {
+    /// Checks the header, the state and map codes, and the numbers (the
+    /// error may be NaN: unknown).
+    pub fn validate(&self) -> Result<(), Invalid> {
+        check_header(&self.header)?;
+        if self.state > controller_state::MAX {
+            return Err(Invalid::Count("state", self.state));
+        }
+        if self.map > 2 {
+            return Err(Invalid::Count("map", self.map));
+        }
+        if self.error_px.is_infinite() || self.error_px < 0.0 {
+            return Err(Invalid::NotFinite("error_px", 0));
+        }
+        check_finite("last_plan_ms", &[self.last_plan_ms])?;
+        check_finite("changeover_jump_rad", &[self.changeover_jump_rad])
+    }
 }
 
 /// The controller's command for one tick.
@@ -599,9 +690,10 @@ impl SceneGoal {
     }
 }
 
-/// Liveness and state, from every process at least every wait timeout.
+/// Liveness, from every process at least every wait timeout. What a
+/// process is doing goes in messages of its own ([`ControllerStatus`]).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmHeartbeatV2")]
+#[type_name("VmHeartbeatV3")]
 #[repr(C)]
 pub struct Heartbeat {
     /// Common header; `seq` is the last tick handled.
@@ -610,17 +702,15 @@ pub struct Heartbeat {
     pub execution_ns: u64,
     /// Cycles handled since start.
     pub cycles: u64,
-    /// Process-specific state (the controller's: [`controller_state`]).
-    pub state: u32,
-    /// Process-specific detail (the controller's: the map in use, 0–2).
-    pub detail: u32,
-    /// Process-specific values (the controller's: image error to the goal
-    /// in px, the last planning time in ms, the joint jump at the last
-    /// changeover in rad, and the replans after a lost map; while learning
-    /// online: moves measured, -, -, the target number wanted).
-    pub values: [f64; 4],
     /// Messages this process dropped since it started.
     pub dropped: Dropped,
+}
+
+impl Heartbeat {
+    /// Checks the header.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        check_header(&self.header)
+    }
 }
 
 const _: () = assert!(core::mem::size_of::<Header>() == 40);
@@ -632,7 +722,8 @@ const _: () = assert!(core::mem::size_of::<MarkerSighting>() == 24);
 const _: () = assert!(core::mem::size_of::<Observation>() == 40 + 144 + 6 * 24 + 16);
 const _: () = assert!(core::mem::size_of::<JointCommand>() == 40 + 144 + 64 + 8);
 const _: () = assert!(core::mem::size_of::<SceneGoal>() == 40 + 24 + 8);
-const _: () = assert!(core::mem::size_of::<Heartbeat>() == 40 + 16 + 8 + 32 + 24);
+const _: () = assert!(core::mem::size_of::<Heartbeat>() == 40 + 16 + 24);
+const _: () = assert!(core::mem::size_of::<ControllerStatus>() == 40 + 6 * 8 + 8);
 const _: () = assert!(core::mem::size_of::<Trace>() == 18 * 8);
 const _: () = assert!(core::mem::size_of::<CycleReport>() == 40 + 144 + 2 * 64 + 8 + 24 + 24 + 16);
 const _: () = assert!(core::mem::size_of::<TrackerReport>() == 40 + 48 + 8);
@@ -648,7 +739,8 @@ mod tests {
         assert_eq!(core::mem::size_of::<Observation>(), 344);
         assert_eq!(core::mem::size_of::<JointCommand>(), 256);
         assert_eq!(core::mem::size_of::<SceneGoal>(), 72);
-        assert_eq!(core::mem::size_of::<Heartbeat>(), 120);
+        assert_eq!(core::mem::size_of::<Heartbeat>(), 80);
+        assert_eq!(core::mem::size_of::<ControllerStatus>(), 96);
         assert_eq!(core::mem::size_of::<Trace>(), 144);
         assert_eq!(core::mem::size_of::<CycleReport>(), 384);
         assert_eq!(core::mem::size_of::<TrackerReport>(), 96);

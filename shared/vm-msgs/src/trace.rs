@@ -1,7 +1,7 @@
 //! Cycle stamps carried along the chain, and the per-cycle reports the
 //! supervisor collects (polled, no wake-up).
 
-use super::Header;
+use super::{check_finite, check_header, Header, Invalid};
 use iceoryx2::prelude::*;
 use vm_cell::{MAX_JOINTS, NUM_CAMERAS};
 
@@ -73,6 +73,30 @@ pub struct CycleReport {
     pub map: u32,
 }
 
+impl CycleReport {
+    /// Checks the header, the joint count, the map, the flags and the
+    /// angles.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        check_header(&self.header)?;
+        let n = self.n_joints as usize;
+        if n == 0 || n > MAX_JOINTS {
+            return Err(Invalid::Count("n_joints", self.n_joints));
+        }
+        if self.map > 2 {
+            return Err(Invalid::Count("map", self.map));
+        }
+        if self.collision > 1 || self.missed > 1 {
+            return Err(Invalid::Count("collision", self.collision.max(self.missed)));
+        }
+        check_finite("joint_rad", &self.joint_rad[..n])?;
+        check_finite("command_rad", &self.command_rad[..n])?;
+        if self.min_clearance_m.is_nan() {
+            return Err(Invalid::NotFinite("min_clearance_m", 0));
+        }
+        Ok(())
+    }
+}
+
 /// The tracker's error against ground truth for one cycle, to the
 /// supervisor.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -88,4 +112,23 @@ pub struct TrackerReport {
     pub partial: u32,
     /// Bit c set: camera c+1 was stale.
     pub stale_mask: u32,
+}
+
+impl TrackerReport {
+    /// Checks the header, the mask and the errors (NaN: not seen whole;
+    /// never negative or infinite).
+    pub fn validate(&self) -> Result<(), Invalid> {
+        check_header(&self.header)?;
+        if self.stale_mask >= 1 << NUM_CAMERAS || self.partial > 2 * NUM_CAMERAS as u32 {
+            return Err(Invalid::Count("stale_mask", self.stale_mask));
+        }
+        match self
+            .error_px
+            .iter()
+            .position(|e| e.is_infinite() || *e < 0.0)
+        {
+            Some(i) => Err(Invalid::NotFinite("error_px", i)),
+            None => Ok(()),
+        }
+    }
 }

@@ -1,0 +1,208 @@
+//! Liveness and restart policy as pure functions of (state, now). The
+//! process table ([`crate::group`]) gathers the inputs (heartbeat times,
+//! restart times, the clock) and carries out what these decide. None of them
+//! reads the clock, so each is tested on its edges.
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+/// The restart policy: backoff doubling from `first` to `cap`, at most
+/// `max` restarts within `window`, and the liveness deadlines.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Policy {
+    /// First restart delay.
+    pub first: Duration,
+    /// Largest restart delay.
+    pub cap: Duration,
+    /// Most restarts within the window.
+    pub max: u32,
+    /// The window.
+    pub window: Duration,
+    /// A process silent this long is hung.
+    pub heartbeat_deadline: Duration,
+    /// Ready within this after (re)start.
+    pub ready_timeout: Duration,
+    /// SIGTERM → SIGKILL grace.
+    pub grace: Duration,
+    /// `SCHED_FIFO` priority of the members (0: normal scheduling).
+    pub realtime_priority: i32,
+    /// For this long after a (re)start the heartbeat deadline is at least
+    /// this long.
+    pub startup_grace: Duration,
+}
+
+impl Policy {
+    /// The policy of the group's config.
+    pub fn from_config(g: &vm_config::GroupConfig) -> Self {
+        Self {
+            first: Duration::from_millis(g.restart_backoff_ms[0]),
+            cap: Duration::from_millis(g.restart_backoff_ms[1]),
+            max: g.max_restarts,
+            window: Duration::from_secs_f64(g.restart_window_s),
+            heartbeat_deadline: Duration::from_millis(g.heartbeat_deadline_ms),
+            ready_timeout: Duration::from_secs_f64(g.ready_timeout_s),
+            grace: Duration::from_millis(g.stop_grace_ms),
+            realtime_priority: g.realtime_priority as i32,
+            startup_grace: Duration::from_millis(g.startup_grace_ms),
+        }
+    }
+}
+
+/// How long a member may stay silent: until ready, the ready timeout; for
+/// the start-up grace after a (re)start, at least the grace; else the
+/// heartbeat deadline. (Just after start-up a member may stall once, while
+/// its first sends clear the dead ports of a killed run.)
+pub fn silence_limit(p: &Policy, ready: bool, since_start: Duration) -> Duration {
+    if !ready {
+        p.ready_timeout
+    } else if since_start < p.startup_grace {
+        p.heartbeat_deadline.max(p.startup_grace)
+    } else {
+        p.heartbeat_deadline
+    }
+}
+
+/// The silence of a member that is hung now: started at `started`, last
+/// heard from at `last_seen` (its heartbeat's own send time). `None` while
+/// it is alive. A `last_seen` after `now` (a heartbeat stamped after the
+/// supervisor read its clock) is no silence.
+pub fn hung(
+    p: &Policy,
+    ready: bool,
+    started: Instant,
+    last_seen: Instant,
+    now: Instant,
+) -> Option<Duration> {
+    let silent = now.saturating_duration_since(last_seen);
+    let limit = silence_limit(p, ready, now.saturating_duration_since(started));
+    (silent > limit).then_some(silent)
+}
+
+/// What to do about a member that was just lost.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AfterLoss {
+    /// Start it again after this delay.
+    RestartAfter(Duration),
+    /// It failed this many times within the window: stop the group.
+    GiveUp {
+        /// Failures within the window, this one included.
+        failures: usize,
+    },
+}
+
+/// The decision for a member lost at `now`, whose earlier restarts were at
+/// `restarts` (oldest first). Restarts older than the window are dropped
+/// from `restarts` first; one exactly a window old still counts.
+pub fn after_loss(p: &Policy, restarts: &mut VecDeque<Instant>, now: Instant) -> AfterLoss {
+    while restarts
+        .front()
+        .is_some_and(|t| now.saturating_duration_since(*t) > p.window)
+    {
+        restarts.pop_front();
+    }
+    if restarts.len() as u32 >= p.max {
+        return AfterLoss::GiveUp {
+            failures: restarts.len() + 1,
+        };
+    }
+    let k = restarts.len() as u32;
+    AfterLoss::RestartAfter(p.first.saturating_mul(1 << k.min(16)).min(p.cap))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn policy() -> Policy {
+        Policy {
+            first: Duration::from_millis(20),
+            cap: Duration::from_millis(100),
+            max: 3,
+            window: Duration::from_secs(10),
+            heartbeat_deadline: Duration::from_millis(30),
+            ready_timeout: Duration::from_secs(5),
+            grace: Duration::from_millis(500),
+            realtime_priority: 0,
+            startup_grace: Duration::from_millis(300),
+        }
+    }
+
+    const MS: Duration = Duration::from_millis(1);
+
+    #[test]
+    fn a_member_is_hung_only_past_its_deadline() {
+        let p = policy();
+        let t0 = Instant::now();
+        let started = t0;
+        let now = t0 + 1000 * MS; // long past the start-up grace
+                                  // Exactly at the deadline is not yet hung; one tick later it is.
+        assert_eq!(hung(&p, true, started, now - 30 * MS, now), None);
+        assert_eq!(hung(&p, true, started, now - 31 * MS, now), Some(31 * MS));
+        // A heartbeat stamped after `now` is no silence.
+        assert_eq!(hung(&p, true, started, now + 5 * MS, now), None);
+    }
+
+    #[test]
+    fn start_up_has_the_longer_grace_and_readiness_the_ready_timeout() {
+        let p = policy();
+        let t0 = Instant::now();
+        // 200 ms after start, silent 100 ms: within the 300 ms grace.
+        assert_eq!(hung(&p, true, t0, t0 + 100 * MS, t0 + 200 * MS), None);
+        // At 300 ms the grace is over: 100 ms silent is hung.
+        assert_eq!(
+            hung(&p, true, t0, t0 + 200 * MS, t0 + 300 * MS),
+            Some(100 * MS)
+        );
+        // Not ready yet: only the ready timeout counts.
+        assert_eq!(hung(&p, false, t0, t0, t0 + 4_999 * MS), None);
+        assert!(hung(&p, false, t0, t0, t0 + 5_001 * MS).is_some());
+        assert_eq!(silence_limit(&p, true, Duration::ZERO), 300 * MS);
+    }
+
+    #[test]
+    fn restarts_back_off_and_give_up_past_the_intensity() {
+        let p = policy();
+        let t0 = Instant::now();
+        let mut r = VecDeque::new();
+        assert_eq!(after_loss(&p, &mut r, t0), AfterLoss::RestartAfter(20 * MS));
+        r.push_back(t0);
+        assert_eq!(after_loss(&p, &mut r, t0), AfterLoss::RestartAfter(40 * MS));
+        r.push_back(t0 + MS);
+        assert_eq!(after_loss(&p, &mut r, t0), AfterLoss::RestartAfter(80 * MS));
+        r.push_back(t0 + 2 * MS);
+        // The fourth loss within 10 s: give up.
+        assert_eq!(
+            after_loss(&p, &mut r, t0 + 3 * MS),
+            AfterLoss::GiveUp { failures: 4 }
+        );
+        // A restart exactly one window old still counts...
+        let at_edge = t0 + 10_000 * MS;
+        assert_eq!(
+            after_loss(&p, &mut r.clone(), at_edge),
+            AfterLoss::GiveUp { failures: 4 }
+        );
+        // ...one tick older does not: the oldest drops out.
+        assert_eq!(
+            after_loss(&p, &mut r, at_edge + MS),
+            AfterLoss::RestartAfter(80 * MS)
+        );
+        assert_eq!(r.len(), 2);
+    }
+
+    #[test]
+    fn the_backoff_stops_at_its_cap_and_never_overflows() {
+        let mut p = policy();
+        p.max = 1000;
+        let t0 = Instant::now();
+        let mut r: VecDeque<Instant> = (0..40).map(|_| t0).collect();
+        assert_eq!(
+            after_loss(&p, &mut r, t0),
+            AfterLoss::RestartAfter(100 * MS)
+        );
+        p.cap = Duration::MAX;
+        assert!(matches!(
+            after_loss(&p, &mut r, t0),
+            AfterLoss::RestartAfter(_)
+        ));
+    }
+}

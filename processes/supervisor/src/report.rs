@@ -1,0 +1,223 @@
+//! The JSON report of a run, built once at its end from the metrics, the
+//! goal driver, the faults and the process table.
+
+use crate::faults::FaultReport;
+use crate::goals::GoalDriver;
+use crate::group::Event;
+use crate::metrics::{DroppedReport, Metrics, Percentiles};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// The JSON report of a run.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunReport {
+    /// Scenario.
+    pub scenario: String,
+    /// The bare hop chain (no work in any stage).
+    pub bare: bool,
+    /// Cycles since the loop closed.
+    pub cycles: u64,
+    /// The cycle period, µs.
+    pub period_us: u64,
+    /// Cycles whose command came after the next tick.
+    pub deadline_misses: u64,
+    /// `deadline_misses / cycles`.
+    pub deadline_miss_rate: f64,
+    /// JointState stamp → matching JointCommand's arrival at the servo.
+    pub e2e_latency_us: Percentiles,
+    /// Per hop (the latest camera for the camera hops).
+    pub hops: BTreeMap<String, Percentiles>,
+    /// Per stage's work (each camera's rendering counted under `camera`).
+    pub execution_us: BTreeMap<String, Percentiles>,
+    /// Restarts per process.
+    pub restarts: BTreeMap<String, u32>,
+    /// Exits, hangs and restarts, in order.
+    pub events: Vec<Event>,
+    /// Ticks with a link in an obstacle.
+    pub collisions: u64,
+    /// Smallest link clearance, m.
+    pub min_clearance_m: f64,
+    /// The (last) goal was reached.
+    pub goal_reached: bool,
+    /// Goals reached (the random scenario counts them).
+    pub goals_reached: u32,
+    /// Ground-truth image error at the end, in the last map's cameras, px.
+    pub final_error_px: f64,
+    /// Map changeovers while following a route.
+    pub changeovers: u32,
+    /// Largest joint jump at a changeover, degrees.
+    pub max_joint_jump_deg_at_changeover: f64,
+    /// Tracker centroid error against ground truth, whole markers, px.
+    pub tracker_error_px: TrackerError,
+    /// Camera-cycles marked stale, cameras 1–3.
+    pub stale_frames: [u64; 3],
+    /// Commanded cycles in which camera 3 (read by both maps) was stale,
+    /// the cycle before commanded too.
+    pub top_stale_cycles: u64,
+    /// Of those, the cycles whose command moved (motion from stale data;
+    /// checked here against the servo's received commands, not taken from
+    /// the controller), and the largest move, degrees.
+    pub moved_on_stale_top: u64,
+    /// See `moved_on_stale_top`.
+    pub max_motion_on_stale_top_deg: f64,
+    /// Commands the servo refused.
+    pub rejected_commands: u64,
+    /// Wall time of the run (after start-up), s.
+    pub wall_s: f64,
+    /// Why the run ended (`failed` when the group was stopped by a
+    /// failure; then `failure` says which).
+    pub ended: String,
+    /// The failure that stopped the group (a member past its restart
+    /// intensity, a member that never became ready), if any.
+    pub failure: Option<String>,
+    /// `SCHED_FIFO` priority the members ran at (0: normal scheduling).
+    pub realtime_priority: u32,
+    /// Dead iceoryx2 nodes whose resources were removed (a killed earlier
+    /// run's, a killed member's).
+    pub dead_nodes_cleaned: usize,
+    /// The injected faults and how the group coped.
+    pub faults: Vec<FaultReport>,
+    /// Handovers to the other map after the active one lost sight.
+    pub map_switches: u64,
+    /// The `learn` scenario: the learned maps evaluated on test targets
+    /// (ground truth), as `visuomotor eval` reports it.
+    pub learned: Option<serde_json::Value>,
+    /// The run id every member's messages carried (hex).
+    pub run_id: String,
+    /// Messages each member (and the supervisor itself) dropped: of another
+    /// run, from an unexpected sender, or malformed. Summed over restarts.
+    pub dropped_messages: BTreeMap<String, DroppedReport>,
+}
+
+/// Tracker accuracy.
+#[derive(Clone, Debug, Serialize, Default)]
+pub struct TrackerError {
+    /// Samples (markers × cameras × cycles).
+    pub count: u64,
+    /// Mean, px.
+    pub mean: f64,
+    /// Median, px.
+    pub p50: f64,
+    /// 99th percentile, px.
+    pub p99: f64,
+    /// Largest, px.
+    pub max: f64,
+    /// Markers flagged partial.
+    pub partial: u64,
+}
+
+/// What the report holds besides the metrics and the goal driver's counts.
+pub struct Outcome {
+    /// Scenario name.
+    pub scenario: String,
+    /// The bare hop chain.
+    pub bare: bool,
+    /// The cycle period, µs.
+    pub period_us: u64,
+    /// Restarts per member.
+    pub restarts: BTreeMap<String, u32>,
+    /// What happened to the members.
+    pub events: Vec<Event>,
+    /// Ground-truth image error at the end, px.
+    pub final_error_px: f64,
+    /// Wall time after start-up, s.
+    pub wall_s: f64,
+    /// Why the run ended.
+    pub ended: String,
+    /// The failure that stopped it, if any.
+    pub failure: Option<String>,
+    /// `SCHED_FIFO` priority of the members (0: normal).
+    pub realtime_priority: u32,
+    /// Dead nodes whose resources were removed.
+    pub dead_nodes_cleaned: usize,
+    /// The injected faults.
+    pub faults: Vec<FaultReport>,
+    /// The run id (hex).
+    pub run_id: String,
+    /// Dropped messages per member.
+    pub dropped_messages: BTreeMap<String, DroppedReport>,
+}
+
+/// The report of a run.
+pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
+    let hops = [
+        ("servo_to_camera", &m.servo_to_camera),
+        ("camera_to_tracker", &m.camera_to_tracker),
+        ("tracker_to_controller", &m.tracker_to_controller),
+        ("controller_to_servo", &m.controller_to_servo),
+    ];
+    let execution = [
+        ("servo", &m.exec_servo),
+        ("camera", &m.exec_camera),
+        ("tracker", &m.exec_tracker),
+        ("controller", &m.exec_controller),
+    ];
+    let table = |rows: [(&str, &crate::metrics::Latency); 4]| {
+        rows.into_iter()
+            .map(|(k, v)| (k.to_string(), v.percentiles()))
+            .collect::<BTreeMap<_, _>>()
+    };
+    let tp = m.tracker_error.percentiles();
+    RunReport {
+        scenario: o.scenario,
+        bare: o.bare,
+        cycles: m.cycles,
+        period_us: o.period_us,
+        deadline_misses: m.deadline_misses,
+        deadline_miss_rate: m.deadline_misses as f64 / m.cycles.max(1) as f64,
+        e2e_latency_us: m.e2e.percentiles(),
+        hops: table(hops),
+        execution_us: table(execution),
+        restarts: o.restarts,
+        events: o.events,
+        collisions: m.collisions,
+        min_clearance_m: m.min_clearance_m,
+        goal_reached: goals.goal_reached,
+        goals_reached: goals.reached,
+        final_error_px: o.final_error_px,
+        changeovers: goals.changeovers.0,
+        max_joint_jump_deg_at_changeover: goals.changeovers.1.to_degrees(),
+        tracker_error_px: TrackerError {
+            count: m.tracker_error_count,
+            mean: m.tracker_error_sum / m.tracker_error_count.max(1) as f64,
+            // The histogram holds 1/1000 px (+1), read back as "µs".
+            p50: tp.p50,
+            p99: tp.p99,
+            max: m.tracker_error_max,
+            partial: m.tracker_partial,
+        },
+        stale_frames: m.stale,
+        top_stale_cycles: m.top_stale_cycles,
+        moved_on_stale_top: m.moved_on_stale_top,
+        max_motion_on_stale_top_deg: m.max_motion_on_stale_top_rad.to_degrees(),
+        rejected_commands: m.rejected_commands,
+        wall_s: o.wall_s,
+        ended: o.ended,
+        failure: o.failure,
+        realtime_priority: o.realtime_priority,
+        dead_nodes_cleaned: o.dead_nodes_cleaned,
+        faults: o.faults,
+        map_switches: goals.map_switches,
+        learned: None,
+        run_id: o.run_id,
+        dropped_messages: o.dropped_messages,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::group::EventKind;
+
+    #[test]
+    fn event_kinds_serialize_as_the_report_always_named_them() {
+        for (k, name) in [
+            (EventKind::Exited, "exited"),
+            (EventKind::Hung, "hung"),
+            (EventKind::Restarted, "restarted"),
+            (EventKind::GaveUp, "gave-up"),
+            (EventKind::Injected, "injected"),
+        ] {
+            assert_eq!(serde_json::to_string(&k).unwrap(), format!("\"{name}\""));
+        }
+    }
+}

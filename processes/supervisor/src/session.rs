@@ -1,0 +1,532 @@
+//! One run of the group, in four steps: [`Session::prepare`] (the
+//! scenario, the maps, the start pose, the members' launch settings),
+//! [`Session::start`] (the members in dependency order, each ready before
+//! the next), [`Session::supervise`] (the loop: messages in, liveness,
+//! faults, the scenario's goals) and [`Session::finish`] (stop, clean up,
+//! the report). [`supervise`] runs them under the run lock.
+
+use crate::faults::{Fault, FaultTracker};
+use crate::goals::{GoalDriver, LearnDriver, Pass};
+use crate::group::{Group, MEMBERS};
+use crate::launch::{Launch, LearnLaunch};
+use crate::lock::{self, RunLock};
+use crate::metrics::{DropTally, DroppedReport, Metrics};
+use crate::policy::Policy;
+use crate::report::{self, Outcome, RunReport};
+use crate::scenario::Scenario;
+use crate::setup::{ensure_maps, start_pose};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+use vm_cell::MAX_JOINTS;
+use vm_ipc::{BadInput, IceoryxConfig, Ipc, Pub, Sub, Termination};
+use vm_mapfile::MapFile;
+use vm_msgs::{
+    controller_state as cs, service, ControllerStatus, CycleReport, Dropped, Header, Heartbeat,
+    RunId, SceneGoal, Sender, TrackerReport,
+};
+use vm_sim::Config;
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// The config file (handed to every process).
+    pub config_path: PathBuf,
+    /// Scenario name: one of the config's, `random`, or `idle`.
+    pub scenario: String,
+    /// Run this long; `None`: until the goal is reached (named scenarios).
+    pub duration_s: Option<f64>,
+    /// Give up on a named scenario after this long.
+    pub timeout_s: f64,
+    /// The map file (trained first if missing and not `bare`).
+    pub maps: PathBuf,
+    /// Where the process binaries are.
+    pub bin_dir: PathBuf,
+    /// iceoryx2 prefix of the run.
+    pub ipc_prefix: String,
+    /// iceoryx2 root path of the run.
+    pub ipc_root: Option<String>,
+    /// Every stage does no work (the bare hop chain).
+    pub bare: bool,
+    /// Seed of the random scenario's goals (and of training).
+    pub seed: u64,
+    /// Override of the config's cycle period, µs.
+    pub period_us: Option<u64>,
+    /// Print progress.
+    pub verbose: bool,
+    /// Write the trajectory figures here.
+    pub figures: Option<PathBuf>,
+    /// The `learn` scenario: targets to learn from (0: the config's
+    /// training.targets).
+    pub learn_targets: usize,
+    /// The `learn` scenario: start from the maps of `maps` instead of
+    /// fresh ones.
+    pub learn_from_maps: bool,
+    /// The `learn` scenario: where the learned maps go.
+    pub learn_save: PathBuf,
+    /// Faults to inject.
+    pub inject: Vec<Fault>,
+}
+
+/// Runs the group through a scenario and returns its report. The group is
+/// stopped on return, whatever happened. Another group on the same prefix
+/// is bad input: nothing is started then.
+pub fn supervise(cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Result<RunReport> {
+    // Before anything starts (training included): one group per prefix.
+    let _lock = RunLock::acquire(&opts.ipc_prefix, &lock::describe_run(&opts.scenario)).map_err(
+        |e| match e {
+            lock::LockError::Busy { .. } => anyhow::Error::new(BadInput(e.to_string())),
+            lock::LockError::Io { .. } => anyhow::Error::new(e),
+        },
+    )?;
+    let mut s = Session::prepare(cfg, opts)?;
+    let t0 = Instant::now();
+    let result = s.start().and_then(|()| s.supervise(term));
+    s.finish(result, t0.elapsed().as_secs_f64())
+}
+
+/// The messages the supervisor reads, and what it has learned from them.
+struct Inbox {
+    cycle_reports: Sub<CycleReport>,
+    tracker_reports: Sub<TrackerReport>,
+    heartbeats: Sub<Heartbeat>,
+    statuses: Sub<ControllerStatus>,
+    run: RunId,
+    prefix: String,
+    /// The controller's latest status.
+    status: ControllerStatus,
+    /// What each member dropped (in `MEMBERS` order), then the supervisor.
+    dropped: [DropTally; MEMBERS.len() + 1],
+    own: Dropped,
+}
+
+impl Inbox {
+    fn open(ipc: &Ipc, run: RunId, prefix: &str) -> anyhow::Result<Self> {
+        Ok(Self {
+            cycle_reports: ipc.subscriber(service::CYCLE_REPORT)?,
+            tracker_reports: ipc.subscriber(service::TRACKER_REPORT)?,
+            heartbeats: ipc.subscriber(service::HEARTBEAT)?,
+            statuses: ipc.subscriber(service::CONTROLLER_STATUS)?,
+            run,
+            prefix: prefix.to_string(),
+            status: ControllerStatus {
+                header: Header::new(run, Sender::Controller, 0, 0),
+                error_px: f64::NAN,
+                last_plan_ms: 0.0,
+                changeover_jump_rad: 0.0,
+                map_switches: 0,
+                learn_moves: 0,
+                learn_target: 0,
+                state: cs::IDLE,
+                map: 0,
+            },
+            dropped: [DropTally::default(); MEMBERS.len() + 1],
+            own: Dropped::default(),
+        })
+    }
+
+    /// Takes everything that came: heartbeats into the process table, the
+    /// controller's status, cycle and tracker reports into the metrics.
+    /// Only this run's messages from their expected senders, and valid;
+    /// the rest is counted.
+    fn drain(&mut self, group: &mut Group, metrics: &mut Metrics) {
+        let before = self.own;
+        while let Ok(Some(sample)) = self.heartbeats.receive() {
+            let h = *sample.payload();
+            let sender = match h.header.origin(self.run) {
+                Ok(s) => s,
+                Err(why) => {
+                    self.own.foreign(why);
+                    continue;
+                }
+            };
+            let Some(i) = group.index_of(sender as u32) else {
+                self.own.wrong_sender += 1;
+                continue;
+            };
+            if h.validate().is_err() {
+                self.own.invalid();
+                continue;
+            }
+            group.heartbeat(i, h.header.stamp_ns);
+            if self.dropped[i].update(group.members[i].restarts, h.dropped) {
+                tracing::warn!(
+                    "{}: drops messages not meant for it ({:?}); is another group or a stray publisher on prefix {:?}?",
+                    group.members[i].name,
+                    h.dropped,
+                    self.prefix
+                );
+            }
+        }
+        while let Ok(Some(s)) = self.statuses.receive() {
+            match s.header.check_origin(self.run, Sender::Controller) {
+                Ok(()) if s.validate().is_ok() => self.status = *s,
+                Ok(()) => self.own.invalid(),
+                Err(why) => self.own.foreign(why),
+            }
+        }
+        while let Ok(Some(r)) = self.cycle_reports.receive() {
+            match r.header.check_origin(self.run, Sender::Servo) {
+                Ok(()) if r.validate().is_ok() => metrics.cycle(&r),
+                Ok(()) => self.own.invalid(),
+                Err(why) => self.own.foreign(why),
+            }
+        }
+        while let Ok(Some(r)) = self.tracker_reports.receive() {
+            match r.header.check_origin(self.run, Sender::Tracker) {
+                Ok(()) if r.validate().is_ok() => metrics.tracker(&r),
+                Ok(()) => self.own.invalid(),
+                Err(why) => self.own.foreign(why),
+            }
+        }
+        if self.own != before && self.dropped[MEMBERS.len()].update(0, self.own) {
+            tracing::warn!(
+                "supervisor: drops messages not meant for this run on prefix {:?} ({:?})",
+                self.prefix,
+                self.own
+            );
+        }
+    }
+
+    /// What each member and the supervisor dropped, for the report.
+    fn dropped_report(&self) -> BTreeMap<String, DroppedReport> {
+        MEMBERS
+            .iter()
+            .map(|m| m.0)
+            .chain(["supervisor"])
+            .zip(self.dropped.iter())
+            .map(|(name, t)| (name.to_string(), t.total().into()))
+            .collect()
+    }
+}
+
+/// One run of the group.
+pub struct Session<'a> {
+    cfg: Config,
+    opts: &'a RunOptions,
+    scenario: Scenario,
+    run_id: RunId,
+    ipc_config: IceoryxConfig,
+    node: Ipc,
+    inbox: Inbox,
+    goal_pub: Pub<SceneGoal>,
+    group: Group,
+    metrics: Metrics,
+    goals: GoalDriver,
+    learn: Option<LearnDriver>,
+    faults: FaultTracker,
+    dead_nodes: usize,
+    realtime: bool,
+    progress: u64,
+}
+
+/// The environment every member gets: the run's prefix, root, run id and
+/// period override. Fixed for the run, so a restarted member keeps it.
+fn member_env(opts: &RunOptions, run_id: RunId) -> Vec<(String, String)> {
+    let mut env = vec![
+        (vm_ipc::ENV_PREFIX.to_string(), opts.ipc_prefix.clone()),
+        (vm_ipc::ENV_RUN_ID.to_string(), run_id.to_string()),
+    ];
+    if let Some(r) = &opts.ipc_root {
+        env.push((vm_ipc::ENV_ROOT.to_string(), r.clone()));
+    }
+    if let Some(p) = opts.period_us {
+        env.push((vm_ipc::ENV_PERIOD_US.to_string(), p.to_string()));
+    }
+    env
+}
+
+/// Puts the supervisor itself under `SCHED_FIFO`, one below the members,
+/// where allowed; whether the members may run real-time.
+fn enter_realtime(g: &vm_config::GroupConfig, verbose: bool) -> bool {
+    let prio = g.realtime_priority as i32;
+    let allowed = prio > 0 && vm_ipc::realtime_allowed(prio);
+    if prio > 0 && !allowed && verbose {
+        eprintln!(
+            "note: SCHED_FIFO priority {prio} is not allowed here; the members run with normal scheduling"
+        );
+    }
+    if allowed {
+        // Below the members, above everything else: a loaded machine must
+        // not hold up the watch. Reset on fork: the members start under
+        // normal scheduling and switch to real-time themselves once their
+        // set-up is done.
+        let p = libc::sched_param {
+            sched_priority: (prio - 1).max(1),
+        };
+        // SAFETY: plain syscall on the calling thread.
+        unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO | libc::SCHED_RESET_ON_FORK, &p) };
+    }
+    allowed
+}
+
+impl<'a> Session<'a> {
+    /// Everything before the first member starts: the scenario and its
+    /// goals, the maps (trained if missing), the start pose, the ports.
+    pub fn prepare(mut cfg: Config, opts: &'a RunOptions) -> anyhow::Result<Self> {
+        if let Some(p) = opts.period_us {
+            if !(100..=100_000).contains(&p) {
+                return Err(BadInput(format!("--period-us {p}: must be in [100, 100000]")).into());
+            }
+            cfg.group.period_us = p;
+        }
+        let scenario = Scenario::resolve(&opts.scenario, &cfg)?;
+        let learning = scenario.is_learning();
+        let learn_targets = match opts.learn_targets {
+            0 => cfg.training.targets,
+            k => k,
+        };
+        let plan = scenario.plan(&cfg, opts.seed, learn_targets)?;
+        let n = cfg.arm.joints.len();
+        let mut start_rad = [0.0; MAX_JOINTS];
+        if !opts.bare && (!learning || opts.learn_from_maps) {
+            let file = ensure_maps(&cfg, &opts.maps, opts.seed, opts.verbose)?;
+            if let Some(s) = plan.start_m {
+                start_rad = start_pose(&cfg, &file, s)?;
+            }
+        }
+        let run_id = vm_ipc::draw_run_id();
+        let ipc_config = vm_ipc::run_config(&opts.ipc_prefix, opts.ipc_root.as_deref())?;
+        let cleaned = vm_ipc::cleanup_dead_nodes(&ipc_config);
+        if cleaned > 0 {
+            tracing::info!("removed the resources of {cleaned} dead node(s) of an earlier run");
+        }
+        let launch = Launch {
+            config: opts.config_path.display().to_string(),
+            maps: opts.maps.display().to_string(),
+            start_rad: start_rad[..n].to_vec(),
+            bare: opts.bare,
+            plan_camera: plan.plan_camera,
+            learn: learning.then(|| LearnLaunch {
+                targets: learn_targets,
+                save: opts.learn_save.display().to_string(),
+                seed: opts.seed,
+                from_maps: opts.learn_from_maps,
+                servo_max_velocity_degps: cfg.group.learn_servo_max_velocity_radps.to_degrees(),
+            }),
+        };
+        let realtime = enter_realtime(&cfg.group, opts.verbose);
+        let node = Ipc::with_config("supervisor", &ipc_config)?;
+        let inbox = Inbox::open(&node, run_id, &opts.ipc_prefix)?;
+        let goal_pub = node.publisher::<SceneGoal>(service::SCENE_GOAL)?;
+        let policy = Policy::from_config(&cfg.group);
+        let group = Group::new(&opts.bin_dir, launch, member_env(opts, run_id), policy)?;
+        let (goals, learn) = match learning {
+            true => (
+                GoalDriver::new(vec![], false),
+                Some(LearnDriver::new(plan.goals)),
+            ),
+            false => (GoalDriver::new(plan.goals, opts.duration_s.is_none()), None),
+        };
+        let faults = FaultTracker::new(&opts.inject, cfg.som.map_cameras);
+        Ok(Self {
+            cfg,
+            opts,
+            scenario,
+            run_id,
+            ipc_config,
+            node,
+            inbox,
+            goal_pub,
+            group,
+            metrics: Metrics::new(),
+            goals,
+            learn,
+            faults,
+            dead_nodes: cleaned,
+            realtime,
+            progress: 0,
+        })
+    }
+
+    /// Starts the members in dependency order, each ready before the next.
+    pub fn start(&mut self) -> anyhow::Result<()> {
+        for i in 0..MEMBERS.len() {
+            self.group.spawn(i)?;
+            let since = Instant::now();
+            loop {
+                self.inbox.drain(&mut self.group, &mut self.metrics);
+                if self.group.check_ready(i, since)? {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+        if self.opts.verbose {
+            eprintln!(
+                "group up in {:.2} s: {}",
+                self.group.elapsed_s(),
+                MEMBERS.map(|m| m.0).join(", ")
+            );
+        }
+        Ok(())
+    }
+
+    /// The loop until the scenario ends, its time is up, a signal comes or
+    /// the group fails; returns why it ended.
+    pub fn supervise(&mut self, term: &Termination) -> anyhow::Result<String> {
+        let t_run = Instant::now();
+        let mut last_node_check = Instant::now();
+        let n = self.cfg.arm.joints.len();
+        loop {
+            self.inbox.drain(&mut self.group, &mut self.metrics);
+            let pose = self.metrics.last_joint_rad;
+            let ipc_config = &self.ipc_config;
+            self.group.watch(|who, launch| {
+                vm_ipc::cleanup_dead_nodes(ipc_config);
+                // A restarted servo comes back where the arm was.
+                if let (Sender::Servo, Some(p)) = (who, pose) {
+                    launch.start_rad = p[..n].to_vec();
+                }
+            })?;
+            if term.requested() {
+                return Ok("stopped by signal".into());
+            }
+            let since = t_run.elapsed().as_secs_f64();
+            let following = self.inbox.status.state == cs::FOLLOWING;
+            self.faults
+                .step(since, following, &mut self.group, &mut self.metrics);
+            // A node whose process is gone leaves its shared memory behind.
+            if last_node_check.elapsed() > Duration::from_millis(250) {
+                self.dead_nodes += vm_ipc::cleanup_dead_nodes(&self.ipc_config);
+                last_node_check = Instant::now();
+            }
+            match self.opts.duration_s {
+                Some(d) if since >= d => return Ok("duration elapsed".into()),
+                None if since >= self.opts.timeout_s => {
+                    return Ok(format!("timeout after {:.0} s", self.opts.timeout_s))
+                }
+                _ => {}
+            }
+            let now = Instant::now();
+            let pass = match &mut self.learn {
+                Some(l) => l.step(now, &self.inbox.status)?,
+                None => self.goals.step(now, &self.inbox.status),
+            };
+            if let Some(why) = self.carry_out(pass, since) {
+                return Ok(why);
+            }
+            let nap = if self.learn.is_some() { 500 } else { 2_000 };
+            std::thread::sleep(Duration::from_micros(nap));
+        }
+    }
+
+    /// Sends the goal the pass asks for and says what happened.
+    fn carry_out(&mut self, pass: Pass, since: f64) -> Option<String> {
+        if let Some(g) = pass.show {
+            let goal = SceneGoal {
+                header: Header::new(self.run_id, Sender::Supervisor, g.id, vm_ipc::now_ns()),
+                goal_m: [g.goal_m.x, g.goal_m.y, g.goal_m.z],
+                goal_id: g.id,
+            };
+            vm_ipc::send(&self.goal_pub, goal);
+            if let Some(l) = self.learn.as_ref().filter(|_| self.opts.verbose) {
+                if g.id != self.progress && g.id.is_multiple_of(1000) {
+                    eprintln!("learning: target {} of {} at {since:.0} s", g.id, l.len());
+                }
+            }
+            self.progress = g.id;
+        }
+        if let (Some((id, err)), true) = (pass.reached, self.opts.verbose) {
+            eprintln!("goal {id} reached at {since:.2} s (image error {err:.3} px)");
+        }
+        pass.ended
+    }
+
+    /// Stops the group, cleans up the run's shared memory and builds the
+    /// report (a failure gets one too, with `ended = failed`).
+    pub fn finish(
+        mut self,
+        result: anyhow::Result<String>,
+        wall_s: f64,
+    ) -> anyhow::Result<RunReport> {
+        self.group.stop();
+        std::thread::sleep(Duration::from_millis(5));
+        self.inbox.drain(&mut self.group, &mut self.metrics);
+        let restarts = self
+            .group
+            .members
+            .iter()
+            .map(|m| (m.name.to_string(), m.restarts))
+            .collect();
+        let events = std::mem::take(&mut self.group.events);
+        let dropped_messages = self.inbox.dropped_report();
+        let Self {
+            cfg,
+            opts,
+            scenario,
+            run_id,
+            ipc_config,
+            node,
+            inbox,
+            goal_pub,
+            group,
+            metrics,
+            goals,
+            faults,
+            dead_nodes,
+            realtime,
+            ..
+        } = self;
+        drop(group);
+        drop((inbox, goal_pub, node));
+        vm_ipc::cleanup_dead_nodes(&ipc_config);
+        vm_ipc::remove_global_segment(&ipc_config, &opts.ipc_prefix);
+        let (ended, failure) = match result {
+            Ok(e) => (e, None),
+            Err(e) => ("failed".to_string(), Some(format!("{e:#}"))),
+        };
+        let outcome = Outcome {
+            scenario: opts.scenario.clone(),
+            bare: opts.bare,
+            period_us: cfg.group.period_us,
+            restarts,
+            events,
+            final_error_px: final_error_px(&cfg, &metrics, &goals),
+            wall_s,
+            ended,
+            failure,
+            realtime_priority: if realtime {
+                cfg.group.realtime_priority
+            } else {
+                0
+            },
+            dead_nodes_cleaned: dead_nodes,
+            faults: faults.reports(),
+            run_id: run_id.to_string(),
+            dropped_messages,
+        };
+        let mut report = report::build(outcome, &metrics, &goals);
+        if scenario.is_learning() && report.ended == "learned" {
+            let file = MapFile::load(&opts.learn_save).map_err(|e| {
+                anyhow::anyhow!(
+                    "reading the learned maps {}: {e}",
+                    opts.learn_save.display()
+                )
+            })?;
+            let (eval, _) = vm_sim::eval::evaluate(&cfg, &file, cfg.eval.targets, 2)?;
+            report.learned = Some(serde_json::to_value(&eval)?);
+        }
+        if let (Some(dir), false) = (&opts.figures, scenario.is_learning()) {
+            crate::figure::trajectories(&cfg, metrics.poses.poses(), goals.current(), dir)?;
+        }
+        Ok(report)
+    }
+}
+
+/// Ground truth at the end: the end effector against the goal, in the
+/// cameras of the map that gave the last command.
+fn final_error_px(cfg: &Config, metrics: &Metrics, goals: &GoalDriver) -> f64 {
+    let (Some(theta), Some(goal)) = (metrics.last_joint_rad, goals.current()) else {
+        return f64::NAN;
+    };
+    let cell = vm_sim::setup::build_cell(cfg);
+    // `map` is 1 or 2: the metrics and the driver take no other value.
+    let map = match (metrics.last_map, goals.last_map()) {
+        (0, 0) => 1,
+        (0, m) | (m, _) => m,
+    };
+    let cams = cfg.som.map_cameras[map.clamp(1, 2) as usize - 1];
+    let n = cfg.arm.joints.len();
+    vm_sim::eval::true_error_px(&cell, &theta[..n], goal, cams)
+}

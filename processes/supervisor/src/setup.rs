@@ -1,0 +1,71 @@
+//! Before the group starts: the map file (trained first if missing) and
+//! the arm's start pose for a scenario.
+
+use std::path::Path;
+use vm_cell::MAX_JOINTS;
+use vm_mapfile::MapFile;
+use vm_sim::Config;
+use vm_world::Vec3;
+
+/// The arm pose that puts the end effector at `start_m` through the maps
+/// (their output plus feedback, measured with the simulator): how a scenario
+/// sets the cell up before the group starts.
+pub fn start_pose(
+    cfg: &Config,
+    file: &MapFile,
+    start_m: Vec3,
+) -> anyhow::Result<[f64; MAX_JOINTS]> {
+    let cell = vm_sim::setup::build_cell(cfg);
+    let view = vm_cell::TargetView {
+        image: cell.see_point(start_m),
+    };
+    let (m, u) = vm_sim::eval::choose_map(&file.maps, &view)
+        .ok_or_else(|| anyhow::anyhow!("no map sees the scenario's start {start_m:?}"))?;
+    let out = vm_som::OutputParams { ..cfg.som.output };
+    let mut ranking = vm_som::Ranking::with_capacity(file.maps[m].len());
+    let mut theta = file.maps[m].output(&u, &out, &mut ranking).theta_rad;
+    let n = cfg.arm.joints.len();
+    for _ in 0..3 {
+        let meas = cell.measure(&theta.as_slice()[..n]);
+        let Some(v) = file.maps[m].input_from(&meas.end_effector) else {
+            break;
+        };
+        theta = file.maps[m].feedback_step(&u, &theta, &v, &out, &mut ranking);
+    }
+    let mut pose = [0.0; MAX_JOINTS];
+    pose.copy_from_slice(theta.as_slice());
+    let clamped = cell.arm().clamped(&pose[..n]);
+    pose[..n].copy_from_slice(&clamped[..n]);
+    Ok(pose)
+}
+
+/// Loads the map file, training it first if it does not exist.
+pub fn ensure_maps(cfg: &Config, path: &Path, seed: u64, verbose: bool) -> anyhow::Result<MapFile> {
+    if !path.exists() {
+        eprintln!(
+            "no map file at {}: training {} targets (seed {seed}) first",
+            path.display(),
+            cfg.training.targets
+        );
+        let bar = indicatif::ProgressBar::new(cfg.training.targets as u64);
+        if !verbose {
+            bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+        }
+        let (file, report) = vm_sim::train::train(cfg, seed, cfg.training.targets, 30, |d| {
+            bar.set_position(d as u64)
+        })?;
+        bar.finish_and_clear();
+        if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
+        file.save(path)
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+        eprintln!("trained in {:.2} s -> {}", report.wall_s, path.display());
+    }
+    MapFile::load(path).map_err(|e| {
+        anyhow::Error::new(vm_ipc::BadInput(format!(
+            "map file {}: {e}",
+            path.display()
+        )))
+    })
+}
