@@ -561,3 +561,209 @@ fn a_stray_publisher_cannot_move_the_arm_and_is_counted() {
     }
     run.assert_clean();
 }
+
+/// A message of type `T` with random bytes. Every message is plain numbers
+/// and byte arrays, valid for any bit pattern.
+fn random_message<T: Copy>(rng: &mut impl rand::RngCore) -> T {
+    let mut v = std::mem::MaybeUninit::<T>::uninit();
+    // SAFETY: the bytes are all written before `assume_init`, and every
+    // field of the messages is an integer, a float or a byte array.
+    unsafe {
+        let bytes = std::slice::from_raw_parts_mut(v.as_mut_ptr() as *mut u8, size_of::<T>());
+        rng.fill_bytes(bytes);
+        v.assume_init()
+    }
+}
+
+/// Publishes `count` random `T`s on `service`: half with a random header
+/// (another run), half with this run's id, the expected sender and the
+/// protocol version, so that they reach each reader's validation.
+fn fuzz<T: vm_msgs::Message + HasHeader>(
+    ipc: &vm_ipc::Ipc,
+    service: &str,
+    run: vm_msgs::RunId,
+    from: vm_msgs::Sender,
+    rng: &mut impl rand::RngCore,
+) -> vm_ipc::Pub<T> {
+    let p = ipc.publisher::<T>(service).unwrap();
+    for k in 0..8 {
+        let mut m: T = random_message(rng);
+        if k % 2 == 0 {
+            let h = m.header_mut();
+            h.run_id = run.0;
+            h.sender = from as u32;
+            h.protocol = vm_msgs::PROTOCOL_VERSION;
+        }
+        vm_ipc::send(&p, m);
+    }
+    p
+}
+
+/// Mutable access to a message's header, for the fuzzer.
+trait HasHeader {
+    fn header_mut(&mut self) -> &mut vm_msgs::Header;
+}
+
+macro_rules! has_header {
+    ($($t:ty),*) => {$(
+        impl HasHeader for $t {
+            fn header_mut(&mut self) -> &mut vm_msgs::Header {
+                &mut self.header
+            }
+        }
+    )*};
+}
+
+has_header!(
+    vm_msgs::JointState,
+    vm_msgs::Observation,
+    vm_msgs::JointCommand,
+    vm_msgs::SceneGoal,
+    vm_msgs::Heartbeat,
+    vm_msgs::ControllerStatus,
+    vm_msgs::CycleReport,
+    vm_msgs::TrackerReport
+);
+
+#[test]
+fn every_reader_drops_random_and_malformed_messages_without_a_panic() {
+    use rand::SeedableRng;
+    use vm_msgs::{service, JointState, RunId, Sender};
+    let maps = crate::shared_map_file();
+    let run = Isolated::new("fuzz");
+    let sup = start_idle(&run, &maps, "4");
+    let ipc = vm_ipc::Ipc::with_config("fuzzer", &run.ipc_config()).unwrap();
+    let states = ipc.subscriber::<JointState>(service::JOINT_STATE).unwrap();
+    let t = Instant::now();
+    let first = loop {
+        if let Ok(Some(s)) = states.receive() {
+            break *s.payload();
+        }
+        assert!(t.elapsed() < Duration::from_secs(10), "no joint state");
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    let run_id = RunId(first.header.run_id);
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+    let wakes = [
+        service::event::JOINT_STATE,
+        service::event::CAMERA_FRAME,
+        service::event::OBSERVATION,
+        service::event::JOINT_COMMAND,
+    ]
+    .map(|e| ipc.notifier(e).unwrap());
+    let frames: Vec<_> = (0..3)
+        .map(|c| {
+            ipc.publisher::<vm_msgs::CameraFrame>(service::CAMERA_FRAME[c])
+                .unwrap()
+        })
+        .collect();
+    let t = Instant::now();
+    let mut rounds = 0;
+    while t.elapsed() < Duration::from_millis(1500) {
+        // Publishers live for one round, so that every round's last samples
+        // are random too, not only the real senders'.
+        let _ports = (
+            fuzz::<JointState>(&ipc, service::JOINT_STATE, run_id, Sender::Servo, &mut rng),
+            fuzz::<vm_msgs::Observation>(
+                &ipc,
+                service::OBSERVATION,
+                run_id,
+                Sender::Tracker,
+                &mut rng,
+            ),
+            fuzz::<vm_msgs::JointCommand>(
+                &ipc,
+                service::JOINT_COMMAND,
+                run_id,
+                Sender::Controller,
+                &mut rng,
+            ),
+            fuzz::<vm_msgs::SceneGoal>(
+                &ipc,
+                service::SCENE_GOAL,
+                run_id,
+                Sender::Supervisor,
+                &mut rng,
+            ),
+            fuzz::<vm_msgs::Heartbeat>(&ipc, service::HEARTBEAT, run_id, Sender::Tracker, &mut rng),
+            fuzz::<vm_msgs::ControllerStatus>(
+                &ipc,
+                service::CONTROLLER_STATUS,
+                run_id,
+                Sender::Controller,
+                &mut rng,
+            ),
+            fuzz::<vm_msgs::CycleReport>(
+                &ipc,
+                service::CYCLE_REPORT,
+                run_id,
+                Sender::Servo,
+                &mut rng,
+            ),
+            fuzz::<vm_msgs::TrackerReport>(
+                &ipc,
+                service::TRACKER_REPORT,
+                run_id,
+                Sender::Tracker,
+                &mut rng,
+            ),
+        );
+        // Frames: 256 KiB each, written in place into the loaned sample.
+        for (c, p) in frames.iter().enumerate() {
+            let sample = p.loan_uninit().unwrap();
+            // SAFETY: plain numbers and bytes, all written below.
+            let mut sample = unsafe { sample.assume_init() };
+            let f = sample.payload_mut();
+            rand::RngCore::fill_bytes(&mut rng, &mut f.pixels);
+            f.header = vm_msgs::Header::new(
+                run_id,
+                [Sender::Camera1, Sender::Camera2, Sender::Camera3][c],
+                0,
+                0,
+            );
+            f.camera = rand::Rng::random_range(&mut rng, 0..5);
+            f.width_px = rand::Rng::random_range(&mut rng, 511..514);
+            f.height_px = 512;
+            f.state_sent_ns = rand::RngCore::next_u64(&mut rng);
+            let _ = sample.send();
+        }
+        for w in &wakes {
+            let _ = w.notify();
+        }
+        rounds += 1;
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    drop((frames, wakes, states, ipc));
+    let out = sup.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.report_path()).unwrap()).unwrap();
+    let _ = std::fs::remove_file(run.report_path());
+    assert!(rounds > 30, "only {rounds} rounds");
+    eprintln!("fuzz: {rounds} rounds; dropped {}", r["dropped_messages"]);
+    // Nothing panicked: no member exited or was restarted.
+    for (p, n) in r["restarts"].as_object().unwrap() {
+        assert_eq!(n, 0, "{p} restarted: {}", r["events"]);
+    }
+    assert_eq!(r["collisions"], 0, "{r}");
+    let d = &r["dropped_messages"];
+    for member in [
+        "servo",
+        "camera1",
+        "camera2",
+        "camera3",
+        "tracker",
+        "controller",
+        "supervisor",
+    ] {
+        // A random header fails the protocol check first (malformed); the
+        // stray test covers other runs.
+        let m = &d[member];
+        assert!(m["malformed"].as_u64().unwrap() > 0, "{member}: {m}");
+    }
+    run.assert_clean();
+}

@@ -204,6 +204,95 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
     }
 }
 
+/// Prints the run's summary on stdout: one line with the figures, then a
+/// line per fault and per notable count; with `verbose`, the tracker and
+/// the changeovers and where the figures went.
+pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::Path>) {
+    let e = &r.e2e_latency_us;
+    println!(
+        "{}{}: {} ({:.1} s), {} cycles at {} µs, {} deadline misses ({:.3} %), e2e p50 {:.0} µs p99 {:.0} µs max {:.0} µs, {} collisions, min clearance {:.1} mm, goal reached: {} ({} goals), final error {:.3} px, restarts {}",
+        r.scenario,
+        if r.bare { " (bare chain)" } else { "" },
+        r.ended,
+        r.wall_s,
+        r.cycles,
+        r.period_us,
+        r.deadline_misses,
+        100.0 * r.deadline_miss_rate,
+        e.p50,
+        e.p99,
+        e.max,
+        r.collisions,
+        r.min_clearance_m * 1e3,
+        r.goal_reached,
+        r.goals_reached,
+        r.final_error_px,
+        r.restarts.values().sum::<u32>(),
+    );
+    for f in &r.faults {
+        let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0} ms"));
+        println!(
+            "fault {}: detected after {}, restarted after {}, back after {}{}{}",
+            f.fault,
+            ms(f.detected_after_ms),
+            ms(f.restarted_after_ms),
+            ms(f.recovered_after_ms),
+            f.stale_after_cycles
+                .map_or(String::new(), |c| format!(", stale after {c} cycle(s)")),
+            match (f.map_switch_after_cycles, f.map_after) {
+                (Some(c), Some(m)) =>
+                    format!(", map {} to map {m} after {c} cycle(s)", f.map_before),
+                _ => String::new(),
+            }
+        );
+    }
+    let drops: Vec<String> = r
+        .dropped_messages
+        .iter()
+        .filter(|(_, d)| d.other_run + d.wrong_sender + d.malformed > 0)
+        .map(|(k, d)| format!("{k} {}/{}/{}", d.other_run, d.wrong_sender, d.malformed))
+        .collect();
+    if !drops.is_empty() {
+        println!(
+            "dropped messages (another run / unexpected sender / malformed): {}",
+            drops.join(", ")
+        );
+    }
+    if r.map_switches > 0 {
+        println!("map switches after a lost camera: {}", r.map_switches);
+    }
+    if r.top_stale_cycles > 0 {
+        println!(
+            "camera 3 stale in {} commanded cycles; the command moved in {} of them (largest {:.4}°)",
+            r.top_stale_cycles, r.moved_on_stale_top, r.max_motion_on_stale_top_deg
+        );
+    }
+    if let Some(l) = &r.learned {
+        println!(
+            "learned online: mean error {:.3} px over {} test targets, {} colliding poses",
+            l["mean_error_px"].as_f64().unwrap_or(f64::NAN),
+            l["targets"],
+            l["colliding_poses"]
+        );
+    }
+    if r.failure.is_some() {
+        return; // the caller says why, and exits non-zero
+    }
+    if verbose && !r.bare {
+        println!(
+            "tracker error {:.4} px mean, {:.4} px max over {} markers; changeovers {} (largest jump {:.2}°)",
+            r.tracker_error_px.mean,
+            r.tracker_error_px.max,
+            r.tracker_error_px.count,
+            r.changeovers,
+            r.max_joint_jump_deg_at_changeover
+        );
+        if let Some(f) = figures {
+            println!("figures: {}/camera{{1,2,3}}-run.png", f.display());
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use crate::group::EventKind;

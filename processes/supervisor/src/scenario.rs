@@ -1,7 +1,7 @@
 //! What a run does: a named scenario of the config, `random` goals, online
 //! `learn`ing, or `idle`, and the start and goals each one runs.
 
-use vm_ipc::BadInput;
+use vm_node::BadInput;
 use vm_sim::Config;
 use vm_world::Vec3;
 

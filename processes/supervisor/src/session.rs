@@ -19,12 +19,13 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 use vm_cell::MAX_JOINTS;
-use vm_ipc::{BadInput, IceoryxConfig, Ipc, Pub, Sub, Termination};
+use vm_ipc::{IceoryxConfig, Ipc, Pub, Sub, Termination};
 use vm_mapfile::MapFile;
 use vm_msgs::{
     controller_state as cs, service, ControllerStatus, CycleReport, Dropped, Header, Heartbeat,
     RunId, SceneGoal, Sender, TrackerReport,
 };
+use vm_node::BadInput;
 use vm_sim::Config;
 
 /// What to run.

@@ -63,7 +63,7 @@ pub fn ensure_maps(cfg: &Config, path: &Path, seed: u64, verbose: bool) -> anyho
         eprintln!("trained in {:.2} s -> {}", report.wall_s, path.display());
     }
     MapFile::load(path).map_err(|e| {
-        anyhow::Error::new(vm_ipc::BadInput(format!(
+        anyhow::Error::new(vm_node::BadInput(format!(
             "map file {}: {e}",
             path.display()
         )))

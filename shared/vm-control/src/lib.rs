@@ -9,6 +9,7 @@
 
 mod config;
 mod controller;
+mod handoff;
 pub mod learn;
 /// Seeds of the random streams, derived from one user seed, so that
 /// training, evaluation and online learning draw the same sequences.
@@ -34,6 +35,7 @@ mod worker;
 
 pub use config::{control_params, validate_planner, PlannerConfig};
 pub use controller::{ControlParams, Controller, Mode, RouteRequest, Sensed, Step};
+pub use handoff::FrameHandoff;
 pub use learn::{learn_stream, LearnSetup};
 pub use route::{plan_route, Leg, Route, RouteContext, RouteParams};
 pub use worker::{mask_from_codes, normal_scheduling, Frames, PlanDone, PlanJob, PlannerThread};

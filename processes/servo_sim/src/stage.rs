@@ -1,0 +1,214 @@
+//! The servo's stage, the cell's clock master. Every period (an
+//! absolute-deadline sleep, so lateness does not accumulate) it reports the
+//! cycle that closed, applies the command of the last tick, publishes
+//! `JointState` k and wakes the cameras; then it waits for `JointCommand` k
+//! until the next deadline. A command that has not come by then is a
+//! deadline miss: the servo holds.
+
+use servo_sim::Hardware;
+use vm_ipc::{now_ns, Listen, Notify, Pub, Sub};
+use vm_msgs::{
+    service, CycleReport, Header, JointCommand, JointState, SceneGoal, Sender, Trace, MAX_JOINTS,
+};
+use vm_node::{Node, Stage, Wake};
+
+/// The servo of the cell.
+pub struct ServoStage {
+    hw: Hardware,
+    states: Pub<JointState>,
+    wake: Notify,
+    commands: Sub<JointCommand>,
+    command_came: Listen,
+    goals: Sub<SceneGoal>,
+    reports: Pub<CycleReport>,
+    n: usize,
+    bare: bool,
+    period_ns: u64,
+    deadline: u64,
+    seq: u64,
+    /// The loop has closed once: misses count from then.
+    engaged: bool,
+    last_cmd: Option<(JointCommand, u64)>,
+    last_state: Option<JointState>,
+    /// The next tick's state, computed when its command came.
+    precomputed: Option<JointState>,
+    pre_ns: u64,
+    exec_ns: u64,
+}
+
+impl ServoStage {
+    /// The servo of `hw`, ticking every `period_us`.
+    pub fn new(
+        node: &Node,
+        hw: Hardware,
+        n: usize,
+        period_us: u64,
+        bare: bool,
+    ) -> anyhow::Result<Self> {
+        let ipc = &node.ipc;
+        let period_ns = period_us * 1000;
+        Ok(Self {
+            hw,
+            states: ipc.publisher(service::JOINT_STATE)?,
+            wake: ipc.notifier(service::event::JOINT_STATE)?,
+            commands: ipc.subscriber(service::JOINT_COMMAND)?,
+            command_came: ipc.listener(service::event::JOINT_COMMAND)?,
+            goals: ipc.subscriber(service::SCENE_GOAL)?,
+            reports: ipc.publisher(service::CYCLE_REPORT)?,
+            n,
+            bare,
+            period_ns,
+            deadline: now_ns() + period_ns,
+            seq: 0,
+            engaged: false,
+            last_cmd: None,
+            last_state: None,
+            precomputed: None,
+            pre_ns: 0,
+            exec_ns: 0,
+        })
+    }
+
+    /// Reports the cycle that just closed, with the command that answered
+    /// it (if any).
+    fn report(&self, node: &Node, t_tick: u64, answered: Option<(JointCommand, u64)>) {
+        let Some(prev) = &self.last_state else {
+            return;
+        };
+        let n = self.n;
+        let mut trace = answered.map_or(Trace::default(), |(c, t_in)| {
+            let mut t = c.trace;
+            t.command_in_ns = t_in;
+            t
+        });
+        trace.state_sent_ns = prev.header.stamp_ns;
+        trace.servo_exec_ns = self.exec_ns;
+        let clear = prev.clearance_m[..n]
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        let report = CycleReport {
+            header: Header::new(node.run, Sender::Servo, self.seq, t_tick),
+            trace,
+            joint_rad: prev.joint_rad,
+            command_rad: answered.map_or([0.0; MAX_JOINTS], |(c, _)| c.joint_rad),
+            min_clearance_m: clear,
+            goal_m: prev.goal_m,
+            goal_id: prev.goal_id,
+            rejected_commands: prev.rejected_commands,
+            deadline_misses: prev.deadline_misses,
+            collision: prev.collision,
+            missed: (self.engaged && answered.is_none()) as u32,
+            n_joints: n as u32,
+            // A refused command's map may be anything: none then.
+            map: answered
+                .filter(|(c, _)| c.validate(n).is_ok())
+                .map_or(0, |(c, _)| c.map),
+        };
+        vm_ipc::send(&self.reports, report);
+    }
+
+    /// Waits for this tick's command until the next deadline. Only this
+    /// run's controller commands; anything else on the service (another
+    /// group on the same prefix, a stray publisher) is dropped and counted.
+    /// A malformed command of this run is counted as dropped and does not
+    /// end the wait: a valid one for the tick still wins, and if none comes
+    /// the malformed one is refused (counted in `rejected_commands`, the arm
+    /// holds).
+    fn await_command(&mut self, node: &mut Node) {
+        let (n, seq) = (self.n, self.seq);
+        while now_ns() < self.deadline {
+            if !vm_ipc::wait_event_until(&self.command_came, self.deadline) {
+                continue;
+            }
+            let t_in = now_ns();
+            let mut got = false;
+            while let Ok(Some(c)) = self.commands.receive() {
+                if let Err(why) = c.header.check_origin(node.run, Sender::Controller) {
+                    node.hb.dropped.foreign(why);
+                    continue;
+                }
+                if c.header.seq != seq {
+                    continue;
+                }
+                let valid = c.validate(n).is_ok();
+                if !valid {
+                    node.hb.dropped.invalid();
+                }
+                if !got {
+                    // A malformed one stays only as the tick's fallback.
+                    self.last_cmd = Some((*c, t_in));
+                    got = valid;
+                }
+            }
+            if got {
+                if !self.bare {
+                    let t = now_ns();
+                    let c = self.last_cmd.expect("just set").0;
+                    self.precomputed = Some(self.hw.tick(Some(&c), true, seq + 1));
+                    self.pre_ns = now_ns() - t;
+                }
+                return;
+            }
+        }
+    }
+}
+
+impl Stage for ServoStage {
+    fn wake(&self) -> Wake<'_> {
+        Wake::At(self.deadline)
+    }
+
+    fn step(&mut self, node: &mut Node, _event: bool) -> anyhow::Result<()> {
+        let t_tick = now_ns();
+        // Skip whole periods that were lost (a preempted process), counting
+        // none of them twice.
+        while self.deadline + self.period_ns <= t_tick {
+            self.deadline += self.period_ns;
+        }
+        self.deadline += self.period_ns;
+        let goal = vm_ipc::latest_from(
+            &self.goals,
+            node.run,
+            Sender::Supervisor,
+            &mut node.hb.dropped,
+        );
+        if let Some(g) = goal {
+            match g.validate() {
+                Ok(()) => self.hw.set_goal(g.goal_m, g.goal_id),
+                Err(_) => node.hb.dropped.invalid(),
+            }
+        }
+        // The command answering the last tick, if it came in time.
+        let answered = self.last_cmd.filter(|(c, _)| c.header.seq == self.seq);
+        self.report(node, t_tick, answered);
+        self.engaged |= answered.is_some();
+        self.seq += 1;
+        let seq = self.seq;
+        // The state was computed ahead when the command came in time (the
+        // next tick's state depends on nothing else); else it is computed now.
+        let mut js = match self.precomputed.take() {
+            Some(s) if !self.bare && answered.is_some() => s,
+            _ if self.bare => self
+                .last_state
+                .unwrap_or_else(|| self.hw.tick(None, false, seq)),
+            _ => {
+                self.pre_ns = 0;
+                let cmd = answered.as_ref().map(|(c, _)| c);
+                self.hw.tick(cmd, self.engaged, seq)
+            }
+        };
+        js.header = Header::new(node.run, Sender::Servo, seq, 0);
+        (js.goal_m, js.goal_id) = self.hw.goal();
+        let t_sent = now_ns();
+        self.exec_ns = t_sent - t_tick + self.pre_ns;
+        js.header.stamp_ns = t_sent;
+        vm_ipc::send(&self.states, js);
+        let _ = self.wake.notify();
+        self.last_state = Some(js);
+        self.await_command(node);
+        node.hb.cycle();
+        node.hb.beat(seq, self.exec_ns);
+        Ok(())
+    }
+}

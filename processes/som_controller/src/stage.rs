@@ -1,0 +1,385 @@
+//! The controller's stages. Each `Observation` wakes it; it answers with the
+//! `JointCommand` for the same tick. [`RouteStage`] follows routes planned
+//! on a worker thread ([`vm_control::PlannerThread`]); meanwhile, and
+//! whenever the observation is not usable, the command holds.
+//! [`LearnStage`] answers every observation with the pose the online
+//! learner asks for.
+
+use crate::learn::LearnLoop;
+use std::sync::Arc;
+use vm_cell::{Sighting, MAX_JOINTS, NUM_CAMERAS};
+use vm_control::{
+    Controller, FrameHandoff, Mode, PlanJob, PlannerConfig, PlannerThread, RouteContext, Sensed,
+};
+use vm_ipc::{now_ns, Listen, Notify, Pub, Sub};
+use vm_mapfile::MapFile;
+use vm_msgs::{
+    controller_state as cs, pixel, service, CameraFrame, ControllerStatus, Header, JointCommand,
+    JointState, MarkerSighting, Observation, RunId, Sender, FRAME_PIXELS, FRAME_SIDE_PX,
+};
+use vm_node::{config_part, BadInput, Node, Stage, Wake, KEEP_ALIVE_NS};
+use vm_planner::Mask;
+use vm_som::SomConfig;
+
+/// The parts of the config the controller reads: the joint count, the
+/// maps', the planner's and the group's. Never the arm's geometry nor the
+/// cameras' poses: those parts are not even validated here.
+pub struct Settings {
+    /// Joints of the arm.
+    pub n: usize,
+    /// `[som]`.
+    pub som: SomConfig,
+    /// `[planner]`.
+    pub planner: PlannerConfig,
+    /// `[group]`.
+    pub group: vm_config::GroupConfig,
+}
+
+impl Settings {
+    /// Reads the parts from the config file at `path`.
+    pub fn load(path: &std::path::Path) -> anyhow::Result<Self> {
+        let doc = vm_node::load_document(path)?;
+        let n = config_part(doc.n_joints())?;
+        Ok(Self {
+            n,
+            som: config_part(SomConfig::from_document(&doc, n))?,
+            planner: config_part(PlannerConfig::from_document(&doc))?,
+            group: vm_node::load_group(&doc)?,
+        })
+    }
+}
+
+/// The map file at `path`, for an arm of `n` joints (bad input otherwise).
+pub fn load_maps(path: &std::path::Path, n: usize) -> anyhow::Result<MapFile> {
+    let file =
+        MapFile::load(path).map_err(|e| BadInput(format!("map file {}: {e}", path.display())))?;
+    if file.maps[0].n_joints() != n {
+        let k = file.maps[0].n_joints();
+        let e = format!(
+            "map file {} is for {k} joints, the config has {n}",
+            path.display()
+        );
+        return Err(BadInput(e).into());
+    }
+    Ok(file)
+}
+
+/// A status with no goal yet, for `state`.
+fn status(state: u32, map: u32) -> ControllerStatus {
+    ControllerStatus {
+        header: Header::new(RunId::STANDALONE, Sender::Controller, 0, 0),
+        error_px: f64::NAN,
+        last_plan_ms: 0.0,
+        changeover_jump_rad: 0.0,
+        map_switches: 0,
+        learn_moves: 0,
+        learn_target: 0,
+        state,
+        map,
+    }
+}
+
+fn mode_code(m: Mode) -> u32 {
+    match m {
+        Mode::Idle => cs::IDLE,
+        Mode::Planning => cs::PLANNING,
+        Mode::Following => cs::FOLLOWING,
+        Mode::Reached => cs::REACHED,
+        Mode::Holding => cs::HOLDING,
+        Mode::Failed => cs::FAILED,
+    }
+}
+
+/// The controller's side of the cycle: take the next `Observation` (newer
+/// by its JointState's stamp, as a restarted servo counts from 0), pair it
+/// with the latest `JointState`, and answer with the command. Only this
+/// run's tracker and servo are heard; anything else is dropped and counted
+/// in the heartbeat.
+struct CycleIo {
+    observations: Sub<Observation>,
+    wake: Listen,
+    states: Sub<JointState>,
+    commands: Pub<JointCommand>,
+    done: Notify,
+    status: Pub<ControllerStatus>,
+    joint_state: Option<JointState>,
+    n: usize,
+    seq: u64,
+    last_stamp: u64,
+}
+
+impl CycleIo {
+    fn open(node: &Node, n: usize) -> anyhow::Result<Self> {
+        let ipc = &node.ipc;
+        Ok(Self {
+            observations: ipc.subscriber(service::OBSERVATION)?,
+            wake: ipc.listener(service::event::OBSERVATION)?,
+            states: ipc.subscriber(service::JOINT_STATE)?,
+            commands: ipc.publisher(service::JOINT_COMMAND)?,
+            done: ipc.notifier(service::event::JOINT_COMMAND)?,
+            status: ipc.publisher(service::CONTROLLER_STATUS)?,
+            joint_state: None,
+            n,
+            seq: 0,
+            last_stamp: 0,
+        })
+    }
+
+    fn wake(&self) -> Wake<'_> {
+        Wake::Event(&self.wake, now_ns() + KEEP_ALIVE_NS)
+    }
+
+    /// The new observation, when it was received, and the arm's joint
+    /// state if there is one for this arm; `None` for a stale or invalid
+    /// sample.
+    fn take(&mut self, node: &mut Node) -> Option<(Observation, u64, Option<JointState>)> {
+        let (run, dropped) = (node.run, &mut node.hb.dropped);
+        let obs = vm_ipc::latest_from(&self.observations, run, Sender::Tracker, dropped)?;
+        let t_in = now_ns();
+        if let Some(js) = vm_ipc::latest_from(&self.states, run, Sender::Servo, dropped) {
+            match js.validate() {
+                Ok(()) => self.joint_state = Some(js),
+                Err(_) => dropped.invalid(),
+            }
+        }
+        if obs.validate().is_err() {
+            dropped.invalid();
+            return None;
+        }
+        if obs.trace.state_sent_ns <= self.last_stamp {
+            return None;
+        }
+        self.seq = obs.header.seq;
+        self.last_stamp = obs.trace.state_sent_ns;
+        let js = self.joint_state.filter(|js| js.n_joints as usize == self.n);
+        Some((obs, t_in, js))
+    }
+
+    /// Sends the command for `obs` (from map `status.map`), then `status`
+    /// and a heartbeat.
+    fn answer(
+        &mut self,
+        node: &mut Node,
+        obs: &Observation,
+        t_in: u64,
+        joint_rad: [f64; MAX_JOINTS],
+        mut status: ControllerStatus,
+    ) {
+        let mut cmd = JointCommand::zeroed(node.run);
+        cmd.trace = obs.trace;
+        cmd.trace.controller_in_ns = t_in;
+        cmd.n_joints = self.n as u32;
+        cmd.joint_rad[..self.n].copy_from_slice(&joint_rad[..self.n]);
+        cmd.map = status.map;
+        let t_out = now_ns();
+        cmd.trace.controller_sent_ns = t_out;
+        cmd.trace.controller_exec_ns = t_out - t_in;
+        cmd.header = Header::new(node.run, Sender::Controller, self.seq, t_out);
+        cmd.header.input_ns = t_in;
+        if vm_ipc::send(&self.commands, cmd) {
+            let _ = self.done.notify();
+        }
+        status.header = Header::new(node.run, Sender::Controller, self.seq, now_ns());
+        vm_ipc::send(&self.status, status);
+        node.hb.cycle();
+        node.hb.beat(self.seq, t_out - t_in);
+    }
+}
+
+const CAMERAS: [Sender; NUM_CAMERAS] = [Sender::Camera1, Sender::Camera2, Sender::Camera3];
+
+/// Following routes planned in image space.
+pub struct RouteStage {
+    io: CycleIo,
+    frames: [Sub<CameraFrame>; NUM_CAMERAS],
+    planner: PlannerThread,
+    controller: Controller,
+    handoff: FrameHandoff,
+    last_plan_ms: f64,
+    bare: bool,
+}
+
+impl RouteStage {
+    /// The controller of the maps in `file`; `plan_camera` (0-based) pins
+    /// one-map routes to a camera; `bare` answers at once without work.
+    pub fn new(
+        node: &Node,
+        cfg: &Settings,
+        file: MapFile,
+        plan_camera: Option<usize>,
+        bare: bool,
+    ) -> anyhow::Result<Self> {
+        let params = vm_control::control_params(&cfg.som, &cfg.planner, &cfg.group);
+        let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
+        let maps = Arc::new(file.maps);
+        let side = FRAME_SIDE_PX;
+        let masks = std::array::from_fn(|_| Mask::new(side, side));
+        let ctx = RouteContext::new(masks, cams, &file.database, cfg.planner.margin_px);
+        let rp = cfg.planner.route_params();
+        let planner =
+            PlannerThread::spawn(maps.clone(), ctx, rp, side, pixel::OBSTACLE, plan_camera);
+        let ipc = &node.ipc;
+        Ok(Self {
+            io: CycleIo::open(node, cfg.n)?,
+            frames: [
+                ipc.subscriber(service::CAMERA_FRAME[0])?,
+                ipc.subscriber(service::CAMERA_FRAME[1])?,
+                ipc.subscriber(service::CAMERA_FRAME[2])?,
+            ],
+            planner,
+            controller: Controller::new(maps, cfg.n, params),
+            handoff: FrameHandoff::new(FRAME_PIXELS),
+            last_plan_ms: 0.0,
+            bare,
+        })
+    }
+
+    /// Takes the planner's answers, if any are ready (never waits).
+    fn take_routes(&mut self) {
+        while let Ok(d) = self.planner.done.try_recv() {
+            self.last_plan_ms = d.ms;
+            if let Err(e) = &d.result {
+                tracing::warn!("planning failed: {e}");
+            }
+            if let Some(f) = d.frames {
+                self.handoff.returned(f);
+            }
+            if let Some(old) = self.controller.on_route(d.id, d.result.map_err(|_| ())) {
+                let _ = self.planner.jobs.try_send(PlanJob::Drop(old));
+            }
+        }
+    }
+
+    /// Hands a waiting route request to the planner with this cycle's
+    /// frames (a copy into the recycled buffers).
+    fn hand_off(&mut self, node: &mut Node) {
+        if !self.handoff.waiting() {
+            return;
+        }
+        let (frames, run, dropped) = (&self.frames, node.run, &mut node.hb.dropped);
+        let job = self.handoff.offer(|c, buf| {
+            let mut newest = None;
+            while let Ok(Some(s)) = frames[c].receive() {
+                let f = s.payload();
+                match f.header.check_origin(run, CAMERAS[c]) {
+                    Ok(()) if f.validate().is_ok() && f.camera as usize == c + 1 => {
+                        newest = Some(s)
+                    }
+                    Ok(()) => dropped.invalid(),
+                    Err(why) => dropped.foreign(why),
+                }
+            }
+            newest
+                .map(|s| buf.copy_from_slice(&s.payload().pixels))
+                .is_some()
+        });
+        if let Some(job) = job {
+            let _ = self.planner.jobs.try_send(job);
+        }
+    }
+}
+
+impl Stage for RouteStage {
+    fn wake(&self) -> Wake<'_> {
+        self.io.wake()
+    }
+
+    fn step(&mut self, node: &mut Node, event: bool) -> anyhow::Result<()> {
+        if !event {
+            return Ok(());
+        }
+        // No joint angles yet: nothing safe to command.
+        let Some((obs, t_in, Some(js))) = self.io.take(node) else {
+            return Ok(());
+        };
+        if self.bare {
+            self.io
+                .answer(node, &obs, t_in, js.joint_rad, status(cs::IDLE, 0));
+            return Ok(());
+        }
+        self.take_routes();
+        let usable = |c: usize, s: &MarkerSighting| -> Sighting {
+            if obs.stale[c] != 0 {
+                None
+            } else {
+                s.whole()
+            }
+        };
+        let sensed = Sensed {
+            end_effector: std::array::from_fn(|c| usable(c, &obs.end_effector[c])),
+            target: std::array::from_fn(|c| usable(c, &obs.target[c])),
+            joint_rad: js.joint_rad,
+            fresh: obs.stale.map(|s| s == 0),
+        };
+        let step = self.controller.step(&sensed);
+        if let Some(request) = step.request {
+            self.handoff.request(request);
+        }
+        self.hand_off(node);
+        let s = ControllerStatus {
+            error_px: if step.error_px.is_finite() {
+                step.error_px
+            } else {
+                f64::NAN
+            },
+            last_plan_ms: self.last_plan_ms,
+            changeover_jump_rad: self.controller.last_changeover_jump_rad(),
+            map_switches: self.controller.map_switches(),
+            ..status(mode_code(step.mode), step.map)
+        };
+        self.io.answer(node, &obs, t_in, step.joint_rad, s);
+        Ok(())
+    }
+}
+
+/// Learning online: every observation is answered with the pose the
+/// learner thread asked for.
+pub struct LearnStage {
+    io: CycleIo,
+    learn: LearnLoop,
+    reported: bool,
+}
+
+impl LearnStage {
+    /// The cycle side of `learn`.
+    pub fn new(node: &Node, n: usize, learn: LearnLoop) -> anyhow::Result<Self> {
+        Ok(Self {
+            io: CycleIo::open(node, n)?,
+            learn,
+            reported: false,
+        })
+    }
+}
+
+impl Stage for LearnStage {
+    fn wake(&self) -> Wake<'_> {
+        self.io.wake()
+    }
+
+    fn step(&mut self, node: &mut Node, event: bool) -> anyhow::Result<()> {
+        if !event {
+            return Ok(());
+        }
+        let Some((obs, t_in, Some(js))) = self.io.take(node) else {
+            return Ok(());
+        };
+        let lp = &mut self.learn;
+        let joint_rad = lp.step(&obs, &js);
+        let state = match &lp.finished {
+            None => cs::LEARNING,
+            Some(Ok(_)) => cs::LEARNED,
+            Some(Err(_)) => cs::FAILED,
+        };
+        if let (Some(Err(e)), false) = (&lp.finished, self.reported) {
+            tracing::error!("online learning failed: {e}");
+            self.reported = true;
+        }
+        let s = ControllerStatus {
+            learn_moves: lp.moves,
+            learn_target: lp.wanted(),
+            ..status(state, 0)
+        };
+        self.io.answer(node, &obs, t_in, joint_rad, s);
+        Ok(())
+    }
+}

@@ -1,0 +1,136 @@
+//! The supervisor's command line.
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use supervisor::RunOptions;
+use vm_node::BadInput;
+
+/// Supervisor of the visuo-motor process group: servo_sim, camera_sim ×3,
+/// tracker and som_controller on iceoryx2 shared memory.
+#[derive(Parser, Debug)]
+#[command(version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Cmd {
+    /// Start the group, run a scenario, stop the group, report.
+    ///
+    /// Trains the maps first if the map file does not exist. Without
+    /// --duration-s a named scenario runs until its goal is reached.
+    Run(RunArgs),
+}
+
+/// `supervisor run`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// The cell's config.
+    #[arg(long, default_value = "config/default.toml")]
+    config: PathBuf,
+    /// A scenario of the config (one-map, one-map-top, two-map, …),
+    /// `random` (a new random goal each time the last one is reached),
+    /// `learn` (learn the maps online through the group) or `idle` (no
+    /// goal).
+    #[arg(long, default_value = "two-map")]
+    scenario: String,
+    /// Run this many seconds (default: until the goal is reached).
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Give up on reaching the goal after this many seconds.
+    #[arg(long, default_value_t = 120.0)]
+    timeout_s: f64,
+    /// Write the JSON report here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// The map file (trained first if missing).
+    #[arg(long, default_value = "out/maps.vmmap")]
+    maps: PathBuf,
+    /// Write each camera's view with the end effector's path here.
+    #[arg(long, default_value = "out/figures")]
+    figures: PathBuf,
+    /// Do not write figures.
+    #[arg(long)]
+    no_figures: bool,
+    /// Directory of the process binaries (default: next to this one).
+    #[arg(long)]
+    bin_dir: Option<PathBuf>,
+    /// iceoryx2 file prefix of the run (runs with different prefixes do
+    /// not see each other).
+    #[arg(long, default_value = vm_ipc::DEFAULT_PREFIX)]
+    ipc_prefix: String,
+    /// iceoryx2 root directory of the run.
+    #[arg(long)]
+    ipc_root: Option<String>,
+    /// The bare hop chain: every stage answers at once without work.
+    #[arg(long)]
+    bare: bool,
+    /// Seed of the random scenario's goals and of training.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Cycle period, µs (overrides group.period_us).
+    #[arg(long)]
+    period_us: Option<u64>,
+    /// Print only the report's summary line.
+    #[arg(long, short)]
+    quiet: bool,
+    /// The `learn` scenario: learn online through the group from this
+    /// many targets (default: training.targets of the config).
+    #[arg(long, default_value_t = 0)]
+    learn_targets: usize,
+    /// The `learn` scenario: start from the maps of --maps, not fresh ones.
+    #[arg(long)]
+    learn_from_maps: bool,
+    /// The `learn` scenario: write the learned maps here.
+    #[arg(long, default_value = "out/learned.vmmap")]
+    learn_save: PathBuf,
+    /// Inject a fault: ACTION:PROCESS@SECONDS, e.g. kill:camera1@2.0s
+    /// (actions kill, stop, term; seconds after the group is up), or
+    /// ACTION:PROCESS@moving+SECONDS (seconds after the arm first
+    /// follows a route).
+    /// Repeatable; each appears in the report with its detection,
+    /// restart and recovery times.
+    #[arg(long)]
+    inject: Vec<supervisor::Fault>,
+}
+
+impl RunArgs {
+    /// The run's options, the report path, and the config file; bad
+    /// values are bad input.
+    pub fn options(self) -> anyhow::Result<(RunOptions, Option<PathBuf>)> {
+        if let Some(d) = self.duration_s {
+            if !(d > 0.0 && d.is_finite()) {
+                let e = format!("--duration-s {d}: must be a positive number of seconds");
+                return Err(BadInput(e).into());
+            }
+        }
+        let bin_dir = match self.bin_dir {
+            Some(d) => d,
+            None => std::env::current_exe()?
+                .parent()
+                .map(|p| p.to_path_buf())
+                .unwrap_or_default(),
+        };
+        let opts = RunOptions {
+            config_path: self.config,
+            scenario: self.scenario,
+            duration_s: self.duration_s,
+            timeout_s: self.timeout_s,
+            maps: self.maps,
+            bin_dir,
+            ipc_prefix: self.ipc_prefix,
+            ipc_root: self.ipc_root,
+            bare: self.bare,
+            seed: self.seed,
+            period_us: self.period_us,
+            verbose: !self.quiet,
+            figures: (!self.no_figures && !self.bare).then_some(self.figures),
+            learn_targets: self.learn_targets,
+            learn_from_maps: self.learn_from_maps,
+            learn_save: self.learn_save,
+            inject: self.inject,
+        };
+        Ok((opts, self.report))
+    }
+}

@@ -1,0 +1,200 @@
+//! The tracker's stage: gathers each cycle's three frames, finds the
+//! markers in each, and publishes the `Observation`. A camera whose frame
+//! for the cycle has not arrived `frame_deadline_ratio` of the period after
+//! the servo sent the `JointState` is marked stale for that cycle.
+
+use tracker::{MarkerTracker, TrackParams};
+use vm_config::GroupConfig;
+use vm_ipc::{now_ns, Listen, Notify, Pub, Sub};
+use vm_msgs::{
+    service, CameraFrame, Header, MarkerSighting, Observation, Sender, Trace, TrackerReport,
+    NUM_CAMERAS,
+};
+use vm_node::{Node, Stage, Wake, KEEP_ALIVE_NS};
+
+const CAMERAS: [Sender; NUM_CAMERAS] = [Sender::Camera1, Sender::Camera2, Sender::Camera3];
+
+/// The cycle being gathered.
+struct Cycle {
+    seq: u64,
+    stamp: u64,
+    deadline_ns: u64,
+    have: [bool; NUM_CAMERAS],
+    obs: Observation,
+    report: TrackerReport,
+    exec_ns: u64,
+}
+
+/// The tracker of the cell.
+pub struct TrackerStage {
+    frames: [Sub<CameraFrame>; NUM_CAMERAS],
+    wake: Listen,
+    observations: Pub<Observation>,
+    reports: Pub<TrackerReport>,
+    done: Notify,
+    trackers: [MarkerTracker; NUM_CAMERAS],
+    deadline_ns: u64,
+    bare: bool,
+    cur: Option<Cycle>,
+    published_stamp: u64,
+}
+
+impl TrackerStage {
+    /// The tracker with the group's settings; `bare` forwards frames
+    /// without looking at them (the bare-chain benchmark).
+    pub fn new(node: &Node, group: &GroupConfig, bare: bool) -> anyhow::Result<Self> {
+        let params = TrackParams {
+            search_radius_px: group.tracker_search_radius_px,
+            partial_ratio: group.tracker_partial_ratio,
+        };
+        let ipc = &node.ipc;
+        Ok(Self {
+            frames: [
+                ipc.subscriber(service::CAMERA_FRAME[0])?,
+                ipc.subscriber(service::CAMERA_FRAME[1])?,
+                ipc.subscriber(service::CAMERA_FRAME[2])?,
+            ],
+            wake: ipc.listener(service::event::CAMERA_FRAME)?,
+            observations: ipc.publisher(service::OBSERVATION)?,
+            reports: ipc.publisher(service::TRACKER_REPORT)?,
+            done: ipc.notifier(service::event::OBSERVATION)?,
+            trackers: [MarkerTracker::new(params); NUM_CAMERAS],
+            deadline_ns: (group.frame_deadline_ratio * group.period_us as f64 * 1e3) as u64,
+            bare,
+            cur: None,
+            published_stamp: 0,
+        })
+    }
+
+    /// A fresh cycle for the `JointState` sent at `stamp`, every camera
+    /// stale until its frame comes.
+    fn begin(&self, node: &Node, seq: u64, stamp: u64) -> Cycle {
+        let run = node.run;
+        Cycle {
+            seq,
+            stamp,
+            deadline_ns: stamp + self.deadline_ns,
+            have: [false; NUM_CAMERAS],
+            obs: Observation {
+                header: Header::new(run, Sender::Tracker, 0, 0),
+                trace: Trace::default(),
+                end_effector: [MarkerSighting::NONE; NUM_CAMERAS],
+                target: [MarkerSighting::NONE; NUM_CAMERAS],
+                stale: [1; NUM_CAMERAS],
+                reserved: 0,
+            },
+            report: TrackerReport {
+                header: Header::new(run, Sender::Tracker, 0, 0),
+                error_px: [f64::NAN; 2 * NUM_CAMERAS],
+                partial: 0,
+                stale_mask: 0,
+            },
+            exec_ns: 0,
+        }
+    }
+
+    /// Publishes a cycle's observation and report.
+    fn publish(&mut self, node: &mut Node, mut k: Cycle) {
+        let t_out = now_ns();
+        k.obs.header = Header::new(node.run, Sender::Tracker, k.seq, t_out);
+        k.obs.header.input_ns = k.obs.trace.tracker_in_ns;
+        k.obs.trace.tracker_sent_ns = t_out;
+        k.obs.trace.tracker_exec_ns = k.exec_ns;
+        if vm_ipc::send(&self.observations, k.obs) {
+            let _ = self.done.notify();
+        }
+        k.report.header = Header::new(node.run, Sender::Tracker, k.seq, t_out);
+        k.report.stale_mask = (0..NUM_CAMERAS)
+            .filter(|&c| !k.have[c])
+            .fold(0, |m, c| m | (1 << c));
+        vm_ipc::send(&self.reports, k.report);
+        node.hb.cycle();
+        node.hb.beat(k.seq, k.exec_ns);
+        self.published_stamp = k.stamp;
+    }
+
+    /// Takes camera `c`'s frame `f` into the cycle it belongs to.
+    fn take(&mut self, node: &mut Node, c: usize, f: &CameraFrame) {
+        // Cycles are told apart by the JointState's send stamp, which keeps
+        // increasing when a restarted servo counts from 0 again.
+        let stamp = f.state_sent_ns;
+        if stamp <= self.published_stamp {
+            return;
+        }
+        if self.cur.as_ref().is_none_or(|k| stamp > k.stamp) {
+            // A newer cycle began before the older one was complete (this
+            // process was held up past its deadline): publish the older one
+            // as it is, its missing cameras stale.
+            if let Some(old) = self.cur.take() {
+                self.publish(node, old);
+            }
+            self.cur = Some(self.begin(node, f.header.seq, stamp));
+        }
+        let bare = self.bare;
+        let k = self.cur.as_mut().expect("set above");
+        if stamp != k.stamp || k.have[c] {
+            return;
+        }
+        let t0 = now_ns();
+        k.have[c] = true;
+        k.obs.stale[c] = 0;
+        k.obs.trace.state_sent_ns = f.state_sent_ns;
+        k.obs.trace.camera_in_ns[c] = f.header.input_ns;
+        k.obs.trace.camera_sent_ns[c] = f.header.stamp_ns;
+        k.obs.trace.camera_exec_ns[c] = f.exec_ns;
+        k.obs.trace.tracker_in_ns = t0;
+        if !bare {
+            let [ee, tg] = self.trackers[c].find(&f.pixels);
+            k.obs.end_effector[c] = ee;
+            k.obs.target[c] = tg;
+            let t = &f.truth;
+            let err = |s: &MarkerSighting, truth: [f64; 2], whole: u32| match s.whole() {
+                Some(uv) if whole == 1 => (uv[0] - truth[0]).hypot(uv[1] - truth[1]),
+                _ => f64::NAN,
+            };
+            k.report.error_px[c] = err(&ee, t.end_effector_uv_px, t.end_effector_whole);
+            k.report.error_px[NUM_CAMERAS + c] = err(&tg, t.target_uv_px, t.target_whole);
+            k.report.partial += ee.partial + tg.partial;
+        }
+        k.exec_ns += now_ns() - t0;
+    }
+}
+
+impl Stage for TrackerStage {
+    /// Until the frame deadline of the cycle being gathered, else a while.
+    fn wake(&self) -> Wake<'_> {
+        let until = match &self.cur {
+            Some(c) => c.deadline_ns,
+            None => now_ns() + KEEP_ALIVE_NS,
+        };
+        Wake::Event(&self.wake, until)
+    }
+
+    fn step(&mut self, node: &mut Node, _event: bool) -> anyhow::Result<()> {
+        for (c, &from) in CAMERAS.iter().enumerate() {
+            while let Ok(Some(sample)) = self.frames[c].receive() {
+                let f = sample.payload();
+                // Only this run's camera c, checked in place: a frame is
+                // 256 KiB and is never copied.
+                if let Err(why) = f.header.check_origin(node.run, from) {
+                    node.hb.dropped.foreign(why);
+                    continue;
+                }
+                if f.validate().is_err() || f.camera as usize != c + 1 {
+                    node.hb.dropped.invalid();
+                    continue;
+                }
+                self.take(node, c, f);
+            }
+        }
+        let ready = match &self.cur {
+            Some(k) => k.have.iter().all(|&h| h) || now_ns() >= k.deadline_ns,
+            None => false,
+        };
+        if ready {
+            let k = self.cur.take().expect("ready");
+            self.publish(node, k);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,255 @@
+//! The run's iceoryx2 node and its ports, with one set of service settings
+//! per message so that every opener agrees, and the run-scoped receive.
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use vm_msgs::{Dropped, Message, RunId, Sender};
+
+/// Environment variable with the iceoryx2 file prefix of the run.
+pub const ENV_PREFIX: &str = "VM_IPC_PREFIX";
+/// Environment variable with the iceoryx2 root path of the run.
+pub const ENV_ROOT: &str = "VM_IPC_ROOT";
+/// Default prefix when the environment names none.
+pub const DEFAULT_PREFIX: &str = "vm_";
+
+/// A publisher of message `T`.
+pub type Pub<T> = Publisher<ipc::Service, T, ()>;
+/// A subscriber of message `T`.
+pub type Sub<T> = Subscriber<ipc::Service, T, ()>;
+/// An event notifier.
+pub type Notify = Notifier<ipc::Service>;
+/// An event listener.
+pub type Listen = Listener<ipc::Service>;
+/// iceoryx2's config (prefix, root path, …).
+pub type IceoryxConfig = Config;
+
+/// Why the plumbing failed.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    /// iceoryx2 refused (what was being done, its reason).
+    #[error("iceoryx2: {0}: {1}")]
+    Iceoryx(String, String),
+    /// A bad name, prefix or path.
+    #[error("{0}")]
+    Name(String),
+}
+
+fn ice<E: core::fmt::Debug>(what: &str) -> impl FnOnce(E) -> IpcError + '_ {
+    move |e| IpcError::Iceoryx(what.to_string(), format!("{e:?}"))
+}
+
+/// How much a subscriber buffers, and how many ports a service admits.
+#[derive(Clone, Copy, Debug)]
+pub struct Qos {
+    /// Samples a subscriber holds per publisher (the oldest is overwritten).
+    pub buffer: usize,
+    /// Publishers the service admits (a restarted process needs a second slot
+    /// until the dead one is cleaned up).
+    pub publishers: usize,
+    /// Subscribers the service admits.
+    pub subscribers: usize,
+}
+
+impl Qos {
+    /// The cycle path: the latest sample or two.
+    pub const CYCLE: Self = Self {
+        buffer: 2,
+        publishers: 4,
+        subscribers: 8,
+    };
+    /// Camera frames: few readers (the tracker, the controller's planner),
+    /// so that each camera's pool of 256 KiB samples stays small.
+    pub const FRAME: Self = Self {
+        buffer: 2,
+        publishers: 2,
+        subscribers: 3,
+    };
+    /// Reports and heartbeats the supervisor drains every few milliseconds.
+    pub const REPORT: Self = Self {
+        buffer: 1024,
+        publishers: 16,
+        subscribers: 4,
+    };
+}
+
+/// The settings of each service (one place, so every opener agrees).
+pub fn qos_of(service: &str) -> Qos {
+    use vm_msgs::service::*;
+    match service {
+        CYCLE_REPORT | TRACKER_REPORT | HEARTBEAT | CONTROLLER_STATUS => Qos::REPORT,
+        s if CAMERA_FRAME.contains(&s) => Qos::FRAME,
+        _ => Qos::CYCLE,
+    }
+}
+
+/// A process's iceoryx2 node, with the run's prefix and root path.
+pub struct Ipc {
+    node: Node<ipc::Service>,
+}
+
+/// The iceoryx2 config of a run: `prefix` for every file it creates, `root`
+/// for its directories (`None`: iceoryx2's default).
+pub fn run_config(prefix: &str, root: Option<&str>) -> Result<Config, IpcError> {
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(|e| IpcError::Name(format!("bad iceoryx2 prefix {prefix:?}: {e:?}")))?;
+    if let Some(root) = root {
+        let mut r = root.to_string();
+        if !r.ends_with('/') {
+            r.push('/');
+        }
+        let p = Path::new(r.as_bytes())
+            .map_err(|e| IpcError::Name(format!("bad iceoryx2 root path {root:?}: {e:?}")))?;
+        config.global.set_root_path(&p);
+    }
+    Ok(config)
+}
+
+/// The run's iceoryx2 config from the environment.
+pub fn env_config() -> Result<Config, IpcError> {
+    let prefix = std::env::var(ENV_PREFIX).unwrap_or_else(|_| DEFAULT_PREFIX.to_string());
+    let root = std::env::var(ENV_ROOT).ok();
+    run_config(&prefix, root.as_deref())
+}
+
+impl Ipc {
+    /// The node `name` of this process, configured from the environment.
+    pub fn from_env(name: &str) -> Result<Self, IpcError> {
+        Self::with_config(name, &env_config()?)
+    }
+
+    /// The node `name` with an explicit config.
+    pub fn with_config(name: &str, config: &Config) -> Result<Self, IpcError> {
+        let node_name = NodeName::new(name)
+            .map_err(|e| IpcError::Name(format!("bad node name {name:?}: {e:?}")))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(config)
+            // Termination is ours to handle (see `Termination`).
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(ice("create node"))?;
+        Ok(Self { node })
+    }
+
+    /// The node.
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
+    fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+        ServiceName::new(name).map_err(|e| IpcError::Name(format!("bad service {name:?}: {e:?}")))
+    }
+
+    fn pubsub<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
+        &self,
+        name: &str,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        IpcError,
+    > {
+        let q = qos_of(name);
+        self.node
+            .service_builder(&Self::service_name(name)?)
+            .publish_subscribe::<T>()
+            .subscriber_max_buffer_size(q.buffer)
+            .history_size(0)
+            .max_publishers(q.publishers)
+            .max_subscribers(q.subscribers)
+            .max_nodes(q.publishers + q.subscribers + 4)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(ice(name))
+    }
+
+    /// A publisher on service `name`.
+    pub fn publisher<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
+        &self,
+        name: &str,
+    ) -> Result<Pub<T>, IpcError> {
+        self.pubsub::<T>(name)?
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(ice(name))
+    }
+
+    /// A subscriber on service `name`.
+    pub fn subscriber<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
+        &self,
+        name: &str,
+    ) -> Result<Sub<T>, IpcError> {
+        self.pubsub::<T>(name)?
+            .subscriber_builder()
+            .create()
+            .map_err(ice(name))
+    }
+
+    fn event(
+        &self,
+        name: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+        self.node
+            .service_builder(&Self::service_name(name)?)
+            .event()
+            .max_notifiers(8)
+            .max_listeners(8)
+            .max_nodes(16)
+            .event_id_max_value(16)
+            .open_or_create()
+            .map_err(ice(name))
+    }
+
+    /// A notifier on event service `name`.
+    pub fn notifier(&self, name: &str) -> Result<Notify, IpcError> {
+        self.event(name)?
+            .notifier_builder()
+            .create()
+            .map_err(ice(name))
+    }
+
+    /// A listener on event service `name`.
+    pub fn listener(&self, name: &str) -> Result<Listen, IpcError> {
+        self.event(name)?
+            .listener_builder()
+            .create()
+            .map_err(ice(name))
+    }
+}
+
+/// The event id of camera `k` (1–3) on the frame event.
+pub fn camera_event(k: usize) -> EventId {
+    EventId::new(k)
+}
+
+/// Drains a subscriber and returns the newest sample of run `run` from
+/// `from`, if any. Every other sample (another run, another sender, another
+/// protocol version) is dropped and counted in `dropped`: a stray publisher
+/// on the service cannot hide the real sender's sample, since every sample
+/// is looked at.
+pub fn latest_from<T: Message>(
+    sub: &Sub<T>,
+    run: RunId,
+    from: Sender,
+    dropped: &mut Dropped,
+) -> Option<T> {
+    let mut last = None;
+    while let Ok(Some(s)) = sub.receive() {
+        match s.payload().header().check_origin(run, from) {
+            Ok(()) => last = Some(*s.payload()),
+            Err(why) => dropped.foreign(why),
+        }
+    }
+    last
+}
+
+/// Publishes one value (a copy into a loaned sample).
+pub fn send<T: Copy + core::fmt::Debug + ZeroCopySend>(p: &Pub<T>, value: T) -> bool {
+    match p.loan_uninit() {
+        Ok(s) => s.write_payload(value).send().is_ok(),
+        Err(_) => false,
+    }
+}

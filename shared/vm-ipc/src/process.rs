@@ -1,0 +1,134 @@
+//! The process's own life: termination as a flag, the parent watch, the
+//! child's set-up between fork and exec, and real-time scheduling.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+pub(crate) static TERMINATE: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_terminate(_: libc::c_int) {
+    TERMINATE.store(true, Ordering::Relaxed);
+}
+
+/// SIGTERM and SIGINT, turned into a flag the cycle loop polls.
+pub struct Termination;
+
+impl Termination {
+    /// Installs the handlers.
+    pub fn install() -> Self {
+        // SAFETY: the handler only stores to an atomic, which is
+        // async-signal-safe.
+        unsafe {
+            let mut sa: libc::sigaction = core::mem::zeroed();
+            sa.sa_sigaction = on_terminate as *const () as usize;
+            libc::sigemptyset(&mut sa.sa_mask);
+            libc::sigaction(libc::SIGTERM, &sa, core::ptr::null_mut());
+            libc::sigaction(libc::SIGINT, &sa, core::ptr::null_mut());
+        }
+        Self
+    }
+
+    /// True once a termination signal has come.
+    #[inline]
+    pub fn requested(&self) -> bool {
+        TERMINATE.load(Ordering::Relaxed)
+    }
+}
+
+/// Notices when the process that started us is gone (the supervisor was
+/// killed), as a second line behind `PR_SET_PDEATHSIG`. Asks the kernel only
+/// on every 64th call, so a cycle loop that polls it makes no syscall per
+/// cycle for it (at 1 kHz an orphan notices within 64 ms).
+pub struct ParentWatch {
+    parent: libc::pid_t,
+    calls: u32,
+}
+
+impl ParentWatch {
+    /// Remembers the current parent.
+    pub fn new() -> Self {
+        // SAFETY: getppid cannot fail.
+        Self {
+            parent: unsafe { libc::getppid() },
+            calls: 0,
+        }
+    }
+
+    /// True when our parent is no longer the one we started with.
+    #[inline]
+    pub fn orphaned(&mut self) -> bool {
+        self.calls = self.calls.wrapping_add(1);
+        // SAFETY: getppid cannot fail.
+        self.calls.is_multiple_of(64) && unsafe { libc::getppid() != self.parent }
+    }
+}
+
+impl Default for ParentWatch {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// For a child about to `exec`: its own process group (so a stop signal
+/// reaches all it runs) and SIGKILL when the parent dies. To be called
+/// between fork and exec only.
+///
+/// # Safety
+/// Only async-signal-safe calls are made; call it from `pre_exec`.
+pub unsafe fn child_pre_exec() -> std::io::Result<()> {
+    // SAFETY: all calls are async-signal-safe syscalls.
+    unsafe {
+        if libc::setpgid(0, 0) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        if libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGKILL as libc::c_ulong,
+            0,
+            0,
+            0,
+        ) != 0
+        {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(())
+}
+
+/// Whether this process may use `SCHED_FIFO` at `priority` (tried on a
+/// short-lived thread, so the caller's own policy is unchanged).
+pub fn realtime_allowed(priority: i32) -> bool {
+    std::thread::spawn(move || {
+        let p = libc::sched_param {
+            sched_priority: priority,
+        };
+        // SAFETY: plain syscall on the calling thread (0 = self).
+        unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) == 0 }
+    })
+    .join()
+    .unwrap_or(false)
+}
+
+/// Environment variable with the `SCHED_FIFO` priority the members should
+/// run their cycle at (absent or 0: normal scheduling).
+pub const ENV_RT_PRIORITY: &str = "VM_RT_PRIORITY";
+
+/// Switches the calling thread to `SCHED_FIFO` at the priority the
+/// supervisor handed down, if any and if allowed: called by each member
+/// just before its cycle loop, so that start-up work (ray casting the
+/// scene, loading maps) does not hold a core against the running members.
+/// Returns whether it now runs real-time.
+pub fn enter_realtime() -> bool {
+    let prio: i32 = std::env::var(ENV_RT_PRIORITY)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    if prio <= 0 {
+        return false;
+    }
+    let p = libc::sched_param {
+        sched_priority: prio,
+    };
+    // SAFETY: plain syscall on the calling thread.
+    // Reset on fork: threads started later (a planner) run normally.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO | libc::SCHED_RESET_ON_FORK, &p) == 0 }
+}
