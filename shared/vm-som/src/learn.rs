@@ -363,32 +363,16 @@ impl CoupledLearner {
             }
             // Babble until some map sees the end effector, then learn with
             // the observed position as target.
-            let mut found = false;
-            for _ in 0..p.babble_tries {
-                let mut tb = JointVec::from_column_slice(&meas0.joint_rad);
-                for k in 0..n_joints {
-                    tb[k] = theta0_cmd[k] + p.babble_rad * gaussian(rng);
-                }
-                let mb = cell.move_to(&tb.as_slice()[..n_joints])?;
-                let seen = [
-                    self.maps[0].input_from(&mb.end_effector),
-                    self.maps[1].input_from(&mb.end_effector),
-                ];
-                if seen.iter().any(Option::is_some) {
-                    commander = if seen[commander].is_some() {
-                        commander
-                    } else {
-                        1 - commander
-                    };
+            match self.babble(cell, &theta0_cmd, &meas0, commander, rng)? {
+                Some((c, seen, mb)) => {
+                    commander = c;
                     u = seen;
                     meas0 = mb;
-                    found = true;
-                    break;
                 }
-            }
-            if !found {
-                self.stats.end_effector_unseen += 1;
-                return Ok(StepOutcome::EndEffectorUnseen);
+                None => {
+                    self.stats.end_effector_unseen += 1;
+                    return Ok(StepOutcome::EndEffectorUnseen);
+                }
             }
             self.stats.babbled += 1;
             babbled = true;
@@ -405,25 +389,7 @@ impl CoupledLearner {
         // Eq. (10), read as a feedback step, plus exploration.
         let fb = mc.blend(ranked_c, lambda, |_| uc - v0c, false);
         let mut theta1_cmd = theta0 + limit_norm(fb, p.max_step_rad);
-        let sigma = s.explore_rad.at(progress);
-        if sigma > 0.0 {
-            for k in 0..n_joints {
-                theta1_cmd[k] += sigma * gaussian(rng);
-            }
-        }
-        let sigma_null = s.explore_null_rad.at(progress);
-        if sigma_null > 0.0 {
-            // Null-space exploration: a step the end effector (to first
-            // order) does not feel, so it can be large enough to measure how
-            // H_O changes along the self-motion, which is what ξ_O needs.
-            let (jbar, pbar) =
-                self.maps[commander].mean_jacobians(self.rankings[commander].ranked(), lambda);
-            let mut eta = JointVec::zeros();
-            for k in 0..n_joints {
-                eta[k] = sigma_null * gaussian(rng);
-            }
-            theta1_cmd += eta - pbar * (jbar * eta);
-        }
+        self.explore(&mut theta1_cmd, commander, lambda, progress, rng);
         let meas1 = cell.move_to(&theta1_cmd.as_slice()[..n_joints])?;
         let theta1 = JointVec::from_column_slice(&meas1.joint_rad);
         let error_px = image_error_px(&uc, &v0c);
@@ -464,6 +430,76 @@ impl CoupledLearner {
             error_after_feedback_px,
             babbled,
         })
+    }
+
+    /// Babbling: random poses around `theta0_cmd` until some map sees the
+    /// end effector. Returns the new commander, each map's sighting of the
+    /// end effector (the trial's targets) and the measurement there; `None`
+    /// when no try was seen.
+    #[allow(clippy::type_complexity)]
+    fn babble<C: Cell, R: Rng>(
+        &self,
+        cell: &mut C,
+        theta0_cmd: &JointVec,
+        meas0: &vm_cell::Measurement,
+        commander: usize,
+        rng: &mut R,
+    ) -> Result<Option<(usize, [Option<InVec>; 2], vm_cell::Measurement)>, C::Error> {
+        let p = self.params;
+        let n_joints = self.maps[0].n_joints();
+        for _ in 0..p.babble_tries {
+            let mut tb = JointVec::from_column_slice(&meas0.joint_rad);
+            for k in 0..n_joints {
+                tb[k] = theta0_cmd[k] + p.babble_rad * gaussian(rng);
+            }
+            let mb = cell.move_to(&tb.as_slice()[..n_joints])?;
+            let seen = [
+                self.maps[0].input_from(&mb.end_effector),
+                self.maps[1].input_from(&mb.end_effector),
+            ];
+            if seen.iter().any(Option::is_some) {
+                let c = if seen[commander].is_some() {
+                    commander
+                } else {
+                    1 - commander
+                };
+                return Ok(Some((c, seen, mb)));
+            }
+        }
+        Ok(None)
+    }
+
+    /// The exploration added to the feedback step θ1: Gaussian noise, and a
+    /// step in the commander's null space.
+    fn explore<R: Rng>(
+        &self,
+        theta1_cmd: &mut JointVec,
+        commander: usize,
+        lambda: Real,
+        progress: Real,
+        rng: &mut R,
+    ) {
+        let s = self.params.schedules;
+        let n_joints = self.maps[0].n_joints();
+        let sigma = s.explore_rad.at(progress);
+        if sigma > 0.0 {
+            for k in 0..n_joints {
+                theta1_cmd[k] += sigma * gaussian(rng);
+            }
+        }
+        let sigma_null = s.explore_null_rad.at(progress);
+        if sigma_null > 0.0 {
+            // Null-space exploration: a step the end effector (to first
+            // order) does not feel, so it can be large enough to measure how
+            // H_O changes along the self-motion, which is what ξ_O needs.
+            let (jbar, pbar) =
+                self.maps[commander].mean_jacobians(self.rankings[commander].ranked(), lambda);
+            let mut eta = JointVec::zeros();
+            for k in 0..n_joints {
+                eta[k] = sigma_null * gaussian(rng);
+            }
+            *theta1_cmd += eta - pbar * (jbar * eta);
+        }
     }
 
     /// Eq. (8) for every map that has a target.
