@@ -342,7 +342,7 @@ fn write_dump(
 ) -> anyhow::Result<()> {
     let mut csv =
         String::from("x_m,y_m,z_m,map,both,error_px,clamped,clearance_m,links_m,theta_deg\n");
-    let cell = visuomotor::setup::build_cell(&cfg);
+    let cell = visuomotor::setup::build_cell(cfg);
     for r in results {
         let p = r.target.position_m;
         let nj = cfg.arm.joints.len();
