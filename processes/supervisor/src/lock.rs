@@ -76,13 +76,23 @@ impl RunLock {
         // opened the old file in between may then lock a removed file, so
         // a lock counts only while the path still names the locked file.
         for _ in 0..100 {
-            let mut file = OpenOptions::new()
+            let opened = OpenOptions::new()
                 .read(true)
                 .write(true)
                 .create(true)
                 .truncate(false)
-                .open(&path)
-                .map_err(io)?;
+                .open(&path);
+            // Another user's file (left by a killed run of theirs): flock
+            // works on a read-only descriptor too; then this run cannot
+            // write about itself, which only the message of a refused
+            // supervisor misses.
+            let (mut file, writable) = match opened {
+                Ok(f) => (f, true),
+                Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
+                    (File::open(&path).map_err(io)?, false)
+                }
+                Err(e) => return Err(io(e)),
+            };
             // SAFETY: a valid descriptor owned by `file`.
             if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
                 let e = std::io::Error::last_os_error();
@@ -108,9 +118,11 @@ impl RunLock {
             if !same {
                 continue; // locked a file its holder had just removed
             }
-            file.set_len(0).map_err(io)?;
-            file.rewind().map_err(io)?;
-            file.write_all(about.as_bytes()).map_err(io)?;
+            if writable {
+                file.set_len(0).map_err(io)?;
+                file.rewind().map_err(io)?;
+                file.write_all(about.as_bytes()).map_err(io)?;
+            }
             return Ok(Self { file, path });
         }
         Err(io(std::io::Error::other(
