@@ -288,7 +288,7 @@ fn start_idle(run: &Isolated, maps: &Path, seconds: &str) -> std::process::Child
             maps.to_str().unwrap(),
         ])
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let t = Instant::now();
@@ -575,17 +575,15 @@ fn random_message<T: Copy>(rng: &mut impl rand::RngCore) -> T {
     }
 }
 
-/// Publishes `count` random `T`s on `service`: half with a random header
-/// (another run), half with this run's id, the expected sender and the
-/// protocol version, so that they reach each reader's validation.
+/// Publishes eight random `T`s on `p`: half with a random header (another
+/// protocol, another run), half with this run's id, the expected sender and
+/// the protocol version, so that they reach each reader's validation.
 fn fuzz<T: vm_msgs::Message + HasHeader>(
-    ipc: &vm_ipc::Ipc,
-    service: &str,
+    p: &vm_ipc::Pub<T>,
     run: vm_msgs::RunId,
     from: vm_msgs::Sender,
     rng: &mut impl rand::RngCore,
-) -> vm_ipc::Pub<T> {
-    let p = ipc.publisher::<T>(service).unwrap();
+) {
     for k in 0..8 {
         let mut m: T = random_message(rng);
         if k % 2 == 0 {
@@ -594,9 +592,8 @@ fn fuzz<T: vm_msgs::Message + HasHeader>(
             h.sender = from as u32;
             h.protocol = vm_msgs::PROTOCOL_VERSION;
         }
-        vm_ipc::send(&p, m);
+        vm_ipc::send(p, m);
     }
-    p
 }
 
 /// Mutable access to a message's header, for the fuzzer.
@@ -657,57 +654,34 @@ fn every_reader_drops_random_and_malformed_messages_without_a_panic() {
                 .unwrap()
         })
         .collect();
+    let p = (
+        ipc.publisher::<JointState>(service::JOINT_STATE).unwrap(),
+        ipc.publisher::<vm_msgs::Observation>(service::OBSERVATION)
+            .unwrap(),
+        ipc.publisher::<vm_msgs::JointCommand>(service::JOINT_COMMAND)
+            .unwrap(),
+        ipc.publisher::<vm_msgs::SceneGoal>(service::SCENE_GOAL)
+            .unwrap(),
+        ipc.publisher::<vm_msgs::Heartbeat>(service::HEARTBEAT)
+            .unwrap(),
+        ipc.publisher::<vm_msgs::ControllerStatus>(service::CONTROLLER_STATUS)
+            .unwrap(),
+        ipc.publisher::<vm_msgs::CycleReport>(service::CYCLE_REPORT)
+            .unwrap(),
+        ipc.publisher::<vm_msgs::TrackerReport>(service::TRACKER_REPORT)
+            .unwrap(),
+    );
     let t = Instant::now();
     let mut rounds = 0;
     while t.elapsed() < Duration::from_millis(1500) {
-        // Publishers live for one round, so that every round's last samples
-        // are random too, not only the real senders'.
-        let _ports = (
-            fuzz::<JointState>(&ipc, service::JOINT_STATE, run_id, Sender::Servo, &mut rng),
-            fuzz::<vm_msgs::Observation>(
-                &ipc,
-                service::OBSERVATION,
-                run_id,
-                Sender::Tracker,
-                &mut rng,
-            ),
-            fuzz::<vm_msgs::JointCommand>(
-                &ipc,
-                service::JOINT_COMMAND,
-                run_id,
-                Sender::Controller,
-                &mut rng,
-            ),
-            fuzz::<vm_msgs::SceneGoal>(
-                &ipc,
-                service::SCENE_GOAL,
-                run_id,
-                Sender::Supervisor,
-                &mut rng,
-            ),
-            fuzz::<vm_msgs::Heartbeat>(&ipc, service::HEARTBEAT, run_id, Sender::Tracker, &mut rng),
-            fuzz::<vm_msgs::ControllerStatus>(
-                &ipc,
-                service::CONTROLLER_STATUS,
-                run_id,
-                Sender::Controller,
-                &mut rng,
-            ),
-            fuzz::<vm_msgs::CycleReport>(
-                &ipc,
-                service::CYCLE_REPORT,
-                run_id,
-                Sender::Servo,
-                &mut rng,
-            ),
-            fuzz::<vm_msgs::TrackerReport>(
-                &ipc,
-                service::TRACKER_REPORT,
-                run_id,
-                Sender::Tracker,
-                &mut rng,
-            ),
-        );
+        fuzz(&p.0, run_id, Sender::Servo, &mut rng);
+        fuzz(&p.1, run_id, Sender::Tracker, &mut rng);
+        fuzz(&p.2, run_id, Sender::Controller, &mut rng);
+        fuzz(&p.3, run_id, Sender::Supervisor, &mut rng);
+        fuzz(&p.4, run_id, Sender::Tracker, &mut rng);
+        fuzz(&p.5, run_id, Sender::Controller, &mut rng);
+        fuzz(&p.6, run_id, Sender::Servo, &mut rng);
+        fuzz(&p.7, run_id, Sender::Tracker, &mut rng);
         // Frames: 256 KiB each, written in place into the loaned sample.
         for (c, p) in frames.iter().enumerate() {
             let sample = p.loan_uninit().unwrap();
@@ -733,7 +707,7 @@ fn every_reader_drops_random_and_malformed_messages_without_a_panic() {
         rounds += 1;
         std::thread::sleep(Duration::from_millis(2));
     }
-    drop((frames, wakes, states, ipc));
+    drop((p, frames, wakes, states, ipc));
     let out = sup.wait_with_output().unwrap();
     assert!(
         out.status.success(),

@@ -114,11 +114,13 @@ impl DropTally {
     }
 }
 
+/// Saturating: a member's counts arrive in its heartbeat and may be
+/// anything a process of the same user sent.
 fn add(a: Dropped, b: Dropped) -> Dropped {
     Dropped {
-        other_run: a.other_run + b.other_run,
-        wrong_sender: a.wrong_sender + b.wrong_sender,
-        malformed: a.malformed + b.malformed,
+        other_run: a.other_run.saturating_add(b.other_run),
+        wrong_sender: a.wrong_sender.saturating_add(b.wrong_sender),
+        malformed: a.malformed.saturating_add(b.malformed),
     }
 }
 

@@ -142,7 +142,7 @@ impl Inbox {
                 }
             };
             let Some(i) = group.index_of(sender as u32) else {
-                self.own.wrong_sender += 1;
+                self.own.wrong_sender = self.own.wrong_sender.saturating_add(1);
                 continue;
             };
             if h.validate().is_err() {

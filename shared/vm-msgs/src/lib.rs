@@ -281,21 +281,24 @@ impl Dropped {
     #[inline]
     pub fn foreign(&mut self, why: Foreign) {
         match why {
-            Foreign::OtherRun(_) => self.other_run += 1,
-            Foreign::Sender(_) => self.wrong_sender += 1,
-            Foreign::Protocol(_) => self.malformed += 1,
+            Foreign::OtherRun(_) => self.other_run = self.other_run.saturating_add(1),
+            Foreign::Sender(_) => self.wrong_sender = self.wrong_sender.saturating_add(1),
+            Foreign::Protocol(_) => self.malformed = self.malformed.saturating_add(1),
         }
     }
 
     /// Counts one message that failed validation.
     #[inline]
     pub fn invalid(&mut self) {
-        self.malformed += 1;
+        self.malformed = self.malformed.saturating_add(1);
     }
 
-    /// All dropped messages.
+    /// All dropped messages (saturating: the counts come from other
+    /// processes and may be anything).
     pub fn total(&self) -> u64 {
-        self.other_run + self.wrong_sender + self.malformed
+        self.other_run
+            .saturating_add(self.wrong_sender)
+            .saturating_add(self.malformed)
     }
 }
 
