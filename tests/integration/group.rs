@@ -270,7 +270,7 @@ fn the_maps_learn_online_through_the_group() {
     assert_eq!(file.database.len(), 300);
     let l = &r["learned"];
     assert!(l["mean_error_px"].as_f64().unwrap().is_finite(), "{l}");
-    assert_eq!(r["restarts"]["controller"], 0);
+    assert_eq!(r["restarts"]["controller"], 0, "events: {}", r["events"]);
     let _ = std::fs::remove_file(&save);
     run.assert_clean();
 }
