@@ -109,6 +109,20 @@ impl Isolated {
         )
     }
 
+    /// Waits for a supervisor started in the background, asserts that it
+    /// succeeded (printing its stderr if not), and returns its report.
+    pub fn report_of(&self, sup: std::process::Child) -> serde_json::Value {
+        let out = sup.wait_with_output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = std::fs::read_to_string(self.report_path()).unwrap();
+        let _ = std::fs::remove_file(self.report_path());
+        serde_json::from_str(&text).unwrap()
+    }
+
     /// Processes still running with this run's prefix in their environment.
     pub fn leftover_processes(&self) -> Vec<u32> {
         let needle = format!("{}={}", vm_ipc::ENV_PREFIX, self.prefix);
@@ -364,11 +378,7 @@ fn a_hung_member_is_detected_by_its_heartbeat_and_restarted() {
         .expect("a tracker process");
     // SAFETY: plain syscall.
     unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
-    let out = sup.wait_with_output().unwrap();
-    assert!(out.status.success());
-    let report = run.report_path();
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let r = run.report_of(sup);
     let events = r["events"].as_array().unwrap();
     let hung = events
         .iter()
@@ -389,6 +399,27 @@ fn a_hung_member_is_detected_by_its_heartbeat_and_restarted() {
     assert_eq!(r["restarts"]["tracker"], 1, "{events:?}");
     assert_eq!(r["collisions"], 0);
     run.assert_clean();
+}
+
+/// The newest `JointState` on `states`, if one came.
+fn newest_state(states: &vm_ipc::Sub<vm_msgs::JointState>) -> Option<vm_msgs::JointState> {
+    let mut last = None;
+    while let Ok(Some(s)) = states.receive() {
+        last = Some(*s.payload());
+    }
+    last
+}
+
+/// The first `JointState` of a live group (its header carries the run id).
+fn first_state(states: &vm_ipc::Sub<vm_msgs::JointState>) -> vm_msgs::JointState {
+    let t = Instant::now();
+    loop {
+        if let Some(js) = newest_state(states) {
+            return js;
+        }
+        assert!(t.elapsed() < Duration::from_secs(10), "no joint state");
+        std::thread::sleep(Duration::from_millis(1));
+    }
 }
 
 /// The pid of a running supervisor for this run (the one whose lock it is).
@@ -433,12 +464,8 @@ fn a_second_supervisor_on_a_live_prefix_is_refused_and_the_first_run_is_untouche
     ] {
         assert!(err.contains(&want), "{want:?} not in: {err}");
     }
-    let out = first.wait_with_output().unwrap();
+    let r = run.report_of(first);
     let ran_ms = t_first.elapsed().as_millis() as u64;
-    assert!(out.status.success());
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.report_path()).unwrap()).unwrap();
-    let _ = std::fs::remove_file(run.report_path());
     assert_eq!(r["ended"], "duration elapsed", "{r}");
     assert_eq!(r["collisions"], 0, "{r}");
     for (p, n) in r["restarts"].as_object().unwrap() {
@@ -471,21 +498,8 @@ fn a_stray_publisher_cannot_move_the_arm_and_is_counted() {
         .publisher::<JointCommand>(service::JOINT_COMMAND)
         .unwrap();
     let wake = ipc.notifier(service::event::JOINT_COMMAND).unwrap();
-    let newest = || {
-        let mut last = None;
-        while let Ok(Some(s)) = states.receive() {
-            last = Some(*s.payload());
-        }
-        last
-    };
-    let t = Instant::now();
-    let first = loop {
-        if let Some(js) = newest() {
-            break js;
-        }
-        assert!(t.elapsed() < Duration::from_secs(10), "no joint state");
-        std::thread::sleep(Duration::from_millis(1));
-    };
+    let newest = || newest_state(&states);
+    let first = first_state(&states);
     // The run id is no secret: it is in every message.
     let run_id = RunId(first.header.run_id);
     let n = first.n_joints as usize;
@@ -529,15 +543,7 @@ fn a_stray_publisher_cannot_move_the_arm_and_is_counted() {
         std::thread::sleep(Duration::from_micros(300));
     }
     drop((states, commands, wake, ipc));
-    let out = sup.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.report_path()).unwrap()).unwrap();
-    let _ = std::fs::remove_file(run.report_path());
+    let r = run.report_of(sup);
     assert!(sent > 1000, "only {sent} stray commands sent");
     assert!(
         moved < 1e-9,
@@ -630,14 +636,7 @@ fn every_reader_drops_random_and_malformed_messages_without_a_panic() {
     let sup = start_idle(&run, &maps, "4");
     let ipc = vm_ipc::Ipc::with_config("fuzzer", &run.ipc_config()).unwrap();
     let states = ipc.subscriber::<JointState>(service::JOINT_STATE).unwrap();
-    let t = Instant::now();
-    let first = loop {
-        if let Ok(Some(s)) = states.receive() {
-            break *s.payload();
-        }
-        assert!(t.elapsed() < Duration::from_secs(10), "no joint state");
-        std::thread::sleep(Duration::from_millis(1));
-    };
+    let first = first_state(&states);
     let run_id = RunId(first.header.run_id);
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
     let wakes = [
@@ -707,15 +706,7 @@ fn every_reader_drops_random_and_malformed_messages_without_a_panic() {
         std::thread::sleep(Duration::from_millis(2));
     }
     drop((p, frames, wakes, states, ipc));
-    let out = sup.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.report_path()).unwrap()).unwrap();
-    let _ = std::fs::remove_file(run.report_path());
+    let r = run.report_of(sup);
     assert!(rounds > 30, "only {rounds} rounds");
     eprintln!("fuzz: {rounds} rounds; dropped {}", r["dropped_messages"]);
     // Nothing panicked: no member exited or was restarted.

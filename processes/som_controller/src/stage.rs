@@ -64,19 +64,10 @@ pub fn load_maps(path: &std::path::Path, n: usize) -> anyhow::Result<MapFile> {
     Ok(file)
 }
 
-/// A status with no goal yet, for `state`.
+/// A status with no goal yet, for `state` (the header is stamped on
+/// sending).
 fn status(state: u32, map: u32) -> ControllerStatus {
-    ControllerStatus {
-        header: Header::new(RunId::STANDALONE, Sender::Controller, 0, 0),
-        error_px: f64::NAN,
-        last_plan_ms: 0.0,
-        changeover_jump_rad: 0.0,
-        map_switches: 0,
-        learn_moves: 0,
-        learn_target: 0,
-        state,
-        map,
-    }
+    ControllerStatus::idle(RunId::STANDALONE, state, map)
 }
 
 fn mode_code(m: Mode) -> u32 {

@@ -209,19 +209,13 @@ impl LearnDriver {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use vm_msgs::{Header, RunId, Sender};
+    use vm_msgs::RunId;
 
     fn status(state: u32, map: u32) -> ControllerStatus {
         ControllerStatus {
-            header: Header::new(RunId(1), Sender::Controller, 0, 0),
             error_px: 0.01,
-            last_plan_ms: 0.0,
             changeover_jump_rad: 0.01,
-            map_switches: 0,
-            learn_moves: 0,
-            learn_target: 0,
-            state,
-            map,
+            ..ControllerStatus::idle(RunId(1), state, map)
         }
     }
 

@@ -110,17 +110,7 @@ impl Inbox {
             statuses: ipc.subscriber(service::CONTROLLER_STATUS)?,
             run,
             prefix: prefix.to_string(),
-            status: ControllerStatus {
-                header: Header::new(run, Sender::Controller, 0, 0),
-                error_px: f64::NAN,
-                last_plan_ms: 0.0,
-                changeover_jump_rad: 0.0,
-                map_switches: 0,
-                learn_moves: 0,
-                learn_target: 0,
-                state: cs::IDLE,
-                map: 0,
-            },
+            status: ControllerStatus::idle(run, cs::IDLE, 0),
             dropped: [DropTally::default(); MEMBERS.len() + 1],
             own: Dropped::default(),
         })

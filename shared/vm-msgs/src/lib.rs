@@ -611,6 +611,21 @@ pub struct ControllerStatus {
 }
 
 impl ControllerStatus {
+    /// The status in `state` on `map`, with no goal, plan or learning yet.
+    pub fn idle(run: RunId, state: u32, map: u32) -> Self {
+        Self {
+            header: Header::new(run, Sender::Controller, 0, 0),
+            error_px: f64::NAN,
+            last_plan_ms: 0.0,
+            changeover_jump_rad: 0.0,
+            map_switches: 0,
+            learn_moves: 0,
+            learn_target: 0,
+            state,
+            map,
+        }
+    }
+
     /// Checks the header, the state and map codes, and the numbers (the
     /// error may be NaN: unknown).
     pub fn validate(&self) -> Result<(), Invalid> {
