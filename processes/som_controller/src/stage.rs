@@ -170,7 +170,8 @@ impl CycleIo {
         if vm_ipc::send(&self.commands, cmd) {
             let _ = self.done.notify();
         }
-        status.header = Header::new(node.run, Sender::Controller, self.seq, now_ns());
+        // Stamped as the command it describes: no second clock read.
+        status.header = Header::new(node.run, Sender::Controller, self.seq, t_out);
         vm_ipc::send(&self.status, status);
         node.hb.cycle();
         node.hb.beat(self.seq, t_out - t_in);

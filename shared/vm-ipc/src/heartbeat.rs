@@ -31,16 +31,6 @@ impl Heartbeater {
         })
     }
 
-    /// The run this process belongs to.
-    pub fn run(&self) -> RunId {
-        self.run
-    }
-
-    /// Cycles counted so far.
-    pub fn cycles(&self) -> u64 {
-        self.cycles
-    }
-
     /// Counts one handled cycle.
     #[inline]
     pub fn cycle(&mut self) {
