@@ -137,6 +137,10 @@ pub struct FaultReport {
     pub map_before: u32,
     /// The map switched to, if there was a switch.
     pub map_after: Option<u32>,
+    /// For the servo: the largest joint difference between the arm's last
+    /// pose before the fault and the restarted servo's first, degrees (a
+    /// servo restarted at its default pose would jump tens of degrees).
+    pub servo_pose_jump_deg: Option<f64>,
 }
 
 struct Pending {
@@ -144,6 +148,8 @@ struct Pending {
     done: bool,
     /// When, at which cycle, and at which `now_ns` it was injected.
     injected: Option<(Instant, u64, u64)>,
+    /// The arm's last pose before the injection.
+    pose_before: Option<[f64; vm_msgs::MAX_JOINTS]>,
     report: FaultReport,
 }
 
@@ -167,6 +173,7 @@ impl FaultTracker {
                 fault: f.clone(),
                 done: false,
                 injected: None,
+                pose_before: None,
                 report: FaultReport {
                     fault: f.spec(),
                     injected_s: f.at_s,
@@ -177,6 +184,7 @@ impl FaultTracker {
                     map_switch_after_cycles: None,
                     map_before: 0,
                     map_after: None,
+                    servo_pose_jump_deg: None,
                 },
             })
             .collect();
@@ -225,7 +233,7 @@ impl FaultTracker {
         let signalled = &self.signalled;
         let Some(pid) = group
             .pid(i)
-            .filter(|&pid| group.members[i].ready && !signalled.contains(&pid))
+            .filter(|&pid| group.members[i].live.ready() && !signalled.contains(&pid))
         else {
             return;
         };
@@ -237,6 +245,8 @@ impl FaultTracker {
         }
         metrics.first_map_change = None;
         p.report.map_before = metrics.last_map;
+        p.pose_before = metrics.last_joint_rad;
+        metrics.first_pose_after = None;
         metrics.watch_after_ns = vm_ipc::now_ns();
         metrics.first_cycle_after = 0;
         let now = Instant::now();
@@ -247,7 +257,7 @@ impl FaultTracker {
         group.event(&process, EventKind::Injected, action.to_string());
     }
 
-    fn follow(&mut self, k: usize, group: &Group, metrics: &Metrics) {
+    fn follow(&mut self, k: usize, group: &Group, metrics: &mut Metrics) {
         let map_cameras = self.map_cameras;
         let p = &mut self.pending[k];
         let Some((at, cycle, at_ns)) = p.injected else {
@@ -286,6 +296,17 @@ impl FaultTracker {
             r.map_switch_after_cycles = Some(m.saturating_sub(first) + 1);
             r.map_after = Some(map);
         }
+        if let (true, Some(restart)) = (p.fault.process == "servo", r.restarted_after_ms) {
+            match metrics.first_pose_after {
+                None => metrics.first_pose_after = Some((at_ns + (restart * 1e6) as u64, None)),
+                Some((_, Some(after))) if r.servo_pose_jump_deg.is_none() => {
+                    let before = p.pose_before.unwrap_or(after);
+                    let jump = before.iter().zip(&after).map(|(a, b)| (a - b).abs());
+                    r.servo_pose_jump_deg = Some(jump.fold(0.0, f64::max).to_degrees());
+                }
+                Some(_) => {}
+            }
+        }
         if let (Some(restart), None) = (r.restarted_after_ms, r.recovered_after_ms) {
             let back_ns = match cam {
                 Some(c) => metrics.camera_seen_ns[c - 1],
@@ -304,7 +325,8 @@ impl FaultTracker {
         let switch_settled = !switch_helps
             || r.map_switch_after_cycles.is_some()
             || r.recovered_after_ms.is_some_and(|b| since_ms > b + 1e3);
-        if r.recovered_after_ms.is_some() && switch_settled || since_ms > 30e3 {
+        let pose_known = p.fault.process != "servo" || r.servo_pose_jump_deg.is_some();
+        if r.recovered_after_ms.is_some() && switch_settled && pose_known || since_ms > 30e3 {
             p.done = true;
         }
     }

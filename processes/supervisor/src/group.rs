@@ -4,7 +4,7 @@
 //! them out.
 
 use crate::launch::Launch;
-use crate::policy::{self, AfterLoss, Policy};
+use crate::policy::{self, AfterLoss, Liveness, Policy};
 use std::collections::VecDeque;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -59,15 +59,12 @@ pub struct Member {
     pub sender: Sender,
     program: PathBuf,
     child: Option<Child>,
-    /// Last heartbeat (or start) time.
-    pub last_seen: Instant,
-    /// Whether it has sent a heartbeat since its start.
-    pub ready: bool,
+    /// Its heartbeats: ready, last heard, longest gap.
+    pub live: Liveness,
     restarts_at: VecDeque<Instant>,
     /// Restarts so far.
     pub restarts: u32,
     restart_due: Option<Instant>,
-    started: Instant,
 }
 
 fn binary(bin_dir: &Path, name: &str) -> PathBuf {
@@ -124,12 +121,10 @@ impl Group {
                 sender,
                 program,
                 child: None,
-                last_seen: now,
-                ready: false,
+                live: Liveness::new(now),
                 restarts_at: VecDeque::new(),
                 restarts: 0,
                 restart_due: None,
-                started: now,
             });
         }
         Ok(Self {
@@ -179,9 +174,7 @@ impl Group {
             .spawn()
             .map_err(|e| anyhow::anyhow!("starting {}: {e}", m.program.display()))?;
         m.child = Some(child);
-        m.ready = false;
-        m.started = Instant::now();
-        m.last_seen = m.started;
+        m.live.restarted(Instant::now());
         Ok(())
     }
 
@@ -209,13 +202,7 @@ impl Group {
         if m.child.is_some() {
             let age = Duration::from_nanos(vm_ipc::now_ns().saturating_sub(stamp_ns));
             let sent = Instant::now().checked_sub(age).unwrap_or_else(Instant::now);
-            if sent < m.started {
-                return; // from the instance before a restart
-            }
-            if sent > m.last_seen || !m.ready {
-                m.last_seen = sent;
-            }
-            m.ready = true;
+            m.live.heard(sent);
         }
     }
 
@@ -255,7 +242,7 @@ impl Group {
             Ok(Some(status)) => (EventKind::Exited, status.to_string()),
             Err(e) => (EventKind::Exited, e.to_string()),
             Ok(None) => {
-                let silent = policy::hung(&p, m.ready, m.started, m.last_seen, now)?;
+                let silent = m.live.hung(&p, now)?;
                 kill_group(child.id(), libc::SIGKILL);
                 let _ = child.wait();
                 let detail = format!("silent for {} ms, killed", silent.as_millis());
@@ -297,7 +284,7 @@ impl Group {
     /// Whether member `i`, started at `since`, has reported ready; an
     /// error when it exited or did not report within the ready timeout.
     pub fn check_ready(&mut self, i: usize, since: Instant) -> anyhow::Result<bool> {
-        if self.members[i].ready {
+        if self.members[i].live.ready() {
             return Ok(true);
         }
         if let Some(c) = self.members[i].child.as_mut() {

@@ -246,6 +246,11 @@ pub struct Metrics {
     pub first_cycle_after: u64,
     /// The map of the last command (0: holding or none yet).
     pub last_map: u32,
+    /// After a servo's restart: the time it was started again (monotonic
+    /// ns), and the pose of its first cycle once one came.
+    pub first_pose_after: Option<(u64, Option<[f64; MAX_JOINTS]>)>,
+    /// The maps that commanded, in order, at most [`MAPS_USED`].
+    pub maps_used: Vec<u32>,
     /// The first cycle whose command came from another map than the one
     /// before, since it was last reset, and that map.
     pub first_map_change: Option<(u64, u32)>,
@@ -270,6 +275,9 @@ pub struct Metrics {
 }
 
 const RING: usize = 32;
+
+/// At most this many entries in [`Metrics::maps_used`].
+pub const MAPS_USED: usize = 64;
 
 impl Metrics {
     /// A fresh set.
@@ -305,6 +313,11 @@ impl Metrics {
         pose[..n].copy_from_slice(&r.joint_rad[..n]);
         self.poses.push(r.header.seq, &pose);
         self.last_joint_rad = Some(pose);
+        if let Some((after_ns, first @ None)) = &mut self.first_pose_after {
+            if t.state_sent_ns > *after_ns {
+                *first = Some(pose);
+            }
+        }
         self.last_seq = r.header.seq;
         if self.watch_after_ns > 0
             && self.first_cycle_after == 0
@@ -317,6 +330,9 @@ impl Metrics {
         if (1..=2).contains(&r.map) {
             if self.last_map != 0 && r.map != self.last_map && self.first_map_change.is_none() {
                 self.first_map_change = Some((r.header.seq, r.map));
+            }
+            if self.maps_used.last() != Some(&r.map) && self.maps_used.len() < MAPS_USED {
+                self.maps_used.push(r.map);
             }
             self.last_map = r.map;
         }

@@ -49,33 +49,106 @@ impl Policy {
 }
 
 /// How long a member may stay silent: until ready, the ready timeout; for
-/// the start-up grace after a (re)start, at least the grace; else the
+/// the start-up grace after it became ready, at least the grace; else the
 /// heartbeat deadline. (Just after start-up a member may stall once, while
-/// its first sends clear the dead ports of a killed run.)
-pub fn silence_limit(p: &Policy, ready: bool, since_start: Duration) -> Duration {
+/// its first sends clear the dead ports of a killed run.) The grace counts
+/// from ready, not from the spawn: a start-up slowed by load (a debug
+/// build beside a compile takes seconds) must not use it up before the
+/// member's first cycle.
+pub fn silence_limit(p: &Policy, ready: bool, since_ready: Duration) -> Duration {
     if !ready {
         p.ready_timeout
-    } else if since_start < p.startup_grace {
+    } else if since_ready < p.startup_grace {
         p.heartbeat_deadline.max(p.startup_grace)
     } else {
         p.heartbeat_deadline
     }
 }
 
-/// The silence of a member that is hung now: started at `started`, last
-/// heard from at `last_seen` (its heartbeat's own send time). `None` while
-/// it is alive. A `last_seen` after `now` (a heartbeat stamped after the
-/// supervisor read its clock) is no silence.
+/// The silence of a member that is hung now: ready since `ready_at` (its
+/// start, while not ready), last heard from at `last_seen` (its
+/// heartbeat's own send time). `None` while it is alive. A `last_seen`
+/// after `now` (a heartbeat stamped after the supervisor read its clock) is
+/// no silence.
 pub fn hung(
     p: &Policy,
     ready: bool,
-    started: Instant,
+    ready_at: Instant,
     last_seen: Instant,
     now: Instant,
 ) -> Option<Duration> {
     let silent = now.saturating_duration_since(last_seen);
-    let limit = silence_limit(p, ready, now.saturating_duration_since(started));
+    let limit = silence_limit(p, ready, now.saturating_duration_since(ready_at));
     (silent > limit).then_some(silent)
+}
+
+/// What the supervisor knows of a member's liveness: when its instance
+/// started, when it became ready (its first heartbeat), when it was last
+/// heard from, and the longest gap between two heartbeats so far (over
+/// every instance).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Liveness {
+    started: Instant,
+    ready_at: Option<Instant>,
+    last_seen: Instant,
+    max_gap: Duration,
+}
+
+impl Liveness {
+    /// An instance started at `at`, not ready yet.
+    pub fn new(at: Instant) -> Self {
+        Self {
+            started: at,
+            ready_at: None,
+            last_seen: at,
+            max_gap: Duration::ZERO,
+        }
+    }
+
+    /// A new instance started at `at` (the longest gap is kept).
+    pub fn restarted(&mut self, at: Instant) {
+        *self = Self {
+            max_gap: self.max_gap,
+            ..Self::new(at)
+        };
+    }
+
+    /// A heartbeat the member sent at `sent`. One sent before this
+    /// instance started (a message of the killed one, still queued) is
+    /// ignored; the first one makes it ready.
+    pub fn heard(&mut self, sent: Instant) {
+        if sent < self.started {
+            return;
+        }
+        match self.ready_at {
+            None => {
+                self.ready_at = Some(sent);
+                self.last_seen = sent;
+            }
+            Some(_) if sent > self.last_seen => {
+                self.max_gap = self.max_gap.max(sent - self.last_seen);
+                self.last_seen = sent;
+            }
+            Some(_) => {}
+        }
+    }
+
+    /// Whether it has sent a heartbeat since its start.
+    pub fn ready(&self) -> bool {
+        self.ready_at.is_some()
+    }
+
+    /// The longest gap between two of its heartbeats while ready.
+    pub fn max_gap(&self) -> Duration {
+        self.max_gap
+    }
+
+    /// Its silence, if it is hung at `now` under `p` ([`hung`]), with the
+    /// start-up grace counted from when it became ready.
+    pub fn hung(&self, p: &Policy, now: Instant) -> Option<Duration> {
+        let since = self.ready_at.unwrap_or(self.started);
+        hung(p, self.ready(), since, self.last_seen, now)
+    }
 }
 
 /// What to do about a member that was just lost.
@@ -146,7 +219,7 @@ mod tests {
     fn start_up_has_the_longer_grace_and_readiness_the_ready_timeout() {
         let p = policy();
         let t0 = Instant::now();
-        // 200 ms after start, silent 100 ms: within the 300 ms grace.
+        // 200 ms after ready, silent 100 ms: within the 300 ms grace.
         assert_eq!(hung(&p, true, t0, t0 + 100 * MS, t0 + 200 * MS), None);
         // At 300 ms the grace is over: 100 ms silent is hung.
         assert_eq!(
@@ -157,6 +230,32 @@ mod tests {
         assert_eq!(hung(&p, false, t0, t0, t0 + 4_999 * MS), None);
         assert!(hung(&p, false, t0, t0, t0 + 5_001 * MS).is_some());
         assert_eq!(silence_limit(&p, true, Duration::ZERO), 300 * MS);
+    }
+
+    #[test]
+    fn the_start_up_grace_counts_from_ready_not_from_the_spawn() {
+        // A debug build on a loaded machine: ready 2 s after the spawn,
+        // then one stall of 100 ms within its first 300 ms of cycles.
+        let p = policy();
+        let t0 = Instant::now();
+        let mut m = Liveness::new(t0);
+        assert!(!m.ready());
+        assert_eq!(m.hung(&p, t0 + 1_999 * MS), None, "not ready yet");
+        m.heard(t0 + 2_000 * MS);
+        assert!(m.ready());
+        assert_eq!(m.hung(&p, t0 + 2_100 * MS), None, "within the grace");
+        m.heard(t0 + 2_150 * MS);
+        assert_eq!(m.max_gap(), 150 * MS);
+        // Past the grace the plain deadline holds.
+        m.heard(t0 + 2_400 * MS);
+        assert_eq!(m.hung(&p, t0 + 2_430 * MS), None);
+        assert_eq!(m.hung(&p, t0 + 2_431 * MS), Some(31 * MS));
+        // A heartbeat of the killed instance does not make the new one
+        // ready; the longest gap is kept over instances.
+        m.restarted(t0 + 3_000 * MS);
+        m.heard(t0 + 2_999 * MS);
+        assert!(!m.ready());
+        assert_eq!(m.max_gap(), 250 * MS);
     }
 
     #[test]

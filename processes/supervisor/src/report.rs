@@ -87,6 +87,14 @@ pub struct RunReport {
     /// Messages each member (and the supervisor itself) dropped: of another
     /// run, from an unexpected sender, or malformed. Summed over restarts.
     pub dropped_messages: BTreeMap<String, DroppedReport>,
+    /// The heartbeat deadline the members were watched with, ms.
+    pub heartbeat_deadline_ms: f64,
+    /// Per member, the longest gap between two of its heartbeats while it
+    /// ran (over its instances), ms: how close it came to a hang verdict.
+    pub heartbeat_gap_ms: BTreeMap<String, f64>,
+    /// The maps that commanded the servo, in order (1 or 2; a change is a
+    /// changeover or a handover), at most 64.
+    pub maps_used: Vec<u32>,
 }
 
 /// Tracker accuracy.
@@ -136,6 +144,10 @@ pub struct Outcome {
     pub run_id: String,
     /// Dropped messages per member.
     pub dropped_messages: BTreeMap<String, DroppedReport>,
+    /// The heartbeat deadline, ms.
+    pub heartbeat_deadline_ms: f64,
+    /// Longest heartbeat gap per member, ms.
+    pub heartbeat_gap_ms: BTreeMap<String, f64>,
 }
 
 /// The report of a run.
@@ -201,6 +213,9 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         learned: None,
         run_id: o.run_id,
         dropped_messages: o.dropped_messages,
+        heartbeat_deadline_ms: o.heartbeat_deadline_ms,
+        heartbeat_gap_ms: o.heartbeat_gap_ms,
+        maps_used: m.maps_used.clone(),
     }
 }
 

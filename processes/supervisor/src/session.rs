@@ -440,6 +440,12 @@ impl<'a> Session<'a> {
             .iter()
             .map(|m| (m.name.to_string(), m.restarts))
             .collect();
+        let heartbeat_gap_ms = self
+            .group
+            .members
+            .iter()
+            .map(|m| (m.name.to_string(), m.live.max_gap().as_secs_f64() * 1e3))
+            .collect();
         let events = std::mem::take(&mut self.group.events);
         let dropped_messages = self.inbox.dropped_report();
         let Self {
@@ -486,6 +492,8 @@ impl<'a> Session<'a> {
             faults: faults.reports(),
             run_id: run_id.to_string(),
             dropped_messages,
+            heartbeat_deadline_ms: cfg.group.heartbeat_deadline_ms as f64,
+            heartbeat_gap_ms,
         };
         let mut report = report::build(outcome, &metrics, &goals);
         if scenario.is_learning() && report.ended == "learned" {
