@@ -12,9 +12,12 @@ use vm_cell::{Cell, Measurement, TargetView, MAX_JOINTS, NUM_CAMERAS};
 use vm_control::{learn_stream, streams, LearnSetup};
 use vm_msgs::{JointState, Observation};
 
-/// Cycles a shown target is watched before it is taken as the cameras see
-/// it, whole or not.
-const TARGET_PATIENCE: u32 = 12;
+/// Cycles a shown target, or the arm still at a commanded pose, is watched
+/// before it is taken as the cameras see it, whole or not. The tracker finds
+/// a marker that jumped out of its search window within 8 cycles (one
+/// stripe of the frame a cycle) and measures it in the next; a marker still
+/// missing after this is hidden.
+const PATIENCE: u32 = 12;
 
 /// From the learner thread to the cycle thread.
 pub enum ToCycle {
@@ -200,12 +203,19 @@ impl LearnLoop {
         if let Some(since) = self.moving_since {
             let still = js.joint_velocity_radps[..self.n].iter().all(|&v| v == 0.0);
             self.still_ticks = if still { self.still_ticks + 1 } else { 0 };
-            // The command reaches the servo a tick after it is sent.
-            if same_tick && js.header.seq >= since + 2 && self.still_ticks >= 1 {
+            // The command reaches the servo a tick after it is sent. Measured
+            // once every camera sees the end effector, or after the
+            // patience: taken at the first still tick, a marker that jumped
+            // was still being searched for in most frames, and the learner
+            // saw too little to learn from (1,000 targets learned online
+            // gave 910 px where offline gave 4.7 px).
+            let ee = sightings(&obs.end_effector);
+            let seen = ee.iter().all(Option::is_some) || self.still_ticks >= PATIENCE;
+            if same_tick && js.header.seq >= since + 2 && self.still_ticks >= 1 && seen {
                 let mut m = Measurement::nothing_seen(self.n);
                 m.joint_rad = js.joint_rad;
                 m.clearance_m = js.clearance_m;
-                m.end_effector = sightings(&obs.end_effector);
+                m.end_effector = ee;
                 self.moving_since = None;
                 self.moves += 1;
                 let _ = self.to.try_send(FromCycle::Measured(m));
@@ -213,13 +223,16 @@ impl LearnLoop {
         }
         if let Some(k) = self.wanted {
             if same_tick && js.goal_id == k {
-                // Shown: take it once the top camera and a front camera see
-                // it whole, or as it is after a few cycles (then it is
-                // hidden somewhere, and the learner decides what it can use).
+                // Shown: take it once every camera sees it whole, or as it
+                // is after the patience (then it is hidden somewhere, and
+                // the learner decides what it can use). Taken as soon as
+                // one map's cameras saw it, the other camera's tracker was
+                // mostly still searching, and map 2 learned from few
+                // targets.
                 let image = sightings(&obs.target);
                 self.target_cycles += 1;
-                let usable = image[2].is_some() && (image[0].is_some() || image[1].is_some());
-                if usable || self.target_cycles >= TARGET_PATIENCE {
+                let whole = image.iter().all(Option::is_some);
+                if whole || self.target_cycles >= PATIENCE {
                     self.wanted = None;
                     self.target_cycles = 0;
                     let _ = self.to.try_send(FromCycle::Target(TargetView { image }));
