@@ -1,7 +1,7 @@
 //! Fault injection on the running group (`supervisor run --inject`): the
 //! cell keeps its goal, its pose and its safety.
 
-use crate::group::Isolated;
+use crate::group::{context, Isolated};
 use std::time::Duration;
 
 /// Runs the one-map scenario (map 1, planned in camera 1) with faults.
@@ -23,20 +23,44 @@ fn one_map_with(tag: &str, faults: &[&str]) -> (i32, String, serde_json::Value, 
     (code, format!("{out}{err}"), r, run)
 }
 
+/// Asserts the goal, the safety and the fault table's times: the README
+/// gives 2-5 ms to detect a killed member (32 ms for a stopped one, by its
+/// heartbeat), 28-33 ms to restart it (61 ms) and 40-92 ms until it is back
+/// in the loop, in release. The bounds hold for a debug build on two loaded
+/// cores and still fail a supervisor that is 3x slower to notice or to
+/// restart. Returns the time until it was back, ms.
 fn assert_recovered(r: &serde_json::Value, process: &str) -> f64 {
-    assert_eq!(r["ended"], "goal reached", "{r}");
+    assert_eq!(r["ended"], "goal reached", "{}", context(r));
     assert_eq!(r["collisions"], 0, "{r}");
-    assert!(r["final_error_px"].as_f64().unwrap() <= 0.5, "{r}");
-    assert!(
-        r["restarts"][process].as_u64().unwrap() >= 1,
-        "{process} was not restarted: {r}"
+    assert!(r["final_error_px"].as_f64().unwrap() <= 0.01, "{r}");
+    assert_eq!(
+        r["restarts"][process].as_u64().unwrap(),
+        1,
+        "{process} restarted other than once: {}",
+        context(r)
     );
+    for (p, n) in r["restarts"].as_object().unwrap() {
+        if p != process {
+            assert_eq!(n, 0, "{p} restarted too: {}", context(r));
+        }
+    }
     let f = &r["faults"][0];
-    assert!(f["detected_after_ms"].as_f64().is_some(), "{f}");
-    assert!(f["restarted_after_ms"].as_f64().is_some(), "{f}");
-    f["recovered_after_ms"]
+    let detected = f["detected_after_ms"].as_f64().expect("detected");
+    let restarted = f["restarted_after_ms"].as_f64().expect("restarted");
+    assert!(
+        detected <= 100.0,
+        "{process}: detected after {detected} ms: {f}"
+    );
+    assert!(
+        restarted <= 300.0,
+        "{process}: restarted after {restarted} ms: {f}"
+    );
+    assert!(restarted >= detected, "{f}");
+    let back = f["recovered_after_ms"]
         .as_f64()
-        .unwrap_or_else(|| panic!("{process} never came back: {f}"))
+        .unwrap_or_else(|| panic!("{process} never came back: {f}"));
+    assert!(back >= restarted, "{f}");
+    back
 }
 
 #[test]
@@ -57,14 +81,14 @@ fn killing_camera_1_keeps_the_goal_and_the_camera_comes_back() {
     assert_eq!(f["map_after"], 2, "no switch to map 2: {f}");
     let switch = f["map_switch_after_cycles"].as_u64().unwrap();
     assert!(switch <= 2, "map switched after {switch} cycles: {f}");
-    // Generous for debug builds; the release figure is in the README.
+    // Start-up of a debug build on a loaded machine; 40-53 ms in release.
     assert!(back_ms <= 1000.0, "camera 1 back after {back_ms} ms");
     run.assert_clean();
 }
 
 #[test]
 fn killing_camera_3_holds_then_resumes() {
-    let (code, out, r, run) = one_map_with("kcam3", &["kill:camera3@0.3s"]);
+    let (code, out, r, run) = one_map_with("kcam3", &["kill:camera3@moving+0.2s"]);
     assert_eq!(code, 0, "{out}");
     assert_recovered(&r, "camera3");
     assert!(r["stale_frames"][2].as_u64().unwrap() >= 1, "{r}");
@@ -83,16 +107,42 @@ fn killing_camera_3_holds_then_resumes() {
 #[test]
 fn killing_the_tracker_the_controller_and_the_servo_in_turn_recovers() {
     for p in ["tracker", "controller", "servo"] {
-        let fault = format!("kill:{p}@0.3s");
+        // While the arm moves: a fault before the first route would test
+        // start-up, not recovery.
+        let fault = format!("kill:{p}@moving+0.2s");
         let (code, out, r, run) = one_map_with(&format!("k{p}"), &[fault.as_str()]);
         assert_eq!(code, 0, "{p}: {out}");
         let back = assert_recovered(&r, p);
         assert!(
-            back <= 2000.0,
+            back <= 1000.0,
             "{p}: the loop closed again only after {back} ms"
         );
+        if p == "servo" {
+            // Back at the arm's pose, not at its default one: within a
+            // tick's motion (60 deg/s at 1 kHz is 0.06 deg).
+            let jump = r["faults"][0]["servo_pose_jump_deg"]
+                .as_f64()
+                .expect("the restarted servo's pose");
+            assert!(jump <= 0.1, "the servo came back {jump} deg away");
+        }
         run.assert_clean();
     }
+}
+
+#[test]
+fn a_stopped_tracker_is_found_by_its_heartbeat_and_replaced() {
+    let (code, out, r, run) = one_map_with("stoptr", &["stop:tracker@moving+0.2s"]);
+    assert_eq!(code, 0, "{out}");
+    assert_recovered(&r, "tracker");
+    let f = &r["faults"][0];
+    let deadline = r["heartbeat_deadline_ms"].as_f64().unwrap();
+    let detected = f["detected_after_ms"].as_f64().unwrap();
+    // Found by the missing heartbeats, not by an exit: at the deadline.
+    assert!(
+        detected >= deadline - 6.0,
+        "a stopped member detected after {detected} ms, before its deadline"
+    );
+    run.assert_clean();
 }
 
 #[test]

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 /// Where cargo put the process binaries (next to this test's `deps/`).
@@ -30,17 +31,88 @@ fn repo() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
 
+/// The machine's share the multi-process tests of this binary take: a run
+/// of the group takes one slot, a run that would starve a second group (the
+/// online learner: a CPU-bound thread beside the members) takes all. With
+/// the harness's default of one test thread per core, at most two groups run
+/// side by side.
+const SLOTS: u32 = 2;
+
+static FREE: (Mutex<u32>, Condvar) = (Mutex::new(SLOTS), Condvar::new());
+
+/// Slots held until dropped.
+pub struct Slots(u32);
+
+impl Slots {
+    /// Waits for `n` slots.
+    fn take(n: u32) -> Self {
+        let (lock, cv) = &FREE;
+        let mut free = lock.lock().unwrap_or_else(|e| e.into_inner());
+        while *free < n {
+            free = cv.wait(free).unwrap_or_else(|e| e.into_inner());
+        }
+        *free -= n;
+        Self(n)
+    }
+}
+
+impl Drop for Slots {
+    fn drop(&mut self) {
+        let (lock, cv) = &FREE;
+        *lock.lock().unwrap_or_else(|e| e.into_inner()) += self.0;
+        cv.notify_all();
+    }
+}
+
+/// What a failed group test prints besides its own message: how the
+/// members were scheduled and watched, how close each came to a hang
+/// verdict, and what happened to them.
+pub fn context(r: &serde_json::Value) -> String {
+    let sched = match r["realtime_priority"].as_u64() {
+        Some(0) => "normal scheduling".to_string(),
+        Some(p) => format!("SCHED_FIFO {p}"),
+        None => "no report".to_string(),
+    };
+    format!(
+        "{sched}; heartbeat deadline {} ms, longest gaps (ms) {}; deadline misses {}; events {}",
+        r["heartbeat_deadline_ms"], r["heartbeat_gap_ms"], r["deadline_miss_rate"], r["events"]
+    )
+}
+
+/// Asserts that no member was restarted, with the context if one was.
+pub fn assert_no_restarts(r: &serde_json::Value) {
+    for (p, n) in r["restarts"].as_object().expect("a report").iter() {
+        assert_eq!(n, 0, "{p} restarted: {}", context(r));
+    }
+}
+
 /// One isolated run of the group.
 pub struct Isolated {
     pub prefix: String,
     pub root: PathBuf,
+    _slots: Slots,
 }
 
 impl Isolated {
+    /// A run that shares the machine with one other.
     pub fn new(tag: &str) -> Self {
+        Self::with_slots(tag, 1)
+    }
+
+    /// A run that has the machine to itself (among this binary's tests).
+    pub fn exclusive(tag: &str) -> Self {
+        Self::with_slots(tag, SLOTS)
+    }
+
+    fn with_slots(tag: &str, n: u32) -> Self {
+        let _slots = Slots::take(n);
         let prefix = format!("vmt{}{tag}_", std::process::id());
         let root = std::env::temp_dir().join(format!("vm-iox-{}-{tag}", std::process::id()));
-        Self { prefix, root }
+        Self {
+            prefix,
+            root,
+            _slots,
+        }
     }
 
     /// Where `supervisor run` writes this run's report.
@@ -195,23 +267,21 @@ fn the_group_starts_runs_and_stops_leaving_nothing_behind() {
         cycles >= 1000,
         "only {cycles} cycles in 1.5 s at 1 kHz: {out}"
     );
-    assert_eq!(r["period_us"], 1000);
     assert_eq!(r["collisions"], 0);
-    for p in [
-        "servo",
-        "camera1",
-        "camera2",
-        "camera3",
-        "tracker",
-        "controller",
-    ] {
-        assert_eq!(r["restarts"][p], 0, "{p} restarted: {}", r["events"]);
-    }
+    assert_no_restarts(&r);
+    // Every cycle closed: each one's command counted, late or not.
     let e2e = &r["e2e_latency_us"];
     assert!(e2e["count"].as_u64().unwrap() >= cycles * 9 / 10, "{e2e}");
+    // The README gives 0.15-0.23 % misses at 1 kHz in release on an idle
+    // machine. A debug build beside a second group on two loaded cores
+    // misses more; 5 % still tells a loop that keeps its period from one
+    // that does not (a stage slower than the period misses every cycle).
+    let misses = r["deadline_miss_rate"].as_f64().unwrap();
     assert!(
-        e2e["p50"].as_f64().unwrap() < 1000.0,
-        "e2e p50 beyond the period: {e2e}"
+        misses <= 0.05,
+        "{:.2} % misses: {}",
+        100.0 * misses,
+        context(&r)
     );
     for hop in [
         "servo_to_camera",
@@ -219,7 +289,21 @@ fn the_group_starts_runs_and_stops_leaving_nothing_behind() {
         "tracker_to_controller",
         "controller_to_servo",
     ] {
-        assert!(r["hops"][hop]["count"].as_u64().unwrap() > 0, "{hop}");
+        let h = &r["hops"][hop];
+        assert!(
+            h["count"].as_u64().unwrap() >= cycles * 9 / 10,
+            "{hop}: {h}"
+        );
+    }
+    // Each member's heartbeat kept well inside its deadline.
+    let deadline = r["heartbeat_deadline_ms"].as_f64().unwrap();
+    for (p, gap) in r["heartbeat_gap_ms"].as_object().unwrap() {
+        let gap = gap.as_f64().unwrap();
+        assert!(
+            gap > 0.0 && gap < deadline,
+            "{p}: gap {gap} ms: {}",
+            context(&r)
+        );
     }
     run.assert_clean();
 }
@@ -243,48 +327,133 @@ fn the_two_map_scenario_through_the_group_reaches_the_goal_without_collision() {
     assert_eq!(r["ended"], "goal reached", "{r}");
     assert_eq!(r["goal_reached"], true);
     assert_eq!(r["collisions"], 0, "{r}");
-    assert!(r["min_clearance_m"].as_f64().unwrap() > 0.0);
+    assert_no_restarts(&r);
+    // The README: 52 mm, 0.002 px, map 2 then map 1 with a 0.65 deg jump,
+    // the tracker 0.006 px mean and 0.016 px at most.
+    let clear_mm = r["min_clearance_m"].as_f64().unwrap() * 1e3;
+    assert!(clear_mm >= 45.0, "min clearance {clear_mm:.1} mm");
     let err_px = r["final_error_px"].as_f64().unwrap();
-    assert!(err_px <= 0.5, "final error {err_px} px");
-    assert!(
-        r["changeovers"].as_u64().unwrap() >= 1,
-        "the maps must hand over: {r}"
-    );
-    assert!(r["max_joint_jump_deg_at_changeover"].as_f64().unwrap() <= 2.0);
+    assert!(err_px <= 0.01, "final error {err_px} px");
+    assert_eq!(r["maps_used"], serde_json::json!([2, 1]), "{r}");
+    assert!(r["changeovers"].as_u64().unwrap() >= 1, "{r}");
+    let jump = r["max_joint_jump_deg_at_changeover"].as_f64().unwrap();
+    assert!(jump <= 1.0, "changeover jump {jump} deg");
     let t = &r["tracker_error_px"];
     assert!(t["count"].as_u64().unwrap() > 100);
-    assert!(t["mean"].as_f64().unwrap() <= 0.05, "tracker error {t}");
+    assert!(t["mean"].as_f64().unwrap() <= 0.02, "tracker error {t}");
+    assert!(t["max"].as_f64().unwrap() <= 0.05, "tracker error {t}");
+    run.assert_clean();
+}
+
+/// The named scenarios the two-map test does not run, through the group:
+/// `one-map-top` (planned in the top camera with map 1; a camera-1 frame
+/// that missed its deadline may hand the leg to map 2 for a cycle and back,
+/// as seen once) and `hidden-goal` (camera 1 cannot see the goal: map 2
+/// alone plans and drives).
+#[test]
+fn one_map_top_and_a_goal_camera_1_cannot_see_are_reached_through_the_group() {
+    let maps = crate::shared_map_file();
+    for (name, first) in [("one-map-top", 1), ("hidden-goal", 2)] {
+        let run = Isolated::new(name);
+        let (code, out, err, r) = run.supervisor(
+            &[
+                "--scenario",
+                name,
+                "--timeout-s",
+                "30",
+                "--maps",
+                maps.to_str().unwrap(),
+            ],
+            Duration::from_secs(90),
+        );
+        assert_eq!(code, 0, "{name}: {out}{err}");
+        assert_eq!(r["ended"], "goal reached", "{name}: {}", context(&r));
+        assert_eq!(r["collisions"], 0, "{name}: {r}");
+        let used = r["maps_used"].as_array().unwrap();
+        assert_eq!(used[0], first, "{name} planned with another map: {r}");
+        if name == "hidden-goal" {
+            assert_eq!(used.len(), 1, "{name}: only map 2 sees the goal: {r}");
+        }
+        let err_px = r["final_error_px"].as_f64().unwrap();
+        assert!(err_px <= 0.01, "{name}: final error {err_px} px");
+        let clear_mm = r["min_clearance_m"].as_f64().unwrap() * 1e3;
+        assert!(clear_mm >= 45.0, "{name}: min clearance {clear_mm:.1} mm");
+        // Reached within seconds of the start, not at the timeout.
+        let wall = r["wall_s"].as_f64().unwrap();
+        assert!(wall <= 10.0, "{name}: reached only after {wall:.1} s");
+        assert_no_restarts(&r);
+        run.assert_clean();
+    }
+}
+
+/// The `random` scenario: a new goal each time one is reached.
+#[test]
+fn the_random_scenario_reaches_goal_after_goal() {
+    let maps = crate::shared_map_file();
+    let run = Isolated::new("random");
+    let (code, out, err, r) = run.supervisor(
+        &[
+            "--scenario",
+            "random",
+            "--seed",
+            "1",
+            "--duration-s",
+            "6",
+            "--maps",
+            maps.to_str().unwrap(),
+        ],
+        Duration::from_secs(90),
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    // Seed 1 reaches a goal about every 0.6 s in release (8 in 8 s).
+    let reached = r["goals_reached"].as_u64().unwrap();
+    assert!(reached >= 3, "{reached} goals in 6 s: {}", context(&r));
+    assert_eq!(r["collisions"], 0, "{r}");
+    assert_no_restarts(&r);
     run.assert_clean();
 }
 
 #[test]
 fn the_maps_learn_online_through_the_group() {
-    // A short run from scratch: the loop works end to end (targets shown by
-    // the supervisor, moves measured in the images, maps saved and
-    // evaluated). The accuracy of a full run is measured by hand (README).
-    let run = Isolated::new("learn");
+    // 1,000 targets from scratch at 2 kHz: targets shown by the supervisor,
+    // moves measured in the images, maps saved and evaluated. Offline, the
+    // same 1,000 targets give 4.7 px; online gave 6.7-7.7 px (910 px while
+    // moves were measured before the tracker had found the marker again).
+    // The full run's figures are in the README.
+    let run = Isolated::exclusive("learn");
     let save = run.root.with_extension("learned.vmmap");
     let (code, out, err, r) = run.supervisor(
         &[
             "--scenario",
             "learn",
             "--learn-targets",
-            "300",
+            "1000",
+            "--period-us",
+            "500",
             "--learn-save",
             save.to_str().unwrap(),
             "--timeout-s",
-            "120",
+            "150",
         ],
-        Duration::from_secs(180),
+        Duration::from_secs(240),
     );
     assert_eq!(code, 0, "{out}{err}");
-    assert_eq!(r["ended"], "learned", "{r}");
+    assert_eq!(r["ended"], "learned", "{}", context(&r));
     let file = vm_mapfile::MapFile::load(&save).expect("the learned maps are saved");
-    assert_eq!(file.training_targets, 300);
-    assert_eq!(file.database.len(), 300);
+    assert_eq!(file.training_targets, 1000);
+    assert_eq!(file.database.len(), 1000);
     let l = &r["learned"];
-    assert!(l["mean_error_px"].as_f64().unwrap().is_finite(), "{l}");
-    assert_eq!(r["restarts"]["controller"], 0, "events: {}", r["events"]);
+    eprintln!(
+        "online, 1000 targets: mean {} px, after feedback {} px, agreement {} deg; {} colliding ticks while learning",
+        l["mean_error_px"], l["mean_error_px_feedback"], l["map_agreement_median_deg"], r["collisions"]
+    );
+    let mean = l["mean_error_px"].as_f64().unwrap();
+    assert!(mean <= 12.0, "mean error {mean} px: {l}");
+    let fb = l["mean_error_px_feedback"].as_f64().unwrap();
+    assert!(fb <= 4.0, "after feedback {fb} px: {l}");
+    // At 1,000 targets the maps still collide on a few test targets (2 of
+    // 80 seen); the full 15,000 give 0 (README).
+    assert_no_restarts(&r);
     let _ = std::fs::remove_file(&save);
     run.assert_clean();
 }
@@ -392,9 +561,11 @@ fn a_hung_member_is_detected_by_its_heartbeat_and_restarted() {
         .unwrap()
         .parse()
         .unwrap();
+    // The deadline (30 ms) and one pass of the watch (2 ms apart).
     assert!(
         silent_ms <= 50.0,
-        "detected after {silent_ms} ms of silence"
+        "detected after {silent_ms} ms of silence: {}",
+        context(&r)
     );
     assert_eq!(r["restarts"]["tracker"], 1, "{events:?}");
     assert_eq!(r["collisions"], 0);
@@ -468,9 +639,7 @@ fn a_second_supervisor_on_a_live_prefix_is_refused_and_the_first_run_is_untouche
     let ran_ms = t_first.elapsed().as_millis() as u64;
     assert_eq!(r["ended"], "duration elapsed", "{r}");
     assert_eq!(r["collisions"], 0, "{r}");
-    for (p, n) in r["restarts"].as_object().unwrap() {
-        assert_eq!(n, 0, "{p} restarted: {}", r["events"]);
-    }
+    assert_no_restarts(&r);
     // One servo at 1 kHz cannot report more cycles than the milliseconds
     // its supervisor ran; a second servo on the services would double it.
     let cycles = r["cycles"].as_u64().unwrap();
@@ -550,9 +719,7 @@ fn a_stray_publisher_cannot_move_the_arm_and_is_counted() {
         "the arm moved {moved} rad under stray commands"
     );
     assert_eq!(r["collisions"], 0, "{r}");
-    for (p, n) in r["restarts"].as_object().unwrap() {
-        assert_eq!(n, 0, "{p} restarted: {}", r["events"]);
-    }
+    assert_no_restarts(&r);
     let d = &r["dropped_messages"]["servo"];
     eprintln!(
         "stray: {sent} commands sent; the servo dropped {d}, refused {} ticks; largest motion {moved} rad",
@@ -710,9 +877,7 @@ fn every_reader_drops_random_and_malformed_messages_without_a_panic() {
     assert!(rounds > 30, "only {rounds} rounds");
     eprintln!("fuzz: {rounds} rounds; dropped {}", r["dropped_messages"]);
     // Nothing panicked: no member exited or was restarted.
-    for (p, n) in r["restarts"].as_object().unwrap() {
-        assert_eq!(n, 0, "{p} restarted: {}", r["events"]);
-    }
+    assert_no_restarts(&r);
     assert_eq!(r["collisions"], 0, "{r}");
     let d = &r["dropped_messages"];
     for member in [

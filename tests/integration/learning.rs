@@ -94,26 +94,38 @@ fn training_is_deterministic_for_a_seed() {
 
 #[test]
 fn trained_maps_reach_targets_without_collisions_and_agree() {
-    // The configured run (15,000 targets), checked with ground truth on a
-    // few hundred test targets; the 10,000-target figures come from
-    // `visuomotor eval` in release and are reported. Shorter runs compress
-    // the schedules and are not reliably collision-free.
+    // The configured run (15,000 targets, seed 1: the binary's shared map
+    // file), checked with ground truth on 1,000 test targets. The README
+    // gives 0.18 px mean, 0.02 px after feedback and 0.3 deg agreement on
+    // 10,000 (`visuomotor eval`); the bounds sit just above, so that a map
+    // that regresses to 0.3 px fails here.
     let cfg = default_config();
-    let (file, _) = visuomotor::train::train(&cfg, 1, cfg.training.targets, 1, |_| {}).unwrap();
-    let (r, _) = visuomotor::eval::evaluate(&cfg, &file, 300, 4).unwrap();
+    let file = vm_mapfile::MapFile::load(&crate::shared_map_file()).unwrap();
+    let (r, _) = visuomotor::eval::evaluate(&cfg, &file, 1000, 4).unwrap();
+    eprintln!(
+        "eval on 1000: mean {:.3} px, p95 {:.3} px, feedback {:.4} px, agreement {:.3} deg, {} colliding, min clearance {:.1} mm",
+        r.mean_error_px,
+        r.p95_error_px,
+        r.mean_error_px_feedback,
+        r.map_agreement_median_deg,
+        r.colliding_poses,
+        r.min_clearance_m * 1e3
+    );
     assert!(
-        r.mean_error_px < 1.5,
+        r.mean_error_px <= 0.25,
         "mean error {:.3} px",
         r.mean_error_px
     );
+    assert!(r.p95_error_px <= 0.6, "p95 error {:.3} px", r.p95_error_px);
     assert!(
-        r.mean_error_px_feedback < r.mean_error_px / 3.0,
-        "feedback {:.3} px",
+        r.mean_error_px_feedback <= 0.02,
+        "after feedback {:.4} px",
         r.mean_error_px_feedback
     );
     assert_eq!(r.colliding_poses, 0);
+    assert_eq!(r.colliding_poses_feedback, 0);
     assert!(
-        r.map_agreement_median_deg < 3.0,
+        r.map_agreement_median_deg <= 0.5,
         "agreement {:.2} deg",
         r.map_agreement_median_deg
     );
@@ -125,5 +137,38 @@ fn trained_maps_reach_targets_without_collisions_and_agree() {
         r.workspace_extent_px >= 200.0,
         "workspace spans only {:.0} px",
         r.workspace_extent_px
+    );
+}
+
+#[test]
+fn the_papers_variant_trains_to_its_figures() {
+    // `config/paper.toml`: the default cell with every rule in the paper's
+    // form. The README gives, on 10,000 targets: 0.491 px mean, p95 1.18 px,
+    // 0.019 px after feedback, 5 colliding poses (0.05 %).
+    let cfg = Config::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/paper.toml"))
+        .expect("the paper's config loads and validates");
+    let default = default_config();
+    assert_ne!(
+        cfg.som.output, default.som.output,
+        "paper.toml must keep the paper's output rule"
+    );
+    assert_ne!(cfg.som.learn, default.som.learn, "and its learning rules");
+    let (file, _) = visuomotor::train::train(&cfg, 1, cfg.training.targets, 1, |_| {}).unwrap();
+    let (r, _) = visuomotor::eval::evaluate(&cfg, &file, 500, 4).unwrap();
+    eprintln!(
+        "paper.toml on 500: mean {:.3} px, p95 {:.3} px, feedback {:.4} px, {} colliding",
+        r.mean_error_px, r.p95_error_px, r.mean_error_px_feedback, r.colliding_poses
+    );
+    assert!(r.mean_error_px <= 0.6, "mean {:.3} px", r.mean_error_px);
+    assert!(r.p95_error_px <= 1.4, "p95 {:.3} px", r.p95_error_px);
+    assert!(
+        r.mean_error_px_feedback <= 0.03,
+        "after feedback {:.4} px",
+        r.mean_error_px_feedback
+    );
+    assert!(
+        r.colliding_poses <= 3,
+        "{} colliding of 500",
+        r.colliding_poses
     );
 }
