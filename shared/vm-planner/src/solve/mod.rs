@@ -405,15 +405,56 @@ mod tests {
 
     #[test]
     fn solution_is_harmonic_and_bounded() {
-        let p = room_with_wall(32);
-        let (psi, _) = solve(&p, Solver::Multigrid, &SolveParams::default()).unwrap();
-        for y in 0..32 {
-            for x in 0..32 {
-                let v = psi.at(x, y);
-                assert!((0.0..=1.0).contains(&v), "{v}");
+        // Each solver's answer, checked cell by cell against the discrete
+        // Laplace equation itself (written out here, not the solvers'
+        // residual): every free cell is the mean of its four neighbours,
+        // beyond the border counting as wall, to the requested tolerance.
+        let n = 32;
+        let p = room_with_wall(n);
+        let tol = 1e-6;
+        let params = SolveParams {
+            relative_tolerance: tol,
+            ..SolveParams::default()
+        };
+        for solver in [
+            Solver::GaussSeidel,
+            Solver::Sor,
+            Solver::Multigrid,
+            Solver::FullMultigrid,
+        ] {
+            let (psi, _) = solve(&p, solver, &params).unwrap();
+            let at = |x: i64, y: i64| {
+                if x < 0 || y < 0 || x >= n as i64 || y >= n as i64 {
+                    0.0
+                } else {
+                    psi.at(x as usize, y as usize)
+                }
+            };
+            let mut worst: f64 = 0.0;
+            for y in 0..n {
+                for x in 0..n {
+                    let v = psi.at(x, y);
+                    assert!((0.0..=1.0).contains(&v), "{solver:?}: {v}");
+                    if psi.is_wall(x, y) {
+                        assert_eq!(v, 0.0, "{solver:?}: walls hold 0");
+                        continue;
+                    }
+                    if psi.is_goal(x, y) {
+                        assert_eq!(v, 1.0, "{solver:?}: the goal holds 1");
+                        continue;
+                    }
+                    let (xi, yi) = (x as i64, y as i64);
+                    let mean =
+                        0.25 * (at(xi - 1, yi) + at(xi + 1, yi) + at(xi, yi - 1) + at(xi, yi + 1));
+                    assert!(v > 0.0, "{solver:?}: a free cell at 0 ({x}, {y})");
+                    worst = worst.max((mean - v).abs() / v);
+                }
             }
+            assert!(
+                worst <= tol,
+                "{solver:?}: relative Laplacian residual {worst:.2e}"
+            );
         }
-        assert_eq!(psi.at(16, 0), 0.0, "walls hold 0");
     }
 
     #[test]
