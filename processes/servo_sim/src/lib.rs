@@ -51,6 +51,9 @@ impl Hardware {
             world.cameras.clone().map(Camera::new),
             Scene::new(world.obstacles.clone()),
         );
+        // The thread that makes the hardware ticks it: grow its contact
+        // workspace now, not in the first cycle with a link in an obstacle.
+        cell.scene().warm_up();
         Self {
             servo,
             cell,

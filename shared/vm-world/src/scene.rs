@@ -1,7 +1,11 @@
 use crate::{Real, Vec3};
 use parry3d_f64::math::{Pose, Rot3};
+use parry3d_f64::query::epa::EPA;
+use parry3d_f64::query::gjk::{self, CsoPoint, GJKResult, VoronoiSimplex};
 use parry3d_f64::query::{self, Ray, RayCast};
+use parry3d_f64::shape::SupportMap;
 use parry3d_f64::shape::{Capsule, Cuboid};
+use std::cell::RefCell;
 
 /// An obstacle: a box, possibly turned about the vertical.
 #[derive(Clone, Debug, PartialEq)]
@@ -20,6 +24,37 @@ pub struct ObstacleSpec {
 pub struct Scene {
     specs: Vec<ObstacleSpec>,
     shapes: Vec<(Pose, Cuboid)>,
+}
+
+thread_local! {
+    /// The expanding-polytope workspace of this thread's penetration
+    /// queries, kept between calls: `query::contact` makes a new one (and
+    /// allocates) on every penetrating call, and the servo makes one such
+    /// call per link and tick while a link is inside an obstacle.
+    static EPA_WORKSPACE: RefCell<EPA> = RefCell::new(EPA::new());
+}
+
+/// The signed distance of parry's contact query between two support-mapped
+/// shapes (`query::contact` with prediction 0, which takes this path for a
+/// capsule and a cuboid), with this thread's reused EPA workspace: the same
+/// GJK, then the same EPA, so the same numbers, without an allocation once
+/// the workspace has grown. `None` where the query finds no contact.
+fn penetration_dist<G1: SupportMap, G2: SupportMap>(
+    pos12: &Pose,
+    g1: &G1,
+    g2: &G2,
+) -> Option<Real> {
+    let dir = pos12.translation.try_normalize().unwrap_or(Vec3::X);
+    let mut simplex = VoronoiSimplex::new();
+    simplex.reset(CsoPoint::from_shapes(pos12, g1, g2, dir));
+    let closest = match gjk::closest_points(pos12, g1, g2, 0.0, true, &mut simplex) {
+        GJKResult::Intersection => {
+            EPA_WORKSPACE.with(|epa| epa.borrow_mut().closest_points(pos12, g1, g2, &simplex))
+        }
+        GJKResult::ClosestPoints(p1, p2, n) => Some((p1, p2, n)),
+        _ => None,
+    };
+    closest.map(|(p1, p2, n)| (p2 - p1).dot(n))
 }
 
 /// Rays stop this short of their end point (metres), so a point lying on an
@@ -77,12 +112,26 @@ impl Scene {
                     return d;
                 }
                 // Penetrating (or touching): the contact query's depth.
-                query::contact(&id, &capsule, pose, cuboid, 0.0)
-                    .ok()
-                    .flatten()
-                    .map_or(0.0, |c| c.dist.min(0.0))
+                penetration_dist(&id.inv_mul(pose), &capsule, cuboid).map_or(0.0, |d| d.min(0.0))
             })
             .fold(Real::INFINITY, Real::min)
+    }
+
+    /// Runs the penetrating branch of [`Self::capsule_clearance_m`] on
+    /// capsules through each obstacle, so that the calling thread's contact
+    /// workspace has grown before a cycle loop needs it.
+    pub fn warm_up(&self) {
+        for (pose, c) in &self.shapes {
+            let h = c.half_extents;
+            for axis in [Vec3::X * h.x, Vec3::Y * h.y, Vec3::Z * h.z] {
+                for k in 1..=4 {
+                    let f = 0.25 * k as Real;
+                    let a = pose.transform_point(-axis * f);
+                    let b = pose.transform_point(axis * f);
+                    std::hint::black_box(self.capsule_clearance_m(a, b, 0.02 * f));
+                }
+            }
+        }
     }
 
     /// Shortest distance from a point to any obstacle, metres.
@@ -117,6 +166,35 @@ impl Scene {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn the_reused_contact_workspace_gives_parrys_numbers_exactly() {
+        use rand::{Rng, SeedableRng};
+        let pose = Pose::from_parts(Vec3::new(0.4, 0.0, 0.1), Rot3::from_rotation_z(0.3));
+        let cuboid = Cuboid::new(Vec3::new(0.05, 0.08, 0.2));
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+        let mut penetrating = 0;
+        for _ in 0..5000 {
+            let mut p = || {
+                Vec3::new(
+                    rng.random_range(0.25..0.55),
+                    rng.random_range(-0.15..0.15),
+                    rng.random_range(-0.15..0.35),
+                )
+            };
+            let (a, b) = (p(), p());
+            let capsule = Capsule::new(a, b, 0.02);
+            let id = Pose::identity();
+            let parry = query::contact(&id, &capsule, &pose, &cuboid, 0.0)
+                .unwrap()
+                .map(|c| c.dist);
+            let ours = penetration_dist(&id.inv_mul(&pose), &capsule, &cuboid);
+            assert_eq!(ours.map(f64::to_bits), parry.map(f64::to_bits), "{a} {b}");
+            penetrating += usize::from(parry.is_some_and(|d| d < 0.0));
+        }
+        assert!(penetrating > 500, "{penetrating}");
+    }
+
     use super::*;
 
     fn unit_box_at_origin() -> Scene {
