@@ -4,6 +4,7 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 
 use vm_cell::MAX_JOINTS;
 use vm_control::{PlanJob, Sensed};
@@ -14,11 +15,25 @@ struct Counting;
 
 thread_local! {
     static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+    /// The size of this thread's last allocation.
+    static LAST_SIZE: Cell<usize> = const { Cell::new(0) };
+    /// Allocations of this size are counted apart, in `OF_SIZE`.
+    static APART: Cell<usize> = const { Cell::new(usize::MAX) };
+    static OF_SIZE: Cell<u64> = const { Cell::new(0) };
+}
+
+fn note(layout: Layout) {
+    LAST_SIZE.with(|c| c.set(layout.size()));
+    if APART.with(|c| c.get()) == layout.size() {
+        OF_SIZE.with(|c| c.set(c.get() + 1));
+    } else {
+        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+    }
 }
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+        note(layout);
         // SAFETY: forwarded as is.
         unsafe { System.alloc(layout) }
     }
@@ -27,7 +42,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+        note(Layout::from_size_align(new_size, layout.align()).unwrap_or(layout));
         // SAFETY: forwarded as is.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -250,11 +265,9 @@ impl Drive {
                 joint_rad: self.theta,
                 fresh: stale.map(|s| !s),
             };
-            for c in 0..3 {
-                if stale[c] {
-                    s.end_effector[c] = None;
-                    s.target[c] = None;
-                }
+            for (c, _) in stale.iter().enumerate().filter(|(_, &st)| st) {
+                s.end_effector[c] = None;
+                s.target[c] = None;
             }
             let step = self.ctl.step(&s);
             if let Some(request) = step.request {
@@ -321,4 +334,245 @@ fn the_controller_step_does_not_allocate_holding_handing_over_and_back() {
     assert_eq!(d.maps_used, [1, 2, 1], "no handover and hand-back");
     assert_eq!(d.ctl.mode(), Mode::Reached, "{:?}", d.ctl);
     assert_eq!(n, 0, "the controller step allocated {n} times");
+}
+
+/// Where a stage thread is: warming up, counting, or told to stop.
+const WARM: u8 = 0;
+const COUNTING: u8 = 1;
+const STOP: u8 = 2;
+
+/// What a stage's loop did while counting: steps, allocations of the size
+/// of iceoryx2's per-loan shared state (see the test), other allocations.
+type Counted = (u64, u64, u64);
+
+/// Runs `stage` as `vm_node::run` does (wait, step, keep the heartbeat
+/// alive) until told to stop; counts this thread's allocations while
+/// counting, those of `loan_size` apart.
+fn drive(
+    mut node: vm_node::Node,
+    mut stage: impl vm_node::Stage,
+    phase: &AtomicU8,
+    warmed: &AtomicU64,
+    loan_size: usize,
+) -> Counted {
+    use vm_node::Wake;
+    APART.with(|c| c.set(loan_size));
+    let (mut steps, mut allocs) = (0, 0);
+    let mut loans = OF_SIZE.with(|c| c.get());
+    // The servo steps on its clock, not on events.
+    let clocked = matches!(stage.wake(), Wake::At(_));
+    loop {
+        let p = phase.load(Ordering::Acquire);
+        if p == STOP {
+            return (steps, OF_SIZE.with(|c| c.get()) - loans, allocs);
+        }
+        if p == WARM {
+            loans = OF_SIZE.with(|c| c.get());
+        }
+        let before = allocations();
+        let event = match stage.wake() {
+            Wake::At(t) => {
+                vm_ipc::sleep_until_ns(t);
+                false
+            }
+            Wake::Event(listener, until) => vm_ipc::wait_event_until(listener, until),
+        };
+        stage.step(&mut node, event).expect("a stage step");
+        node.hb.keep_alive(vm_node::KEEP_ALIVE_NS);
+        if p == COUNTING {
+            steps += 1;
+            allocs += allocations() - before;
+        } else if event || clocked {
+            warmed.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+#[test]
+fn the_process_loops_do_not_allocate_with_their_ports() {
+    // The six members' stages, each on its own thread with its own node
+    // on one iceoryx2 prefix, drive the two-map scenario as the processes
+    // do (the ports are opened once, before counting). Every cycle's
+    // receiving, validating, working, loaning and sending is counted, on
+    // each stage's own thread; the planner's thread is not a cycle thread.
+    // (Opening a node installs the members' SIGTERM/SIGINT flag in this
+    // test process: the test is bounded instead.)
+    use vm_msgs::{controller_state, service, ControllerStatus, Header, RunId, SceneGoal};
+    let prefix = format!("vmna{}_", std::process::id());
+    let root = std::env::temp_dir().join(format!("vm-iox-na-{}", std::process::id()));
+    std::env::set_var(vm_ipc::ENV_PREFIX, &prefix);
+    std::env::set_var(vm_ipc::ENV_ROOT, &root);
+    let cfg = cfg();
+    let file = maps().clone();
+    let (sc, start) = control::scenario(&cfg, &file, "two-map");
+    let run = RunId(0x5eed);
+    // iceoryx2 0.10 makes one heap object per loaned sample (an Arc of the
+    // chunk's shared state: ChunkMutSharedState::new, called from
+    // Publisher::loan_uninit). Its size, measured on one loan here; the
+    // loops' allocations of that size are counted apart and bounded by the
+    // messages they send, every other allocation fails the test.
+    let loan_size = {
+        let ipc = vm_ipc::Ipc::from_env("calibrate").unwrap();
+        let p = ipc
+            .publisher::<vm_msgs::Heartbeat>("visuomotor/test/calibrate")
+            .unwrap();
+        let before = allocations();
+        let sample = p.loan_uninit().unwrap();
+        assert_eq!(
+            allocations() - before,
+            1,
+            "a loan made more than one allocation"
+        );
+        drop(sample);
+        LAST_SIZE.with(|c| c.get())
+    };
+    let phase = std::sync::Arc::new(AtomicU8::new(WARM));
+    let turn = std::sync::Arc::new(AtomicU8::new(0));
+    let warmed: Vec<_> = (0..6)
+        .map(|_| std::sync::Arc::new(AtomicU64::new(0)))
+        .collect();
+    let config_path = std::path::PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../config/default.toml"
+    ));
+    // Each thread opens its node and its stage in the group's start order,
+    // then drives it.
+    type Make = Box<
+        dyn FnOnce(
+                &vm_node::Node,
+            ) -> Box<dyn FnOnce(vm_node::Node, &AtomicU8, &AtomicU64) -> Counted>
+            + Send,
+    >;
+    let mut members: Vec<(&str, Sender, Make)> = Vec::new();
+    {
+        let (world, group) = (cfg.world(), cfg.group.clone());
+        let n = cfg.arm.joints.len();
+        members.push((
+            "servo",
+            Sender::Servo,
+            Box::new(move |node| {
+                let hw = servo_sim::Hardware::new(&world, &group, &start[..n]);
+                let s =
+                    servo_sim::stage::ServoStage::new(node, hw, n, group.period_us, false).unwrap();
+                Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, loan_size))
+            }),
+        ));
+    }
+    for k in 1..=3 {
+        let (world, group) = (cfg.world(), cfg.group.clone());
+        let sender = [Sender::Camera1, Sender::Camera2, Sender::Camera3][k - 1];
+        members.push((
+            ["camera1", "camera2", "camera3"][k - 1],
+            sender,
+            Box::new(move |node| {
+                let s =
+                    camera_sim::stage::CameraStage::new(node, &world, &group, k, false).unwrap();
+                Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, loan_size))
+            }),
+        ));
+    }
+    {
+        let group = cfg.group.clone();
+        members.push((
+            "tracker",
+            Sender::Tracker,
+            Box::new(move |node| {
+                let s = tracker::stage::TrackerStage::new(node, &group, false).unwrap();
+                Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, loan_size))
+            }),
+        ));
+    }
+    {
+        let path = config_path.clone();
+        members.push((
+            "controller",
+            Sender::Controller,
+            Box::new(move |node| {
+                let settings = som_controller::stage::Settings::load(&path).unwrap();
+                let s = som_controller::stage::RouteStage::new(node, &settings, file, None, false)
+                    .unwrap();
+                Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, loan_size))
+            }),
+        ));
+    }
+    // This thread is the supervisor: it shows the goal and watches the
+    // controller's status; its
+    // ports open first, as the supervisor's do.
+    let ipc = vm_ipc::Ipc::from_env("supervisor").unwrap();
+    let goals = ipc.publisher::<SceneGoal>(service::SCENE_GOAL).unwrap();
+    let status = ipc
+        .subscriber::<ControllerStatus>(service::CONTROLLER_STATUS)
+        .unwrap();
+    let threads: Vec<_> = members
+        .into_iter()
+        .enumerate()
+        .map(|(i, (name, sender, make))| {
+            let (phase, turn) = (phase.clone(), turn.clone());
+            let warmed = warmed[i].clone();
+            std::thread::spawn(move || {
+                while turn.load(Ordering::Acquire) != i as u8 {
+                    std::thread::sleep(std::time::Duration::from_millis(1));
+                }
+                let node = vm_node::Node::open(run, name, sender).unwrap();
+                let go = make(&node);
+                turn.fetch_add(1, Ordering::AcqRel);
+                (name, go(node, &phase, &warmed))
+            })
+        })
+        .collect();
+    let t = std::time::Instant::now();
+    while turn.load(Ordering::Acquire) < 6 {
+        assert!(t.elapsed().as_secs() < 60, "the stages did not come up");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // Counting starts once every stage has worked 300 cycles: each port's
+    // first use (a notifier's first look at its listeners allocates) is
+    // behind it. An idle arm, no goal yet.
+    while warmed.iter().any(|w| w.load(Ordering::Relaxed) < 300) {
+        assert!(t.elapsed().as_secs() < 60, "the stages did not warm up");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    phase.store(COUNTING, Ordering::Release);
+    let (mut reached, mut maps_used) = (false, Vec::new());
+    let t = std::time::Instant::now();
+    while !reached && t.elapsed().as_secs() < 30 {
+        let g = SceneGoal {
+            header: Header::new(run, Sender::Supervisor, 1, vm_ipc::now_ns()),
+            goal_m: [sc.goal_m.x, sc.goal_m.y, sc.goal_m.z],
+            goal_id: 1,
+        };
+        vm_ipc::send(&goals, g);
+        while let Ok(Some(s)) = status.receive() {
+            reached |= s.state == controller_state::REACHED;
+            if s.map != 0 && maps_used.last() != Some(&s.map) {
+                maps_used.push(s.map);
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    // A few cycles at the goal, counted too.
+    std::thread::sleep(std::time::Duration::from_millis(100));
+    phase.store(STOP, Ordering::Release);
+    let counts: Vec<_> = threads.into_iter().map(|t| t.join().unwrap()).collect();
+    drop((goals, status, ipc));
+    vm_ipc::remove_run_files(&prefix, Some(root.to_str().unwrap()));
+    eprintln!(
+        "per stage (steps, iceoryx2 loans of {loan_size} B, other allocations): {counts:?}; maps {maps_used:?}"
+    );
+    assert!(reached, "the goal was not reached; maps {maps_used:?}");
+    assert_eq!(maps_used, [2, 1], "the two-map route was not followed");
+    for (name, (steps, loans, allocs)) in counts {
+        assert!(steps > 500, "{name} stepped only {steps} times");
+        assert_eq!(
+            allocs, 0,
+            "{name}'s loop allocated {allocs} times in {steps} steps"
+        );
+        // At most three messages a step (the servo: state, cycle report,
+        // heartbeat), one loan each, and a keep-alive heartbeat now and
+        // then.
+        assert!(
+            loans <= 3 * steps + steps / 10,
+            "{name}: {loans} loans in {steps} steps"
+        );
+    }
 }

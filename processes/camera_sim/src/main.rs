@@ -3,8 +3,7 @@
 //! loaned shared-memory sample and publishes it with the tick's number
 //! (`stage.rs`).
 
-mod stage;
-
+use camera_sim::stage;
 use clap::Parser;
 use std::path::PathBuf;
 use vm_msgs::Sender;

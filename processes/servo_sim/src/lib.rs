@@ -199,3 +199,7 @@ mod tests {
         assert!(parse_pose("a,b,c,d", 4).is_err());
     }
 }
+
+/// The process's cycle: its ports, its step and its wake-up, driven by
+/// `vm_node::run` in the binary (and by the tests without a process).
+pub mod stage;

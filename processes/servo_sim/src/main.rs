@@ -2,9 +2,8 @@
 //! dynamics, ground truth and the cycle's clock. It reports every finished
 //! cycle, with all its stamps, to the supervisor.
 
-mod stage;
-
 use clap::Parser;
+use servo_sim::stage;
 use std::path::PathBuf;
 use vm_msgs::{Sender, MAX_JOINTS};
 use vm_node::{config_part, BadInput, Node};

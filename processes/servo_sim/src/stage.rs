@@ -5,7 +5,7 @@
 //! until the next deadline. A command that has not come by then is a
 //! deadline miss: the servo holds.
 
-use servo_sim::Hardware;
+use crate::Hardware;
 use vm_ipc::{now_ns, Listen, Notify, Pub, Sub};
 use vm_msgs::{
     service, CycleReport, Header, JointCommand, JointState, SceneGoal, Sender, Trace, MAX_JOINTS,

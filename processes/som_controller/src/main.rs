@@ -2,10 +2,8 @@
 //! joint count and the `[som]`, `[planner]` and `[group]` parts of the
 //! config, and links nothing of the simulator.
 
-mod learn;
-mod stage;
-
 use clap::Parser;
+use som_controller::{learn, stage};
 use std::path::PathBuf;
 use vm_msgs::Sender;
 use vm_node::{BadInput, Node};

@@ -311,3 +311,7 @@ fn scan_block(pixels: &[u8], start: usize, len: usize, acc: &mut [Acc; 2]) {
 fn scan_all(pixels: &[u8], acc: &mut [Acc; 2]) {
     scan_block(pixels, 0, SIDE * SIDE, acc);
 }
+
+/// The process's cycle: its ports, its step and its wake-up, driven by
+/// `vm_node::run` in the binary (and by the tests without a process).
+pub mod stage;

@@ -2,10 +2,9 @@
 //! the `Observation` (`stage.rs`). It reads only the `[group]` part of the
 //! config, and links neither the simulator nor the learner.
 
-mod stage;
-
 use clap::Parser;
 use std::path::PathBuf;
+use tracker::stage;
 use vm_msgs::Sender;
 use vm_node::Node;
 

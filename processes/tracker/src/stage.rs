@@ -3,7 +3,7 @@
 //! for the cycle has not arrived `frame_deadline_ratio` of the period after
 //! the servo sent the `JointState` is marked stale for that cycle.
 
-use tracker::{MarkerTracker, TrackParams};
+use crate::{MarkerTracker, TrackParams};
 use vm_config::GroupConfig;
 use vm_ipc::{now_ns, Listen, Notify, Pub, Sub};
 use vm_msgs::{
