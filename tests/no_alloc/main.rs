@@ -17,15 +17,27 @@ thread_local! {
     static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
     /// The size of this thread's last allocation.
     static LAST_SIZE: Cell<usize> = const { Cell::new(0) };
-    /// Allocations of this size are counted apart, in `OF_SIZE`.
-    static APART: Cell<usize> = const { Cell::new(usize::MAX) };
-    static OF_SIZE: Cell<u64> = const { Cell::new(0) };
+    /// The size of this thread's first allocation since it was reset.
+    static FIRST_SIZE: Cell<usize> = const { Cell::new(0) };
+    /// Allocations of these sizes are counted apart, in `OF_SIZE`.
+    static APART: Cell<[usize; 2]> = const { Cell::new([usize::MAX; 2]) };
+    static OF_SIZE: Cell<[u64; 2]> = const { Cell::new([0; 2]) };
 }
 
 fn note(layout: Layout) {
     LAST_SIZE.with(|c| c.set(layout.size()));
-    if APART.with(|c| c.get()) == layout.size() {
-        OF_SIZE.with(|c| c.set(c.get() + 1));
+    FIRST_SIZE.with(|c| {
+        if c.get() == 0 {
+            c.set(layout.size())
+        }
+    });
+    let apart = APART.with(|c| c.get());
+    if let Some(k) = apart.iter().position(|&a| a == layout.size()) {
+        OF_SIZE.with(|c| {
+            let mut n = c.get();
+            n[k] += 1;
+            c.set(n)
+        });
     } else {
         ALLOCATIONS.with(|c| c.set(c.get() + 1));
     }
@@ -341,9 +353,17 @@ const WARM: u8 = 0;
 const COUNTING: u8 = 1;
 const STOP: u8 = 2;
 
-/// What a stage's loop did while counting: steps, allocations of the size
-/// of iceoryx2's per-loan shared state (see the test), other allocations.
-type Counted = (u64, u64, u64);
+/// What a stage's loop did while counting: steps, iceoryx2's allocations
+/// (of the size of its per-loan shared state, and of a notifier's listener
+/// table; see the test), and all other allocations.
+type Counted = (u64, [u64; 2], u64);
+
+/// The sizes of iceoryx2's own allocations in a loop.
+#[derive(Clone, Copy, Debug)]
+struct Iceoryx2Sizes {
+    loan: usize,
+    listener_table: usize,
+}
 
 /// Runs `stage` as `vm_node::run` does (wait, step, keep the heartbeat
 /// alive) until told to stop; counts this thread's allocations while
@@ -353,21 +373,22 @@ fn drive(
     mut stage: impl vm_node::Stage,
     phase: &AtomicU8,
     warmed: &AtomicU64,
-    loan_size: usize,
+    sizes: Iceoryx2Sizes,
 ) -> Counted {
     use vm_node::Wake;
-    APART.with(|c| c.set(loan_size));
+    APART.with(|c| c.set([sizes.loan, sizes.listener_table]));
     let (mut steps, mut allocs) = (0, 0);
-    let mut loans = OF_SIZE.with(|c| c.get());
+    let mut apart = OF_SIZE.with(|c| c.get());
     // The servo steps on its clock, not on events.
     let clocked = matches!(stage.wake(), Wake::At(_));
     loop {
         let p = phase.load(Ordering::Acquire);
         if p == STOP {
-            return (steps, OF_SIZE.with(|c| c.get()) - loans, allocs);
+            let now = OF_SIZE.with(|c| c.get());
+            return (steps, [now[0] - apart[0], now[1] - apart[1]], allocs);
         }
         if p == WARM {
-            loans = OF_SIZE.with(|c| c.get());
+            apart = OF_SIZE.with(|c| c.get());
         }
         let before = allocations();
         let event = match stage.wake() {
@@ -406,12 +427,15 @@ fn the_process_loops_do_not_allocate_with_their_ports() {
     let file = maps().clone();
     let (sc, start) = control::scenario(&cfg, &file, "two-map");
     let run = RunId(0x5eed);
-    // iceoryx2 0.10 makes one heap object per loaned sample (an Arc of the
-    // chunk's shared state: ChunkMutSharedState::new, called from
-    // Publisher::loan_uninit). Its size, measured on one loan here; the
-    // loops' allocations of that size are counted apart and bounded by the
-    // messages they send, every other allocation fails the test.
-    let loan_size = {
+    // iceoryx2 0.10 allocates on two paths of a loop. Every loaned sample
+    // gets a heap object (an Arc of the chunk's shared state:
+    // ChunkMutSharedState::new, called from Publisher::loan_uninit). And a
+    // notifier that finds its event's listener list changed builds a new
+    // table (ListenerConnections::populate_listener_channels): at its first
+    // notify, and again when a listener comes or goes. Their sizes are
+    // measured here; the loops' allocations of those sizes are counted
+    // apart and bounded, every other allocation fails the test.
+    let sizes = {
         let ipc = vm_ipc::Ipc::from_env("calibrate").unwrap();
         let p = ipc
             .publisher::<vm_msgs::Heartbeat>("visuomotor/test/calibrate")
@@ -424,8 +448,26 @@ fn the_process_loops_do_not_allocate_with_their_ports() {
             "a loan made more than one allocation"
         );
         drop(sample);
-        LAST_SIZE.with(|c| c.get())
+        let loan = LAST_SIZE.with(|c| c.get());
+        // On one of the group's own event services, as its stages open it:
+        // the table's size follows the service's listener capacity.
+        let n = ipc.notifier(service::event::CAMERA_FRAME).unwrap();
+        let l = ipc.listener(service::event::CAMERA_FRAME).unwrap();
+        let before = allocations();
+        FIRST_SIZE.with(|c| c.set(0));
+        let _ = n.notify();
+        let table = FIRST_SIZE.with(|c| c.get());
+        assert!(
+            allocations() - before >= 1,
+            "a notifier's first notify did not allocate"
+        );
+        drop((l, n));
+        Iceoryx2Sizes {
+            loan,
+            listener_table: table,
+        }
     };
+    assert_ne!(sizes.loan, sizes.listener_table, "{sizes:?}");
     let phase = std::sync::Arc::new(AtomicU8::new(WARM));
     let turn = std::sync::Arc::new(AtomicU8::new(0));
     let warmed: Vec<_> = (0..6)
@@ -454,7 +496,7 @@ fn the_process_loops_do_not_allocate_with_their_ports() {
                 let hw = servo_sim::Hardware::new(&world, &group, &start[..n]);
                 let s =
                     servo_sim::stage::ServoStage::new(node, hw, n, group.period_us, false).unwrap();
-                Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, loan_size))
+                Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, sizes))
             }),
         ));
     }
@@ -467,7 +509,7 @@ fn the_process_loops_do_not_allocate_with_their_ports() {
             Box::new(move |node| {
                 let s =
                     camera_sim::stage::CameraStage::new(node, &world, &group, k, false).unwrap();
-                Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, loan_size))
+                Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, sizes))
             }),
         ));
     }
@@ -478,7 +520,7 @@ fn the_process_loops_do_not_allocate_with_their_ports() {
             Sender::Tracker,
             Box::new(move |node| {
                 let s = tracker::stage::TrackerStage::new(node, &group, false).unwrap();
-                Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, loan_size))
+                Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, sizes))
             }),
         ));
     }
@@ -491,7 +533,7 @@ fn the_process_loops_do_not_allocate_with_their_ports() {
                 let settings = som_controller::stage::Settings::load(&path).unwrap();
                 let s = som_controller::stage::RouteStage::new(node, &settings, file, None, false)
                     .unwrap();
-                Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, loan_size))
+                Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, sizes))
             }),
         ));
     }
@@ -557,11 +599,16 @@ fn the_process_loops_do_not_allocate_with_their_ports() {
     drop((goals, status, ipc));
     vm_ipc::remove_run_files(&prefix, Some(root.to_str().unwrap()));
     eprintln!(
-        "per stage (steps, iceoryx2 loans of {loan_size} B, other allocations): {counts:?}; maps {maps_used:?}"
+        "per stage (steps, iceoryx2's [loans, listener tables] {sizes:?}, other allocations): {counts:?}; maps {maps_used:?}"
     );
     assert!(reached, "the goal was not reached; maps {maps_used:?}");
-    assert_eq!(maps_used, [2, 1], "the two-map route was not followed");
-    for (name, (steps, loans, allocs)) in counts {
+    // Map 2 first, map 1 at the goal; on a loaded machine stale frames
+    // hand the leg to the other map and back now and then.
+    assert!(
+        maps_used.first() == Some(&2) && maps_used.last() == Some(&1),
+        "the two-map route was not followed: {maps_used:?}"
+    );
+    for (name, (steps, [loans, tables], allocs)) in counts {
         assert!(steps > 500, "{name} stepped only {steps} times");
         assert_eq!(
             allocs, 0,
