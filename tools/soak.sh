@@ -52,7 +52,7 @@ if ! cargo build --workspace --bins "${flags[@]}" -q; then
     exit 2
 fi
 bin=$(cargo test -p vm-tests --test integration --no-run "${flags[@]}" 2>&1 |
-    grep -o "target/$profile/deps/integration-[0-9a-f]*" | tail -1)
+    grep -o "([^()]*/deps/integration-[0-9a-f]*)" | tr -d '()' | tail -1)
 if [ -z "$bin" ] || [ ! -x "$bin" ]; then
     echo "soak: could not find the integration test binary" >&2
     exit 2

@@ -25,10 +25,12 @@ fn one_map_with(tag: &str, faults: &[&str]) -> (i32, String, serde_json::Value, 
 
 /// Asserts the goal, the safety and the fault table's times: the README
 /// gives 2-5 ms to detect a killed member (32 ms for a stopped one, by its
-/// heartbeat), 28-33 ms to restart it (61 ms) and 40-92 ms until it is back
-/// in the loop, in release. The bounds hold for a debug build on two loaded
-/// cores and still fail a supervisor that is 3x slower to notice or to
-/// restart. Returns the time until it was back, ms.
+/// 30 ms heartbeat deadline), 28-33 ms to restart it (61 ms) and 40-92 ms
+/// until it is back in the loop, in release. The bounds hold for a debug
+/// build on two loaded cores and still fail a supervisor that is 3x slower
+/// to notice or to restart. A stopped member is found by its heartbeat:
+/// its times count from the deadline the test runs with. Returns the time
+/// until it was back, ms.
 fn assert_recovered(r: &serde_json::Value, process: &str) -> f64 {
     assert_eq!(r["ended"], "goal reached", "{}", context(r));
     assert_eq!(r["collisions"], 0, "{r}");
@@ -45,8 +47,13 @@ fn assert_recovered(r: &serde_json::Value, process: &str) -> f64 {
         }
     }
     let f = &r["faults"][0];
-    let detected = f["detected_after_ms"].as_f64().expect("detected");
-    let restarted = f["restarted_after_ms"].as_f64().expect("restarted");
+    let by_heartbeat = f["fault"].as_str().unwrap().starts_with("stop:");
+    let wait = match by_heartbeat {
+        true => r["heartbeat_deadline_ms"].as_f64().unwrap(),
+        false => 0.0,
+    };
+    let detected = f["detected_after_ms"].as_f64().expect("detected") - wait;
+    let restarted = f["restarted_after_ms"].as_f64().expect("restarted") - wait;
     assert!(
         detected <= 100.0,
         "{process}: detected after {detected} ms: {f}"
@@ -137,7 +144,8 @@ fn a_stopped_tracker_is_found_by_its_heartbeat_and_replaced() {
     let f = &r["faults"][0];
     let deadline = r["heartbeat_deadline_ms"].as_f64().unwrap();
     let detected = f["detected_after_ms"].as_f64().unwrap();
-    // Found by the missing heartbeats, not by an exit: at the deadline.
+    // Found by the missing heartbeats, not by an exit: at the deadline
+    // (counted from the last heartbeat, sent within 5 ms before the stop).
     assert!(
         detected >= deadline - 6.0,
         "a stopped member detected after {detected} ms, before its deadline"

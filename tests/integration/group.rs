@@ -86,6 +86,14 @@ pub fn assert_no_restarts(r: &serde_json::Value) {
     }
 }
 
+/// The heartbeat deadline of the group tests, ms. The product's default is
+/// 30 ms, for a machine whose cores the group has. On a shared 2-vCPU VM
+/// under load the whole machine stops for tens of milliseconds now and then
+/// (17-919 ms were measured beside a CPU hog), and one vCPU alone stops
+/// for 30 ms and more: a member held up that long is not hung. The tests
+/// that time a hang verdict compare it with this deadline.
+pub const HEARTBEAT_DEADLINE_MS: &str = "250";
+
 /// One isolated run of the group.
 pub struct Isolated {
     pub prefix: String,
@@ -137,6 +145,8 @@ impl Isolated {
                 self.report_path().to_str().unwrap(),
                 "--quiet",
                 "--no-figures",
+                "--heartbeat-deadline-ms",
+                HEARTBEAT_DEADLINE_MS,
             ])
             .current_dir(repo());
         cmd
@@ -561,9 +571,10 @@ fn a_hung_member_is_detected_by_its_heartbeat_and_restarted() {
         .unwrap()
         .parse()
         .unwrap();
-    // The deadline (30 ms) and one pass of the watch (2 ms apart).
+    // At the deadline, within a few passes of the watch (2 ms apart).
+    let deadline = r["heartbeat_deadline_ms"].as_f64().unwrap();
     assert!(
-        silent_ms <= 50.0,
+        silent_ms >= deadline && silent_ms <= deadline + 50.0,
         "detected after {silent_ms} ms of silence: {}",
         context(&r)
     );

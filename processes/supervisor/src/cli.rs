@@ -72,6 +72,12 @@ pub struct RunArgs {
     /// Cycle period, µs (overrides group.period_us).
     #[arg(long)]
     period_us: Option<u64>,
+    /// A member silent this long is hung, ms (overrides
+    /// group.heartbeat_deadline_ms). On a shared or virtual machine under
+    /// load, members can be held up for tens of milliseconds without being
+    /// hung; raise it there.
+    #[arg(long)]
+    heartbeat_deadline_ms: Option<u64>,
     /// Print only the report's summary line.
     #[arg(long, short)]
     quiet: bool,
@@ -124,6 +130,7 @@ impl RunArgs {
             bare: self.bare,
             seed: self.seed,
             period_us: self.period_us,
+            heartbeat_deadline_ms: self.heartbeat_deadline_ms,
             verbose: !self.quiet,
             figures: (!self.no_figures && !self.bare).then_some(self.figures),
             learn_targets: self.learn_targets,

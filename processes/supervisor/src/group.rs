@@ -4,7 +4,7 @@
 //! them out.
 
 use crate::launch::Launch;
-use crate::policy::{self, AfterLoss, Liveness, Policy};
+use crate::policy::{self, AfterLoss, Liveness, Policy, Watch};
 use std::collections::VecDeque;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -36,6 +36,9 @@ pub enum EventKind {
     GaveUp,
     /// A fault was injected into it (`--inject`).
     Injected,
+    /// The supervisor itself was held up past half the heartbeat deadline
+    /// (then no member is judged on the silence it slept through).
+    Stalled,
 }
 
 /// What happened to a member, for the report.
@@ -94,6 +97,7 @@ pub struct Group {
     env: Vec<(String, String)>,
     policy: Policy,
     t0: Instant,
+    watch: Watch,
     /// What happened.
     pub events: Vec<Event>,
 }
@@ -133,6 +137,7 @@ impl Group {
             env,
             policy,
             t0: now,
+            watch: Watch::new(now),
             events: Vec::new(),
         })
     }
@@ -215,6 +220,17 @@ impl Group {
         mut before_restart: impl FnMut(Sender, &mut Launch),
     ) -> anyhow::Result<()> {
         let now = Instant::now();
+        if let Some(stall) = self.watch.pass(&self.policy, now) {
+            let ms = stall.as_millis();
+            // Not the first pass (the start-up has its own timeouts).
+            if self.members.iter().any(|m| m.live.ready()) {
+                self.event(
+                    "supervisor",
+                    EventKind::Stalled,
+                    format!("held up {ms} ms; silence counts from now"),
+                );
+            }
+        }
         for i in 0..self.members.len() {
             if let Some((what, detail)) = self.check(i, now) {
                 self.lost(i, what, detail, now)?;
@@ -242,7 +258,7 @@ impl Group {
             Ok(Some(status)) => (EventKind::Exited, status.to_string()),
             Err(e) => (EventKind::Exited, e.to_string()),
             Ok(None) => {
-                let silent = m.live.hung(&p, now)?;
+                let silent = m.live.hung(&p, now, self.watch.awake_since())?;
                 kill_group(child.id(), libc::SIGKILL);
                 let _ = child.wait();
                 let detail = format!("silent for {} ms, killed", silent.as_millis());

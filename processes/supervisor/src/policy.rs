@@ -144,10 +144,52 @@ impl Liveness {
     }
 
     /// Its silence, if it is hung at `now` under `p` ([`hung`]), with the
-    /// start-up grace counted from when it became ready.
-    pub fn hung(&self, p: &Policy, now: Instant) -> Option<Duration> {
+    /// start-up grace counted from when it became ready. Silence is counted
+    /// only from `awake_since`, when the supervisor last resumed after a
+    /// stall of its own ([`Watch`]): what it slept through is no evidence.
+    pub fn hung(&self, p: &Policy, now: Instant, awake_since: Instant) -> Option<Duration> {
         let since = self.ready_at.unwrap_or(self.started);
-        hung(p, self.ready(), since, self.last_seen, now)
+        hung(p, self.ready(), since, self.last_seen.max(awake_since), now)
+    }
+}
+
+/// The supervisor's own liveness: when its watch last ran, and since when
+/// it has been awake. A supervisor held up for longer than half a
+/// heartbeat deadline (a virtual machine's vCPUs descheduled, every
+/// real-time task throttled) wakes to find every member silent, though
+/// they were held up with it: on a shared 2-vCPU VM under load, whole-VM
+/// stalls of 17-919 ms were measured, and the supervisor killed all six
+/// members after one of them. After such a stall, each member gets a full
+/// deadline from the supervisor's wake-up to be heard again.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Watch {
+    last_pass: Instant,
+    awake_since: Instant,
+}
+
+impl Watch {
+    /// A watch that starts at `now`.
+    pub fn new(now: Instant) -> Self {
+        Self {
+            last_pass: now,
+            awake_since: now,
+        }
+    }
+
+    /// A pass of the watch at `now`; the stall it ended, if it was held up
+    /// past half the deadline.
+    pub fn pass(&mut self, p: &Policy, now: Instant) -> Option<Duration> {
+        let gap = now.saturating_duration_since(self.last_pass);
+        self.last_pass = now;
+        (gap > p.heartbeat_deadline / 2).then(|| {
+            self.awake_since = now;
+            gap
+        })
+    }
+
+    /// Since when silence counts.
+    pub fn awake_since(&self) -> Instant {
+        self.awake_since
     }
 }
 
@@ -240,22 +282,60 @@ mod tests {
         let t0 = Instant::now();
         let mut m = Liveness::new(t0);
         assert!(!m.ready());
-        assert_eq!(m.hung(&p, t0 + 1_999 * MS), None, "not ready yet");
+        assert_eq!(m.hung(&p, t0 + 1_999 * MS, t0), None, "not ready yet");
         m.heard(t0 + 2_000 * MS);
         assert!(m.ready());
-        assert_eq!(m.hung(&p, t0 + 2_100 * MS), None, "within the grace");
+        assert_eq!(m.hung(&p, t0 + 2_100 * MS, t0), None, "within the grace");
         m.heard(t0 + 2_150 * MS);
         assert_eq!(m.max_gap(), 150 * MS);
         // Past the grace the plain deadline holds.
         m.heard(t0 + 2_400 * MS);
-        assert_eq!(m.hung(&p, t0 + 2_430 * MS), None);
-        assert_eq!(m.hung(&p, t0 + 2_431 * MS), Some(31 * MS));
+        assert_eq!(m.hung(&p, t0 + 2_430 * MS, t0), None);
+        assert_eq!(m.hung(&p, t0 + 2_431 * MS, t0), Some(31 * MS));
         // A heartbeat of the killed instance does not make the new one
         // ready; the longest gap is kept over instances.
         m.restarted(t0 + 3_000 * MS);
         m.heard(t0 + 2_999 * MS);
         assert!(!m.ready());
         assert_eq!(m.max_gap(), 250 * MS);
+    }
+
+    #[test]
+    fn silence_the_supervisor_slept_through_is_no_evidence() {
+        let p = policy();
+        let t0 = Instant::now();
+        let mut m = Liveness::new(t0);
+        m.heard(t0);
+        m.heard(t0 + 1_000 * MS);
+        let mut w = Watch::new(t0);
+        assert_eq!(
+            w.pass(&p, t0 + 1_000 * MS),
+            Some(1_000 * MS),
+            "first pass after a second"
+        );
+        // Passes 2 ms apart: no stall, silence counts.
+        for k in 1..=5 {
+            assert_eq!(w.pass(&p, t0 + (1_000 + 2 * k) * MS), None);
+        }
+        // The whole machine stops for 900 ms, the supervisor with it. It
+        // wakes first: the member is 900 ms silent, but not hung.
+        let wake = t0 + 1_910 * MS;
+        assert_eq!(w.pass(&p, wake), Some(900 * MS));
+        assert_eq!(m.hung(&p, wake, w.awake_since()), None);
+        // Heard again in time: alive.
+        m.heard(wake + 3 * MS);
+        assert_eq!(m.hung(&p, wake + 20 * MS, w.awake_since()), None);
+        // A member that stays silent a full deadline after the wake-up is
+        // hung (counted from the wake-up, not from its last heartbeat).
+        let mut dead = Liveness::new(t0);
+        dead.heard(t0 + 1_000 * MS);
+        assert_eq!(dead.hung(&p, wake + 30 * MS, w.awake_since()), None);
+        assert_eq!(
+            dead.hung(&p, wake + 31 * MS, w.awake_since()),
+            Some(31 * MS)
+        );
+        // Without the rule, the wake-up would have killed both.
+        assert!(dead.hung(&p, wake, t0).is_some());
     }
 
     #[test]

@@ -53,6 +53,8 @@ pub struct RunOptions {
     pub seed: u64,
     /// Override of the config's cycle period, µs.
     pub period_us: Option<u64>,
+    /// Override of the config's heartbeat deadline, ms.
+    pub heartbeat_deadline_ms: Option<u64>,
     /// Print progress.
     pub verbose: bool,
     /// Write the trajectory figures here.
@@ -260,6 +262,13 @@ impl<'a> Session<'a> {
                 return Err(BadInput(format!("--period-us {p}: must be in [100, 100000]")).into());
             }
             cfg.group.period_us = p;
+        }
+        if let Some(d) = opts.heartbeat_deadline_ms {
+            if !(5..=60_000).contains(&d) {
+                let e = format!("--heartbeat-deadline-ms {d}: must be in [5, 60000]");
+                return Err(BadInput(e).into());
+            }
+            cfg.group.heartbeat_deadline_ms = d;
         }
         let scenario = Scenario::resolve(&opts.scenario, &cfg)?;
         let learning = scenario.is_learning();
