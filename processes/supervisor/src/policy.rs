@@ -163,24 +163,25 @@ impl Liveness {
 /// deadline from the supervisor's wake-up to be heard again.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Watch {
-    last_pass: Instant,
+    last_pass: Option<Instant>,
     awake_since: Instant,
 }
 
 impl Watch {
-    /// A watch that starts at `now`.
+    /// A watch made at `now`, before its first pass.
     pub fn new(now: Instant) -> Self {
         Self {
-            last_pass: now,
+            last_pass: None,
             awake_since: now,
         }
     }
 
     /// A pass of the watch at `now`; the stall it ended, if it was held up
-    /// past half the deadline.
+    /// past half the deadline since the pass before (the first pass, after
+    /// the start-up, ends none).
     pub fn pass(&mut self, p: &Policy, now: Instant) -> Option<Duration> {
-        let gap = now.saturating_duration_since(self.last_pass);
-        self.last_pass = now;
+        let gap = now.saturating_duration_since(self.last_pass.unwrap_or(now));
+        self.last_pass = Some(now);
         (gap > p.heartbeat_deadline / 2).then(|| {
             self.awake_since = now;
             gap
@@ -310,8 +311,8 @@ mod tests {
         let mut w = Watch::new(t0);
         assert_eq!(
             w.pass(&p, t0 + 1_000 * MS),
-            Some(1_000 * MS),
-            "first pass after a second"
+            None,
+            "the first pass follows the start-up"
         );
         // Passes 2 ms apart: no stall, silence counts.
         for k in 1..=5 {
