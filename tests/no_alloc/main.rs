@@ -621,5 +621,12 @@ fn the_process_loops_do_not_allocate_with_their_ports() {
             loans <= 3 * steps + steps / 10,
             "{name}: {loans} loans in {steps} steps"
         );
+        // No port comes or goes while counting, yet a notifier rebuilt its
+        // table once in about 1 of 4 runs on a loaded machine: bounded,
+        // not per cycle.
+        assert!(
+            tables <= 2,
+            "{name}: {tables} listener tables in {steps} steps"
+        );
     }
 }
