@@ -65,7 +65,7 @@ fn assert_recovered(r: &serde_json::Value, process: &str) -> f64 {
     assert!(restarted >= detected, "{f}");
     let back = f["recovered_after_ms"]
         .as_f64()
-        .unwrap_or_else(|| panic!("{process} never came back: {f}"));
+        .unwrap_or_else(|| panic!("{process} never came back: {f}; {}", context(r)));
     assert!(back >= restarted, "{f}");
     back
 }

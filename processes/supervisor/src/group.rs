@@ -235,14 +235,25 @@ impl Group {
             if let Some((what, detail)) = self.check(i, now) {
                 self.lost(i, what, detail, now)?;
             }
-            if self.members[i].restart_due.is_some_and(|t| now >= t) {
+            if let Some(due) = self.members[i].restart_due.filter(|&t| now >= t) {
                 let m = &mut self.members[i];
                 m.restart_due = None;
                 m.restarts_at.push_back(now);
                 m.restarts += 1;
+                let late = now.saturating_duration_since(due);
+                let t = Instant::now();
                 before_restart(m.sender, &mut self.launch);
+                let prepared = t.elapsed();
                 self.spawn(i)?;
-                let detail = format!("restart {}", self.members[i].restarts);
+                let spawned = t.elapsed() - prepared;
+                // Where a slow restart spent its time.
+                let detail = format!(
+                    "restart {} ({} ms after it was due, clean-up {} ms, spawn {} ms)",
+                    self.members[i].restarts,
+                    late.as_millis(),
+                    prepared.as_millis(),
+                    spawned.as_millis()
+                );
                 self.event(self.members[i].name, EventKind::Restarted, detail);
             }
         }
