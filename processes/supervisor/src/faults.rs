@@ -137,6 +137,10 @@ pub struct FaultReport {
     pub map_before: u32,
     /// The map switched to, if there was a switch.
     pub map_after: Option<u32>,
+    /// How long the supervisor itself stood still (a stalled machine)
+    /// between the injection and the restart, ms: the restart's time
+    /// includes it.
+    pub supervisor_stalled_ms: f64,
     /// For the servo: the largest joint difference between the arm's last
     /// pose before the fault and the restarted servo's first, degrees (a
     /// servo restarted at its default pose would jump tens of degrees).
@@ -185,6 +189,7 @@ impl FaultTracker {
                     map_before: 0,
                     map_after: None,
                     servo_pose_jump_deg: None,
+                    supervisor_stalled_ms: 0.0,
                 },
             })
             .collect();
@@ -274,6 +279,15 @@ impl FaultTracker {
         let r = &mut p.report;
         r.detected_after_ms = after(EventKind::Exited).or_else(|| after(EventKind::Hung));
         r.restarted_after_ms = after(EventKind::Restarted);
+        let until = r
+            .restarted_after_ms
+            .map_or(f64::INFINITY, |ms| t_inj + ms * 1e-3);
+        r.supervisor_stalled_ms = group
+            .stalls
+            .iter()
+            .filter(|(end, _)| *end >= t_inj && *end <= until)
+            .map(|(_, ms)| ms)
+            .sum();
         let cam = p.fault.camera();
         if let Some(c) = cam {
             // Counted from the first cycle that began after the kill (that

@@ -100,6 +100,9 @@ pub struct Group {
     watch: Watch,
     /// What happened.
     pub events: Vec<Event>,
+    /// The supervisor's own stalls: when each ended (s since the group was
+    /// made) and how long it was, ms.
+    pub stalls: Vec<(f64, f64)>,
 }
 
 impl Group {
@@ -139,6 +142,7 @@ impl Group {
             t0: now,
             watch: Watch::new(now),
             events: Vec::new(),
+            stalls: Vec::new(),
         })
     }
 
@@ -222,6 +226,10 @@ impl Group {
         let now = Instant::now();
         if let Some(stall) = self.watch.pass(&self.policy, now) {
             let ms = stall.as_millis();
+            if self.stalls.len() < 1024 {
+                self.stalls
+                    .push((self.elapsed_s(), stall.as_secs_f64() * 1e3));
+            }
             // Not the first pass (the start-up has its own timeouts).
             if self.members.iter().any(|m| m.live.ready()) {
                 self.event(
