@@ -230,7 +230,7 @@ impl Group {
                 self.stalls
                     .push((self.elapsed_s(), stall.as_secs_f64() * 1e3));
             }
-            // Not the first pass (the start-up has its own timeouts).
+            // While no member is ready only the ready timeout counts.
             if self.members.iter().any(|m| m.live.ready()) {
                 self.event(
                     "supervisor",
