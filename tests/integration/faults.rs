@@ -24,8 +24,8 @@ fn one_map_with(tag: &str, faults: &[&str]) -> (i32, String, serde_json::Value, 
 }
 
 /// Asserts the goal, the safety and the fault table's times: the README
-/// gives 2-5 ms to detect a killed member (32 ms for a stopped one, by its
-/// 30 ms heartbeat deadline), 28-33 ms to restart it (61 ms) and 40-92 ms
+/// gives 2-5 ms to detect a killed member (102 ms for a stopped one, by its
+/// 100 ms heartbeat deadline), 28-33 ms to restart it (130 ms) and 40-92 ms
 /// until it is back in the loop, in release. The bounds hold for a debug
 /// build on two loaded cores and still fail a supervisor that is 3x slower
 /// to notice or to restart. A stopped member is found by its heartbeat:

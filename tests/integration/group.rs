@@ -87,7 +87,7 @@ pub fn assert_no_restarts(r: &serde_json::Value) {
 }
 
 /// The heartbeat deadline of the group tests, ms. The product's default is
-/// 30 ms, for a machine whose cores the group has. On a shared 2-vCPU VM
+/// 100 ms (30 ms on a machine whose cores the group has to itself). On a shared 2-vCPU VM
 /// under load the whole machine stops for tens of milliseconds now and then
 /// (17-919 ms were measured beside a CPU hog), and one vCPU alone stops
 /// for 30 ms and more: a member held up that long is not hung. The tests

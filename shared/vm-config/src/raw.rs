@@ -64,7 +64,7 @@ impl Default for RawGroup {
             controller_settle_deg: 0.02,
             goal_change_px: 3.0,
             goal_settle_cycles: 15,
-            heartbeat_deadline_ms: 30,
+            heartbeat_deadline_ms: 100,
             ready_timeout_s: 20.0,
             stop_grace_ms: 500,
             restart_backoff_ms: [20, 1000],
