@@ -79,6 +79,16 @@ pub fn context(r: &serde_json::Value) -> String {
     )
 }
 
+/// Whether the members ran under `SCHED_FIFO`. The tight timing bounds of
+/// the tests hold only then. Run by a user who may not use it (CI may), the
+/// members compete with everything else for the CPU: as a normal user in
+/// debug, every cycle-timing bound failed now and then beside a CPU hog, and
+/// the hop counts even without one. Those tests then take looser bounds,
+/// each named where it is used.
+pub fn realtime(r: &serde_json::Value) -> bool {
+    r["realtime_priority"].as_u64().unwrap_or(0) > 0
+}
+
 /// Asserts that no member was restarted, with the context if one was.
 pub fn assert_no_restarts(r: &serde_json::Value) {
     for (p, n) in r["restarts"].as_object().expect("a report").iter() {
@@ -281,14 +291,26 @@ fn the_group_starts_runs_and_stops_leaving_nothing_behind() {
     assert_no_restarts(&r);
     // Every cycle closed: each one's command counted, late or not.
     let e2e = &r["e2e_latency_us"];
-    assert!(e2e["count"].as_u64().unwrap() >= cycles * 9 / 10, "{e2e}");
+    // Cycles whose hops were all in time: 90 % under SCHED_FIFO, half
+    // without (90.0 % was seen as a normal user beside the other tests).
+    let share = if realtime(&r) { 9 } else { 5 };
+    assert!(
+        e2e["count"].as_u64().unwrap() >= cycles * share / 10,
+        "{e2e}"
+    );
     // The README gives 0.15-0.23 % misses at 1 kHz in release on an idle
     // machine. A debug build beside a second group on two loaded cores
     // misses more; 5 % still tells a loop that keeps its period from one
     // that does not (a stage slower than the period misses every cycle).
+    // Without SCHED_FIFO (not root) the members compete with the load:
+    // 6.6-9.9 % were measured beside a CPU hog on each core, so 25 % there.
     let misses = r["deadline_miss_rate"].as_f64().unwrap();
+    let bound = match r["realtime_priority"].as_u64() {
+        Some(0) => 0.25,
+        _ => 0.05,
+    };
     assert!(
-        misses <= 0.05,
+        misses <= bound,
         "{:.2} % misses: {}",
         100.0 * misses,
         context(&r)
@@ -301,7 +323,7 @@ fn the_group_starts_runs_and_stops_leaving_nothing_behind() {
     ] {
         let h = &r["hops"][hop];
         assert!(
-            h["count"].as_u64().unwrap() >= cycles * 9 / 10,
+            h["count"].as_u64().unwrap() >= cycles * share / 10,
             "{hop}: {h}"
         );
     }
@@ -344,7 +366,16 @@ fn the_two_map_scenario_through_the_group_reaches_the_goal_without_collision() {
     assert!(clear_mm >= 45.0, "min clearance {clear_mm:.1} mm");
     let err_px = r["final_error_px"].as_f64().unwrap();
     assert!(err_px <= 0.01, "final error {err_px} px");
-    assert_eq!(r["maps_used"], serde_json::json!([2, 1]), "{r}");
+    if realtime(&r) {
+        assert_eq!(r["maps_used"], serde_json::json!([2, 1]), "{r}");
+    } else {
+        // Stale frames may hand a leg to the other map and back.
+        let used = r["maps_used"].as_array().unwrap();
+        assert!(
+            used.first() == Some(&2.into()) && used.last() == Some(&1.into()),
+            "{r}"
+        );
+    }
     assert!(r["changeovers"].as_u64().unwrap() >= 1, "{r}");
     let jump = r["max_joint_jump_deg_at_changeover"].as_f64().unwrap();
     assert!(jump <= 1.0, "changeover jump {jump} deg");
@@ -458,9 +489,15 @@ fn the_maps_learn_online_through_the_group() {
         l["mean_error_px"], l["mean_error_px_feedback"], l["map_agreement_median_deg"], r["collisions"]
     );
     let mean = l["mean_error_px"].as_f64().unwrap();
-    assert!(mean <= 12.0, "mean error {mean} px: {l}");
+    // Without SCHED_FIFO, beside a CPU hog, 4.4 px after feedback was seen.
+    let (mean_px, fb_px) = if realtime(&r) {
+        (12.0, 4.0)
+    } else {
+        (15.0, 6.0)
+    };
+    assert!(mean <= mean_px, "mean error {mean} px: {l}");
     let fb = l["mean_error_px_feedback"].as_f64().unwrap();
-    assert!(fb <= 4.0, "after feedback {fb} px: {l}");
+    assert!(fb <= fb_px, "after feedback {fb} px: {l}");
     // At 1,000 targets the maps still collide on a few test targets (2 of
     // 80 seen); the full 15,000 give 0 (README).
     assert_no_restarts(&r);
