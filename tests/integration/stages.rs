@@ -125,11 +125,13 @@ fn the_controller_step_follows_the_two_map_route_without_collision() {
         let ee = cell.arm().end_effector(&theta);
         let mut joint_rad = [0.0; vm_cell::MAX_JOINTS];
         joint_rad[..n].copy_from_slice(&theta);
+        let target = cell.see_point(sc.goal_m);
         let step = ctl.step(&Sensed {
             end_effector: cell.see_point(ee),
-            target: cell.see_point(sc.goal_m),
+            target,
             joint_rad,
             fresh: [true; 3],
+            target_any: target,
         });
         if let Some(request) = step.request {
             planner
@@ -145,7 +147,7 @@ fn the_controller_step_follows_the_two_map_route_without_collision() {
                 "planning failed: {:?}",
                 done.result.err()
             );
-            ctl.on_route(done.id, done.result.map_err(|_| ()));
+            ctl.on_route(done.id, done.result.map_err(|e| e.why));
         }
         if step.map != 0 && maps_used.last() != Some(&step.map) {
             maps_used.push(step.map);
@@ -219,6 +221,7 @@ impl OneMap {
             target,
             joint_rad: self.theta,
             fresh: stale.map(|s| !s),
+            target_any: target,
         }
     }
 
@@ -238,7 +241,7 @@ impl OneMap {
             .unwrap();
         let done = self.planner.done.recv().unwrap();
         assert!(done.result.is_ok(), "{:?}", done.result.err());
-        self.ctl.on_route(done.id, done.result.map_err(|_| ()));
+        self.ctl.on_route(done.id, done.result.map_err(|e| e.why));
     }
 
     /// `cycles` cycles with `s`, planning when asked; the arm follows the

@@ -276,11 +276,13 @@ impl Drive {
                 target: self.cell.see_point(self.goal),
                 joint_rad: self.theta,
                 fresh: stale.map(|s| !s),
+                target_any: [None; 3],
             };
             for (c, _) in stale.iter().enumerate().filter(|(_, &st)| st) {
                 s.end_effector[c] = None;
                 s.target[c] = None;
             }
+            s.target_any = s.target;
             let step = self.ctl.step(&s);
             if let Some(request) = step.request {
                 let job = PlanJob::Plan {
@@ -297,7 +299,7 @@ impl Drive {
                         Err(_) => std::thread::yield_now(),
                     }
                 };
-                let old = self.ctl.on_route(done.id, done.result.map_err(|_| ()));
+                let old = self.ctl.on_route(done.id, done.result.map_err(|e| e.why));
                 // The stage hands the old route back to the planner thread
                 // to drop; here it is only forgotten.
                 std::mem::forget(old);

@@ -9,13 +9,15 @@ use crate::learn::LearnLoop;
 use std::sync::Arc;
 use vm_cell::{Sighting, MAX_JOINTS, NUM_CAMERAS};
 use vm_control::{
-    Controller, FrameHandoff, Mode, PlanJob, PlannerConfig, PlannerThread, RouteContext, Sensed,
+    Controller, FrameHandoff, Hold, Mode, PlanJob, PlannerConfig, PlannerThread, RouteContext,
+    Sensed,
 };
 use vm_ipc::{now_ns, Listen, Notify, Pub, Sub};
 use vm_mapfile::MapFile;
 use vm_msgs::{
-    controller_state as cs, pixel, service, CameraFrame, ControllerStatus, Header, JointCommand,
-    JointState, MarkerSighting, Observation, RunId, Sender, FRAME_PIXELS, FRAME_SIDE_PX,
+    controller_state as cs, hold_reason as hr, pixel, service, CameraFrame, ControllerStatus,
+    Header, JointCommand, JointState, MarkerSighting, Observation, RunId, Sender, FRAME_PIXELS,
+    FRAME_SIDE_PX,
 };
 use vm_node::{config_part, BadInput, Node, Stage, Wake, KEEP_ALIVE_NS};
 use vm_planner::Mask;
@@ -33,6 +35,10 @@ pub struct Settings {
     pub planner: PlannerConfig,
     /// `[group]`.
     pub group: vm_config::GroupConfig,
+    /// The cell's fingerprint (hashes of the sections, not their values:
+    /// the controller checks a map file against it and learns nothing of
+    /// the arm or the cameras from it).
+    pub cell: vm_config::CellFingerprint,
 }
 
 impl Settings {
@@ -45,14 +51,24 @@ impl Settings {
             som: config_part(SomConfig::from_document(&doc, n))?,
             planner: config_part(PlannerConfig::from_document(&doc))?,
             group: vm_node::load_group(&doc)?,
+            cell: doc.cell_fingerprint(),
         })
     }
 }
 
-/// The map file at `path`, for an arm of `n` joints (bad input otherwise).
-pub fn load_maps(path: &std::path::Path, n: usize) -> anyhow::Result<MapFile> {
+/// The map file at `path`, for an arm of `n` joints and trained on the
+/// cell `cell` unless `other_cell` allows another (bad input otherwise).
+pub fn load_maps(
+    path: &std::path::Path,
+    n: usize,
+    cell: &vm_config::CellFingerprint,
+    other_cell: bool,
+) -> anyhow::Result<MapFile> {
     let file =
         MapFile::load(path).map_err(|e| BadInput(format!("map file {}: {e}", path.display())))?;
+    if let (Some(why), false) = (file.other_cell(cell), other_cell) {
+        return Err(BadInput(format!("map file {} {why}", path.display())).into());
+    }
     if file.maps[0].n_joints() != n {
         let k = file.maps[0].n_joints();
         let e = format!(
@@ -78,6 +94,106 @@ fn mode_code(m: Mode) -> u32 {
         Mode::Reached => cs::REACHED,
         Mode::Holding => cs::HOLDING,
         Mode::Failed => cs::FAILED,
+    }
+}
+
+fn hold_code(h: Hold) -> u32 {
+    match h {
+        Hold::None => hr::NONE,
+        Hold::NoGoal => hr::NO_GOAL,
+        Hold::GoalSettling => hr::GOAL_SETTLING,
+        Hold::GoalUnseen => hr::GOAL_UNSEEN,
+        Hold::EndEffectorUnseen => hr::END_EFFECTOR_UNSEEN,
+        Hold::NoRoute => hr::NO_ROUTE,
+        Hold::PlanFailed => hr::PLAN_FAILED,
+        Hold::CameraStale => hr::CAMERA_STALE,
+    }
+}
+
+/// What the log says when the controller's state changes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Change {
+    mode: Mode,
+    hold: Hold,
+    stale: u32,
+    map: u32,
+}
+
+/// A state is logged once it has lasted this many cycles: a frame that
+/// missed its deadline holds the command for a cycle, and that is noise,
+/// not news (the report counts it).
+const LOG_AFTER_CYCLES: u32 = 10;
+
+/// Logs each change of the controller's mode, hold reason or stale
+/// cameras at info, on a thread of its own: the cycle thread only hands
+/// the change over (a bounded channel, no allocation, never waits; a change
+/// is dropped when the channel is full).
+struct ChangeLog {
+    tx: Option<crossbeam_channel::Sender<Change>>,
+    logged: Option<Change>,
+    /// A change not logged yet, and the cycles it has lasted.
+    next: Option<(Change, u32)>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl ChangeLog {
+    fn spawn() -> Self {
+        let (tx, rx) = crossbeam_channel::bounded::<Change>(64);
+        let handle = std::thread::Builder::new()
+            .name("status-log".into())
+            .spawn(move || {
+                vm_control::normal_scheduling();
+                for c in rx {
+                    let stale: Vec<String> = (0..NUM_CAMERAS)
+                        .filter(|k| c.stale & (1 << k) != 0)
+                        .map(|k| (k + 1).to_string())
+                        .collect();
+                    let stale = if stale.is_empty() {
+                        String::new()
+                    } else {
+                        format!(", stale camera(s) {}", stale.join(", "))
+                    };
+                    match c.hold {
+                        Hold::None => tracing::info!("{:?} (map {}){stale}", c.mode, c.map),
+                        h => tracing::info!("{:?}: {}{stale}", c.mode, h.as_str()),
+                    }
+                }
+            })
+            .ok();
+        Self {
+            tx: handle.is_some().then_some(tx),
+            logged: None,
+            next: None,
+            handle,
+        }
+    }
+
+    fn note(&mut self, c: Change) {
+        if self.logged == Some(c) {
+            self.next = None;
+            return;
+        }
+        let n = match self.next {
+            Some((p, n)) if p == c => n + 1,
+            _ => 1,
+        };
+        self.next = Some((c, n));
+        if n >= LOG_AFTER_CYCLES {
+            self.logged = Some(c);
+            self.next = None;
+            if let Some(tx) = &self.tx {
+                let _ = tx.try_send(c);
+            }
+        }
+    }
+}
+
+impl Drop for ChangeLog {
+    fn drop(&mut self) {
+        self.tx = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
     }
 }
 
@@ -189,6 +305,7 @@ pub struct RouteStage {
     handoff: FrameHandoff,
     last_plan_ms: f64,
     bare: bool,
+    log: ChangeLog,
 }
 
 impl RouteStage {
@@ -223,6 +340,7 @@ impl RouteStage {
             handoff: FrameHandoff::new(FRAME_PIXELS),
             last_plan_ms: 0.0,
             bare,
+            log: ChangeLog::spawn(),
         })
     }
 
@@ -230,13 +348,12 @@ impl RouteStage {
     fn take_routes(&mut self) {
         while let Ok(d) = self.planner.done.try_recv() {
             self.last_plan_ms = d.ms;
-            if let Err(e) = &d.result {
-                tracing::warn!("planning failed: {e}");
-            }
             if let Some(f) = d.frames {
                 self.handoff.returned(f);
             }
-            if let Some(old) = self.controller.on_route(d.id, d.result.map_err(|_| ())) {
+            // The planner thread has logged the error; the cycle takes its
+            // kind.
+            if let Some(old) = self.controller.on_route(d.id, d.result.map_err(|e| e.why)) {
                 let _ = self.planner.jobs.try_send(PlanJob::Drop(old));
             }
         }
@@ -302,6 +419,13 @@ impl Stage for RouteStage {
             target: std::array::from_fn(|c| usable(c, &obs.target[c])),
             joint_rad: js.joint_rad,
             fresh: obs.stale.map(|s| s == 0),
+            target_any: std::array::from_fn(|c| {
+                if obs.stale[c] != 0 {
+                    None
+                } else {
+                    obs.target[c].any()
+                }
+            }),
         };
         let step = self.controller.step(&sensed);
         if let Some(request) = step.request {
@@ -317,8 +441,22 @@ impl Stage for RouteStage {
             last_plan_ms: self.last_plan_ms,
             changeover_jump_rad: self.controller.last_changeover_jump_rad(),
             map_switches: self.controller.map_switches(),
+            hold: hold_code(step.hold),
+            stale_cameras: (0..NUM_CAMERAS)
+                .filter(|&c| obs.stale[c] != 0)
+                .fold(0, |m, c| m | 1 << c),
             ..status(mode_code(step.mode), step.map)
         };
+        self.log.note(Change {
+            mode: step.mode,
+            hold: step.hold,
+            stale: if step.hold == Hold::CameraStale {
+                s.stale_cameras
+            } else {
+                0
+            },
+            map: step.map,
+        });
         self.io.answer(node, &obs, t_in, step.joint_rad, s);
         Ok(())
     }

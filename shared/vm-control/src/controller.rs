@@ -12,7 +12,7 @@
 //! stale camera, a hidden marker) the command freezes: no motion from stale
 //! data.
 
-use crate::route::{Route, TOP};
+use crate::route::{Failure, Route, TOP};
 use std::sync::Arc;
 use vm_cell::{Sighting, MAX_JOINTS, NUM_CAMERAS};
 use vm_som::{InVec, JointVec, Map, OutputParams, Ranking};
@@ -36,6 +36,56 @@ pub enum Mode {
     Holding,
     /// No route could be planned; command frozen.
     Failed,
+}
+
+/// Why the controller holds its command, reported with its [`Mode`]: every
+/// hold has one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Hold {
+    /// Not holding: planning, following, or at the goal.
+    None,
+    /// No camera sees a target.
+    NoGoal,
+    /// A new goal is in view, but its view has not held still for the
+    /// settle time yet.
+    GoalSettling,
+    /// A new goal is in view, but no map sees it whole (a map needs its
+    /// front camera and the top camera).
+    GoalUnseen,
+    /// No map sees the end effector whole, and no camera is stale.
+    EndEffectorUnseen,
+    /// The planner found no collision-free route.
+    NoRoute,
+    /// Planning failed otherwise (the planner thread logs its error).
+    PlanFailed,
+    /// A camera the controller needs is stale (its frames do not come).
+    CameraStale,
+}
+
+impl Hold {
+    /// A short phrase for logs and reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::NoGoal => "no camera sees a goal",
+            Self::GoalSettling => "waiting for the goal to settle",
+            Self::GoalUnseen => "no map sees the goal",
+            Self::EndEffectorUnseen => "no map sees the end effector",
+            Self::NoRoute => "no collision-free route",
+            Self::PlanFailed => "planning failed",
+            Self::CameraStale => "a camera is stale",
+        }
+    }
+
+    /// The hold for a route that could not be planned.
+    pub fn of_failure(f: Failure) -> Self {
+        match f {
+            Failure::GoalUnseen => Self::GoalUnseen,
+            Failure::EndEffectorUnseen => Self::EndEffectorUnseen,
+            Failure::NoRoute => Self::NoRoute,
+            Failure::Failed => Self::PlanFailed,
+        }
+    }
 }
 
 /// Settings of the cycle step.
@@ -70,6 +120,10 @@ pub struct Sensed {
     pub joint_rad: [f64; MAX_JOINTS],
     /// Which cameras delivered their frame this cycle (not stale).
     pub fresh: [bool; NUM_CAMERAS],
+    /// Target sightings per camera, whole or partly hidden (a partial
+    /// centroid is off by up to the marker's radius: planned towards only
+    /// until the marker shows whole, never reached on).
+    pub target_any: [Sighting; NUM_CAMERAS],
 }
 
 /// A route request for the planner thread.
@@ -92,6 +146,8 @@ pub struct Step {
     pub map: u32,
     /// What the controller is doing.
     pub mode: Mode,
+    /// Why it holds, if it does.
+    pub hold: Hold,
     /// Image error to the goal in the active map's cameras, px (NaN when
     /// unknown): the larger of the two cameras' distances.
     pub error_px: f64,
@@ -134,7 +190,18 @@ pub struct Controller {
     /// The map the current leg was planned with (a handover is undone once
     /// it sees the end effector again).
     planned_map: Option<usize>,
+    hold: Hold,
+    /// The goal has moved to where the controller cannot act on it: the
+    /// old route is not followed any further.
+    goal_lost: bool,
+    /// The route's goal was planned from a partly hidden sighting: it is
+    /// replanned as soon as a map sees the goal whole, and never reached.
+    goal_partial: bool,
 }
+
+/// The end effector's position is predicted from the joint angles
+/// ([`Map::predict_input`]) only this close to a neuron's pose, rad.
+const PREDICT_WITHIN_RAD: f64 = 0.2;
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
@@ -166,7 +233,15 @@ impl Controller {
             steady: ([None; NUM_CAMERAS], 0),
             stale_for: [0; NUM_CAMERAS],
             planned_map: None,
+            hold: Hold::None,
+            goal_lost: false,
+            goal_partial: false,
         }
+    }
+
+    /// Why it holds.
+    pub fn hold(&self) -> Hold {
+        self.hold
     }
 
     /// The current mode.
@@ -189,19 +264,27 @@ impl Controller {
         self.route.as_ref()
     }
 
-    /// Is `now` a different goal from the one planned for?
+    /// Is `now` a different goal from the one planned for? Some camera sees
+    /// the target whole, and either a camera that saw the planned goal sees
+    /// it elsewhere, or none that saw it confirms it is still there.
     fn goal_moved(&self, now: &[Sighting; NUM_CAMERAS]) -> bool {
-        let seen = now.iter().filter(|s| s.is_some()).count();
-        if now[TOP].is_none() || seen < 2 {
-            return false; // not enough of it in view to act on
+        if now.iter().all(Option::is_none) {
+            return false;
         }
-        match &self.goal_view {
-            None => true,
-            Some(g) => (0..NUM_CAMERAS).any(|c| match (g[c], now[c]) {
-                (Some(a), Some(b)) => dist(a, b) > self.params.goal_change_px,
-                _ => false,
-            }),
+        let Some(g) = &self.goal_view else {
+            return true;
+        };
+        let (mut agree, mut differ) = (false, false);
+        for c in 0..NUM_CAMERAS {
+            if let (Some(a), Some(b)) = (g[c], now[c]) {
+                if dist(a, b) > self.params.goal_change_px {
+                    differ = true;
+                } else {
+                    agree = true;
+                }
+            }
         }
+        differ || !agree
     }
 
     /// Has the target's view held still for the settle time? Which cameras
@@ -285,18 +368,49 @@ impl Controller {
 
     /// A route from where the end effector is seen now to the goal as seen
     /// now; the command holds while it is planned.
-    fn ask_route(&mut self, s: &Sensed) -> RouteRequest {
+    fn ask_route(
+        &mut self,
+        from: [Sighting; NUM_CAMERAS],
+        to: [Sighting; NUM_CAMERAS],
+        partial: bool,
+    ) -> RouteRequest {
         let id = self.next_id;
         self.next_id += 1;
         self.pending = Some(id);
-        self.goal_view = Some(s.target);
+        self.goal_view = Some(to);
         self.mode = Mode::Planning;
+        self.hold = Hold::None;
+        self.goal_lost = false;
+        self.goal_partial = partial;
         self.aim = self.command;
-        RouteRequest {
-            id,
-            from: s.end_effector,
-            to: s.target,
+        RouteRequest { id, from, to }
+    }
+
+    /// Where the end effector is, per camera: as seen, and where a camera
+    /// does not see it whole, as the map that predicts best expects it at
+    /// the arm's joint angles (a marker hidden by the arm itself). `None`
+    /// if no map then sees it.
+    fn end_effector_or_predicted(&self, s: &Sensed) -> Option<[Sighting; NUM_CAMERAS]> {
+        let sees =
+            |v: &[Sighting; NUM_CAMERAS]| self.maps.iter().any(|m| m.input_from(v).is_some());
+        if sees(&s.end_effector) {
+            return Some(s.end_effector);
         }
+        let mut theta = JointVec::zeros();
+        theta.as_mut_slice()[..self.n_joints].copy_from_slice(&s.joint_rad[..self.n_joints]);
+        let (m, (u, d)) = (0..2)
+            .map(|m| (m, self.maps[m].predict_input(&theta)))
+            .min_by(|a, b| a.1 .1.total_cmp(&b.1 .1))?;
+        if d > PREDICT_WITHIN_RAD {
+            return None;
+        }
+        let mut v = s.end_effector;
+        for (k, &c) in self.maps[m].cameras().iter().enumerate() {
+            if v[c].is_none() {
+                v[c] = Some([u[2 * k], u[2 * k + 1]]);
+            }
+        }
+        sees(&v).then_some(v)
     }
 
     /// One cycle.
@@ -309,22 +423,48 @@ impl Controller {
         }
         let mut request = None;
         let settled = self.goal_settled(&s.target, &s.fresh);
-        if self.pending.is_none() && settled && self.goal_moved(&s.target) {
-            // Plan from where the end effector is seen now.
-            let seen_by_a_map = self
-                .maps
-                .iter()
-                .any(|m| m.input_from(&s.end_effector).is_some());
-            if seen_by_a_map {
-                request = Some(self.ask_route(s));
+        let moved = self.pending.is_none() && self.goal_moved(&s.target);
+        if moved && !settled {
+            self.hold = Hold::GoalSettling;
+        } else if moved {
+            let sees =
+                |v: &[Sighting; NUM_CAMERAS]| self.maps.iter().any(|m| m.input_from(v).is_some());
+            // A goal partly hidden (by the arm, the other marker) is
+            // planned towards as seen, and replanned once seen whole.
+            let (goal, partial) = if sees(&s.target) {
+                (Some(s.target), false)
             } else {
-                self.mode = Mode::Holding;
+                (sees(&s.target_any).then_some(s.target_any), true)
+            };
+            let stale = self.sight_loss(&s.fresh) == Hold::CameraStale;
+            match (goal, self.end_effector_or_predicted(s)) {
+                (None, _) => self.lose_goal(Hold::GoalUnseen),
+                (Some(_), None) if stale => self.lose_goal(Hold::CameraStale),
+                (Some(_), None) => self.lose_goal(Hold::EndEffectorUnseen),
+                (Some(g), Some(from)) => request = Some(self.ask_route(from, g, partial)),
             }
+        } else if self.goal_partial
+            && self.pending.is_none()
+            && settled
+            && self.maps.iter().any(|m| m.input_from(&s.target).is_some())
+        {
+            // The goal planned from a partial view shows whole: replan
+            // towards it from here.
+            if let Some(from) = self.end_effector_or_predicted(s) {
+                request = Some(self.ask_route(from, s.target, false));
+            }
+        } else if self.mode == Mode::Idle {
+            self.hold = if s.target_any.iter().any(Option::is_some) {
+                Hold::GoalUnseen // found, but only partly hidden
+            } else {
+                Hold::NoGoal
+            };
         }
         if request.is_none() && self.pending.is_none() {
             self.complete_alt_goal(&s.target);
         }
-        if self.mode == Mode::Following || self.mode == Mode::Holding && self.route.is_some() {
+        let on_route = !self.goal_lost && self.route.is_some();
+        if on_route && (self.mode == Mode::Following || self.mode == Mode::Holding) {
             self.follow(s);
         }
         // The active map has lost sight (a camera is stale or the marker
@@ -334,6 +474,7 @@ impl Controller {
         // here; otherwise the command stays frozen.
         if request.is_none()
             && self.mode == Mode::Holding
+            && !self.goal_lost
             && self.pending.is_none()
             && self.hand_over(s)
         {
@@ -349,13 +490,17 @@ impl Controller {
                 }
             }
         }
-        if request.is_none() && self.mode == Mode::Holding && self.pending.is_none() {
+        if request.is_none()
+            && self.mode == Mode::Holding
+            && !self.goal_lost
+            && self.pending.is_none()
+        {
             if let Some(active) = self.active_map() {
                 let other = 1 - active;
                 let sees = |v: &[Sighting; NUM_CAMERAS]| self.maps[other].input_from(v).is_some();
                 if sees(&s.end_effector) && sees(&s.target) {
                     self.switches += 1;
-                    request = Some(self.ask_route(s));
+                    request = Some(self.ask_route(s.end_effector, s.target, false));
                 }
             }
         }
@@ -373,8 +518,33 @@ impl Controller {
             joint_rad: self.command,
             map: self.active_map().map_or(0, |m| m as u32 + 1),
             mode: self.mode,
+            hold: self.hold,
             error_px: self.error_px,
             request,
+        }
+    }
+
+    /// The goal has moved where it cannot be acted on (`why`): hold here,
+    /// and follow the old route no further.
+    fn lose_goal(&mut self, why: Hold) {
+        self.mode = Mode::Holding;
+        self.hold = why;
+        self.goal_lost = true;
+        self.aim = self.command;
+    }
+
+    /// Why the active map's cameras give no sighting: a stale camera, or
+    /// the marker hidden.
+    fn sight_loss(&self, fresh: &[bool; NUM_CAMERAS]) -> Hold {
+        let cams = match self.active_map() {
+            Some(m) => self.maps[m].cameras(),
+            None => [0, 1], // planning needs a front camera and the top
+        };
+        let stale = cams.iter().chain(&[TOP]).any(|&c| !fresh[c]);
+        if stale {
+            Hold::CameraStale
+        } else {
+            Hold::EndEffectorUnseen
         }
     }
 
@@ -451,11 +621,27 @@ impl Controller {
         let Some(m) = self.active_map() else {
             return;
         };
-        let Some(v) = self.maps[m].input_from(&s.end_effector) else {
-            self.mode = Mode::Holding; // no motion from stale or hidden data
-            return;
-        };
+        let v = self.maps[m].input_from(&s.end_effector);
+        if v.is_none() {
+            let why = self.sight_loss(&s.fresh);
+            if why == Hold::CameraStale || self.maps[1 - m].input_from(&s.end_effector).is_some() {
+                // No motion from stale data; or the other map sees the end
+                // effector and takes over (below, in `step`).
+                self.mode = Mode::Holding;
+                self.hold = why;
+                return;
+            }
+            // Every frame is fresh and no map sees the marker: the arm
+            // hides it from a camera. Go on along the planned mid-targets
+            // (each a map output on the collision-free path), without the
+            // corrections that need a sighting; at the goal, hold.
+        }
         self.mode = Mode::Following;
+        self.hold = if v.is_some() {
+            Hold::None
+        } else {
+            Hold::EndEffectorUnseen
+        };
         if !self.ramp() || !self.settled(&s.joint_rad) {
             return;
         }
@@ -475,25 +661,53 @@ impl Controller {
             Phase::Correcting(k) => k,
         };
         let u = self.mid_target().expect("a route is being followed");
-        let err = {
-            let d = u - v;
-            d[0].hypot(d[1]).max(d[2].hypot(d[3]))
-        };
-        let reached = at_goal && err <= self.params.reach_tolerance_px;
-        // At the goal, keep correcting until within tolerance (up to 4× the
-        // configured corrections); on the way, the configured number.
-        let more = if at_goal {
-            !reached && done < 4 * needed.max(1) || done < needed
-        } else {
-            done < needed
+        let more = match v {
+            None if at_goal => {
+                self.mode = Mode::Holding;
+                return;
+            }
+            None => false, // on to the next mid-target without corrections
+            Some(v) => {
+                let err = {
+                    let d = u - v;
+                    d[0].hypot(d[1]).max(d[2].hypot(d[3]))
+                };
+                // A goal planned from a partial view is never reached on:
+                // its centroid is off.
+                let reached =
+                    at_goal && !self.goal_partial && err <= self.params.reach_tolerance_px;
+                // At the goal, keep correcting until within tolerance (up
+                // to 4× the configured corrections); on the way, the
+                // configured number.
+                let more = if at_goal {
+                    !reached && done < 4 * needed.max(1) || done < needed
+                } else {
+                    done < needed
+                };
+                if more {
+                    let mut t0 = JointVec::zeros();
+                    t0.as_mut_slice()[..self.n_joints]
+                        .copy_from_slice(&s.joint_rad[..self.n_joints]);
+                    let t1 = self.maps[m].feedback_step(
+                        &u,
+                        &t0,
+                        &v,
+                        &self.params.output,
+                        &mut self.ranking,
+                    );
+                    self.aim[..self.n_joints].copy_from_slice(&t1.as_slice()[..self.n_joints]);
+                    self.phase = Phase::Correcting(done + 1);
+                }
+                if !more && at_goal && self.goal_partial {
+                    // At a goal seen only partly: it never showed whole.
+                    self.mode = Mode::Holding;
+                    self.hold = Hold::GoalUnseen;
+                    return;
+                }
+                more
+            }
         };
         if more {
-            let mut t0 = JointVec::zeros();
-            t0.as_mut_slice()[..self.n_joints].copy_from_slice(&s.joint_rad[..self.n_joints]);
-            let t1 =
-                self.maps[m].feedback_step(&u, &t0, &v, &self.params.output, &mut self.ranking);
-            self.aim[..self.n_joints].copy_from_slice(&t1.as_slice()[..self.n_joints]);
-            self.phase = Phase::Correcting(done + 1);
             return;
         }
         if at_goal {
@@ -519,7 +733,7 @@ impl Controller {
 
     /// Hands over the planner's answer to request `id`; returns the route it
     /// replaces, for the caller to drop off the cycle thread.
-    pub fn on_route(&mut self, id: u64, result: Result<Route, ()>) -> Option<Route> {
+    pub fn on_route(&mut self, id: u64, result: Result<Route, Failure>) -> Option<Route> {
         if self.pending != Some(id) {
             return result.ok();
         }
@@ -532,14 +746,29 @@ impl Controller {
                 self.planned_map = self.active_map();
                 self.set_aim_from_output();
                 self.mode = Mode::Following;
+                self.hold = Hold::None;
                 old
             }
-            _ => {
-                self.mode = Mode::Failed;
-                self.aim = self.command;
+            Ok(route) => {
+                // A leg without mid-targets: nothing to follow. The old
+                // route stays, unfollowed (goal_lost), to be replaced.
+                self.fail(Hold::PlanFailed);
+                Some(route)
+            }
+            Err(f) => {
+                self.fail(Hold::of_failure(f));
                 self.route.take()
             }
         }
+    }
+}
+
+impl Controller {
+    fn fail(&mut self, why: Hold) {
+        self.mode = Mode::Failed;
+        self.hold = why;
+        self.aim = self.command;
+        self.goal_lost = true;
     }
 }
 

@@ -34,8 +34,8 @@ pub mod route;
 mod worker;
 
 pub use config::{control_params, validate_planner, PlannerConfig};
-pub use controller::{ControlParams, Controller, Mode, RouteRequest, Sensed, Step};
+pub use controller::{ControlParams, Controller, Hold, Mode, RouteRequest, Sensed, Step};
 pub use handoff::FrameHandoff;
 pub use learn::{learn_stream, LearnSetup};
-pub use route::{plan_route, Leg, Route, RouteContext, RouteParams};
+pub use route::{plan_route, Failure, Leg, Route, RouteContext, RouteError, RouteParams};
 pub use worker::{mask_from_codes, normal_scheduling, Frames, PlanDone, PlanJob, PlannerThread};

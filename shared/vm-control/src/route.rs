@@ -102,6 +102,75 @@ pub struct Route {
     pub middle: Option<[Sighting; NUM_CAMERAS]>,
 }
 
+/// Why no route was planned, in the terms the controller reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Failure {
+    /// No map sees the goal whole (a map needs its front camera and the
+    /// top camera).
+    GoalUnseen,
+    /// No map sees the end effector whole.
+    EndEffectorUnseen,
+    /// The obstacle's (grown) region leaves no path: the goal or the start
+    /// inside it, no way round it, or no middle point clear of it.
+    NoRoute,
+    /// The solver or the descent failed otherwise (not converged, stalled).
+    Failed,
+}
+
+impl Failure {
+    /// A short phrase for logs and reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::GoalUnseen => "no map sees the goal",
+            Self::EndEffectorUnseen => "no map sees the end effector",
+            Self::NoRoute => "no collision-free route",
+            Self::Failed => "planning failed",
+        }
+    }
+}
+
+/// A route that could not be planned: the kind, and the planner's words.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RouteError {
+    /// What kind of failure.
+    pub why: Failure,
+    /// The details (camera, pixel position, solver).
+    pub detail: String,
+}
+
+impl RouteError {
+    fn new(why: Failure, detail: impl Into<String>) -> Self {
+        Self {
+            why,
+            detail: detail.into(),
+        }
+    }
+}
+
+impl core::fmt::Display for RouteError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "{}: {}", self.why.as_str(), self.detail)
+    }
+}
+
+impl std::error::Error for RouteError {}
+
+fn solve_failure(e: &vm_planner::SolveError) -> Failure {
+    match e {
+        vm_planner::SolveError::GoalBlocked { .. } => Failure::NoRoute,
+        _ => Failure::Failed,
+    }
+}
+
+fn descent_failure(e: &vm_planner::PlanError) -> Failure {
+    match e {
+        vm_planner::PlanError::StartBlocked { .. } | vm_planner::PlanError::Flat { .. } => {
+            Failure::NoRoute
+        }
+        _ => Failure::Failed,
+    }
+}
+
 /// Which map reads front camera `c` (and the top camera).
 pub fn map_for_front(maps: &[Map; 2], c: usize) -> Option<usize> {
     (0..2).find(|&m| maps[m].cameras().contains(&c))
@@ -117,12 +186,12 @@ fn plan_segment(
     plan_cam: usize,
     from: &InVec,
     to: &InVec,
-) -> Result<Leg, String> {
+) -> Result<Leg, RouteError> {
     let cams = map.cameras();
-    let slot = cams
-        .iter()
-        .position(|&c| c == plan_cam)
-        .ok_or_else(|| format!("camera {} is not one of map {}'s", plan_cam + 1, m + 1))?;
+    let slot = cams.iter().position(|&c| c == plan_cam).ok_or_else(|| {
+        let e = format!("camera {} is not one of map {}'s", plan_cam + 1, m + 1);
+        RouteError::new(Failure::Failed, e)
+    })?;
     let other = 1 - slot;
     let xy = |u: &InVec, k: usize| [u[2 * k], u[2 * k + 1]];
     let (raw, inflated) = ctx.masks(plan_cam);
@@ -147,8 +216,9 @@ fn plan_segment(
             }
         }
     }
+    let at = |e: &dyn core::fmt::Display| format!("camera {}: {e}", plan_cam + 1);
     let problem =
-        Problem::new(mask, xy(to, slot)).map_err(|e| format!("camera {}: {e}", plan_cam + 1))?;
+        Problem::new(mask, xy(to, slot)).map_err(|e| RouteError::new(solve_failure(&e), at(&e)))?;
     let params = SolveParams {
         relative_tolerance: p.relative_tolerance,
         max_iterations: p.max_iterations,
@@ -156,10 +226,10 @@ fn plan_segment(
         start_px: Some(xy(from, slot)),
     };
     let (potential, _) = solve(&problem, Solver::FullMultigrid, &params)
-        .map_err(|e| format!("camera {}: {e}", plan_cam + 1))?;
+        .map_err(|e| RouteError::new(solve_failure(&e), at(&e)))?;
     let path = potential
         .descend(xy(from, slot), p.step_px, 100_000)
-        .map_err(|e| format!("camera {}: {e}", plan_cam + 1))?;
+        .map_err(|e| RouteError::new(descent_failure(&e), at(&e)))?;
     let goal = [to[0], to[1], to[2], to[3]];
     let mids = mid_targets(
         &path.points,
@@ -190,15 +260,27 @@ fn plan_leg(
     first: usize,
     from: &[Sighting; NUM_CAMERAS],
     to: &[Sighting; NUM_CAMERAS],
-) -> Result<Leg, String> {
+) -> Result<Leg, RouteError> {
     let cams = maps[m].cameras();
-    let unseen = || format!("map {} does not see both ends of the segment", m + 1);
-    let from = vm_som::input_from(cams, from).ok_or_else(unseen)?;
-    let to_4d = vm_som::input_from(cams, to).ok_or_else(unseen)?;
+    let unseen = |why, what| {
+        let e = format!("map {} does not see the segment's {what}", m + 1);
+        move || RouteError::new(why, e)
+    };
+    let from =
+        vm_som::input_from(cams, from).ok_or_else(unseen(Failure::EndEffectorUnseen, "start"))?;
+    let to_4d = vm_som::input_from(cams, to).ok_or_else(unseen(Failure::GoalUnseen, "goal"))?;
     let second = if cams[0] == first { cams[1] } else { cams[0] };
     let mut leg = plan_segment(ctx, p, m, &maps[m], first, &from, &to_4d).or_else(|e1| {
-        plan_segment(ctx, p, m, &maps[m], second, &from, &to_4d)
-            .map_err(|e2| format!("{e1}; then {e2}"))
+        plan_segment(ctx, p, m, &maps[m], second, &from, &to_4d).map_err(|e2| {
+            // Of the two cameras' failures, the one that is not "no route"
+            // names a defect; both "no route" is the obstacle's doing.
+            let why = if e1.why == Failure::NoRoute {
+                e2.why
+            } else {
+                e1.why
+            };
+            RouteError::new(why, format!("{}; then {}", e1.detail, e2.detail))
+        })
     })?;
     leg.alt_mids = alternate_mids(ctx, maps, m, &leg.mids, to);
     Ok(leg)
@@ -246,9 +328,24 @@ pub fn plan_route(
     s: &[Sighting; NUM_CAMERAS],
     g: &[Sighting; NUM_CAMERAS],
     plan_camera: Option<usize>,
-) -> Result<Route, String> {
-    let front_map =
-        |c: usize| map_for_front(maps, c).ok_or_else(|| format!("no map reads camera {}", c + 1));
+) -> Result<Route, RouteError> {
+    let front_map = |c: usize| {
+        map_for_front(maps, c).ok_or_else(|| {
+            RouteError::new(Failure::Failed, format!("no map reads camera {}", c + 1))
+        })
+    };
+    if s[TOP].is_none() {
+        return Err(RouteError::new(
+            Failure::EndEffectorUnseen,
+            "the top camera, which both maps read, does not see the end effector whole",
+        ));
+    }
+    if g[TOP].is_none() {
+        return Err(RouteError::new(
+            Failure::GoalUnseen,
+            "the top camera, which both maps read, does not see the goal whole",
+        ));
+    }
     let front = [0usize, 1]
         .into_iter()
         .find(|&c| s[c].is_some() && g[c].is_some() && s[TOP].is_some() && g[TOP].is_some());
@@ -263,14 +360,22 @@ pub fn plan_route(
     let cs = [0usize, 1]
         .into_iter()
         .find(|&c| s[c].is_some())
-        .ok_or("no front camera sees the start")?;
+        .ok_or_else(|| {
+            RouteError::new(
+                Failure::EndEffectorUnseen,
+                "no front camera sees the end effector whole",
+            )
+        })?;
     let cg = [0usize, 1]
         .into_iter()
         .find(|&c| g[c].is_some())
-        .ok_or("no front camera sees the goal")?;
-    if cs == cg {
-        return Err("start and goal are seen by the same front camera only partly".into());
-    }
+        .ok_or_else(|| {
+            RouteError::new(Failure::GoalUnseen, "no front camera sees the goal whole")
+        })?;
+    debug_assert_ne!(
+        cs, cg,
+        "a front camera that saw both would have planned one map"
+    );
     // M must lie clear of the obstacle's (inflated) region in both front
     // cameras, where the two segments are planned.
     let clear = |c: usize, q: Option<[f64; 2]>| {
@@ -286,8 +391,10 @@ pub fn plan_route(
         .filter(|v| clear(cs, v.image[cs]) && clear(cg, v.image[cg]))
         .copied()
         .collect();
-    let mid = choose_middle(&usable, s, cs, g, cg, TOP)
-        .ok_or("no example is seen by all three cameras clear of the obstacle")?;
+    let mid = choose_middle(&usable, s, cs, g, cg, TOP).ok_or_else(|| {
+        let e = "no example is seen by all three cameras clear of the obstacle, for a changeover";
+        RouteError::new(Failure::NoRoute, e)
+    })?;
     let (ms, mg) = (front_map(cs)?, front_map(cg)?);
     let first = plan_leg(ctx, p, maps, ms, cs, s, &mid.image)?;
     let second = plan_leg(ctx, p, maps, mg, cg, &mid.image, g)?;

@@ -3,7 +3,7 @@
 //! hand them over; old routes come back here to be dropped.
 
 use crate::controller::RouteRequest;
-use crate::route::{plan_route, Route, RouteContext, RouteParams};
+use crate::route::{plan_route, Route, RouteContext, RouteError, RouteParams};
 use crossbeam_channel::{bounded, Receiver, Sender};
 use std::sync::Arc;
 use std::time::Instant;
@@ -34,7 +34,7 @@ pub struct PlanDone {
     /// The request's number.
     pub id: u64,
     /// The route, or why there is none.
-    pub result: Result<Route, String>,
+    pub result: Result<Route, RouteError>,
     /// Planning time, ms.
     pub ms: f64,
     /// The frame buffers, back for reuse.
@@ -110,6 +110,11 @@ impl PlannerThread {
                                 &request.to,
                                 plan_camera,
                             );
+                            if let Err(e) = &result {
+                                // Here, not on the cycle thread, which
+                                // only takes the kind of failure.
+                                tracing::warn!("request {}: {e}", request.id);
+                            }
                             let reply = PlanDone {
                                 id: request.id,
                                 result,

@@ -37,7 +37,7 @@ pub use trace::{CycleReport, Trace, TrackerReport};
 
 /// Version of this contract; a process refuses messages of another version.
 /// Version 2 added [`Header::run_id`].
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 
 pub use vm_cell::FRAME_SIDE_PX;
 
@@ -582,10 +582,48 @@ pub mod controller_state {
     pub const MAX: u32 = LEARNED;
 }
 
+/// Why the controller holds ([`ControllerStatus::hold`]).
+pub mod hold_reason {
+    /// Not holding: planning, following, at the goal, learning.
+    pub const NONE: u32 = 0;
+    /// No camera sees a target.
+    pub const NO_GOAL: u32 = 1;
+    /// A new goal is in view; its view has not held still yet.
+    pub const GOAL_SETTLING: u32 = 2;
+    /// A new goal is in view, but no map sees it whole.
+    pub const GOAL_UNSEEN: u32 = 3;
+    /// No map sees the end effector whole.
+    pub const END_EFFECTOR_UNSEEN: u32 = 4;
+    /// No collision-free route.
+    pub const NO_ROUTE: u32 = 5;
+    /// Planning failed otherwise (the controller's log has the error).
+    pub const PLAN_FAILED: u32 = 6;
+    /// A camera is stale ([`super::ControllerStatus::stale_cameras`] says
+    /// which).
+    pub const CAMERA_STALE: u32 = 7;
+    /// The largest code.
+    pub const MAX: u32 = CAMERA_STALE;
+
+    /// The reason as a short phrase.
+    pub fn name(code: u32) -> &'static str {
+        match code {
+            NONE => "none",
+            NO_GOAL => "no camera sees a goal",
+            GOAL_SETTLING => "waiting for the goal to settle",
+            GOAL_UNSEEN => "no map sees the goal",
+            END_EFFECTOR_UNSEEN => "no map sees the end effector",
+            NO_ROUTE => "no collision-free route",
+            PLAN_FAILED => "planning failed",
+            CAMERA_STALE => "a camera is stale",
+            _ => "unknown",
+        }
+    }
+}
+
 /// The controller's state each cycle, to the supervisor: named fields, one
 /// meaning each.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmControllerStatusV1")]
+#[type_name("VmControllerStatusV2")]
 #[repr(C)]
 pub struct ControllerStatus {
     /// Common header; `seq` is the tick answered.
@@ -608,6 +646,10 @@ pub struct ControllerStatus {
     pub state: u32,
     /// The map in use: 1, 2, or 0 when holding.
     pub map: u32,
+    /// Why it holds: [`hold_reason`].
+    pub hold: u32,
+    /// Cameras stale this cycle, bit `c` for camera `c + 1`.
+    pub stale_cameras: u32,
 }
 
 impl ControllerStatus {
@@ -623,6 +665,8 @@ impl ControllerStatus {
             learn_target: 0,
             state,
             map,
+            hold: hold_reason::NONE,
+            stale_cameras: 0,
         }
     }
 
@@ -635,6 +679,12 @@ impl ControllerStatus {
         }
         if self.map > 2 {
             return Err(Invalid::Count("map", self.map));
+        }
+        if self.hold > hold_reason::MAX {
+            return Err(Invalid::Count("hold", self.hold));
+        }
+        if self.stale_cameras >= 1 << NUM_CAMERAS {
+            return Err(Invalid::Count("stale_cameras", self.stale_cameras));
         }
         if self.error_px.is_infinite() || self.error_px < 0.0 {
             return Err(Invalid::NotFinite("error_px", 0));
@@ -741,7 +791,7 @@ const _: () = assert!(core::mem::size_of::<Observation>() == 40 + 144 + 6 * 24 +
 const _: () = assert!(core::mem::size_of::<JointCommand>() == 40 + 144 + 64 + 8);
 const _: () = assert!(core::mem::size_of::<SceneGoal>() == 40 + 24 + 8);
 const _: () = assert!(core::mem::size_of::<Heartbeat>() == 40 + 16 + 24);
-const _: () = assert!(core::mem::size_of::<ControllerStatus>() == 40 + 6 * 8 + 8);
+const _: () = assert!(core::mem::size_of::<ControllerStatus>() == 40 + 6 * 8 + 16);
 const _: () = assert!(core::mem::size_of::<Trace>() == 18 * 8);
 const _: () = assert!(core::mem::size_of::<CycleReport>() == 40 + 144 + 2 * 64 + 8 + 24 + 24 + 16);
 const _: () = assert!(core::mem::size_of::<TrackerReport>() == 40 + 48 + 8);
@@ -758,7 +808,7 @@ mod tests {
         assert_eq!(core::mem::size_of::<JointCommand>(), 256);
         assert_eq!(core::mem::size_of::<SceneGoal>(), 72);
         assert_eq!(core::mem::size_of::<Heartbeat>(), 80);
-        assert_eq!(core::mem::size_of::<ControllerStatus>(), 96);
+        assert_eq!(core::mem::size_of::<ControllerStatus>(), 104);
         assert_eq!(core::mem::size_of::<Trace>(), 144);
         assert_eq!(core::mem::size_of::<CycleReport>(), 384);
         assert_eq!(core::mem::size_of::<TrackerReport>(), 96);

@@ -327,6 +327,29 @@ impl Map {
         input_from(self.cameras, sightings)
     }
 
+    /// Where the map expects its cameras to see the end effector at joint
+    /// angles `theta`: from the neuron whose θ is nearest (joint space),
+    /// its W moved along its J, `W_i + J_i (θ − θ_i)` (each neuron's J is
+    /// the image Jacobian it learned). Returns the prediction and the
+    /// distance to that neuron's θ, rad. For when the marker is hidden:
+    /// an estimate to plan from, not a measurement to correct with.
+    pub fn predict_input(&self, theta: &JointVec) -> (InVec, Real) {
+        let n = self.n_joints;
+        let (mut best, mut best_d2) = (0, Real::INFINITY);
+        for (i, nr) in self.neurons.iter().enumerate() {
+            let d2: Real = (0..n).map(|j| (theta[j] - nr.theta[j]).powi(2)).sum();
+            if d2 < best_d2 {
+                (best, best_d2) = (i, d2);
+            }
+        }
+        let nr = &self.neurons[best];
+        let mut d = JointVec::zeros();
+        for j in 0..n {
+            d[j] = theta[j] - nr.theta[j];
+        }
+        (nr.w + nr.jac * d, best_d2.sqrt())
+    }
+
     /// Eq. (8): orders the `keep` neurons nearest to `u` into `ranking`
     /// (nearest first). O(N) selection plus a sort of the kept ones.
     pub fn rank_neurons(&self, u: &InVec, keep: usize, ranking: &mut Ranking) {
