@@ -67,7 +67,7 @@ impl Cell for GroupCell {
 }
 
 /// Starts the learner thread: `total` targets, from `start` maps or fresh
-/// ones, the result saved to `save`.
+/// ones, the result saved to `save`, marked as trained on `cell`.
 pub fn spawn(
     setup: LearnSetup,
     n: usize,
@@ -75,6 +75,7 @@ pub fn spawn(
     total: usize,
     seed: u64,
     save: PathBuf,
+    fingerprint: vm_config::CellFingerprint,
 ) -> (Sender<FromCycle>, Receiver<ToCycle>) {
     let (to_cycle, from_learner) = bounded::<ToCycle>(2);
     let (to_learner, from_cycle) = bounded::<FromCycle>(2);
@@ -115,6 +116,7 @@ pub fn spawn(
                 let file = vm_mapfile::MapFile {
                     seed,
                     training_targets: n,
+                    cell: fingerprint,
                     maps: l.maps,
                     database: l.views,
                 };

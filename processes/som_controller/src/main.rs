@@ -40,6 +40,9 @@ struct Args {
     /// With --learn: the learner's seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Take a map file trained on another cell (refused otherwise).
+    #[arg(long)]
+    allow_other_cell: bool,
     /// Run without a supervisor (for debugging by hand): it then reads and
     /// commands only standalone members, never a supervised run.
     #[arg(long)]
@@ -51,7 +54,7 @@ fn main() {
         let run = vm_node::member_run_id("som_controller", args.standalone)?;
         let cfg = stage::Settings::load(&args.config)?;
         let Some(total) = args.learn else {
-            let file = stage::load_maps(&args.maps, cfg.n)?;
+            let file = stage::load_maps(&args.maps, cfg.n, &cfg.cell, args.allow_other_cell)?;
             let node = Node::open(run, "controller", Sender::Controller)?;
             let plan_camera = args.plan_camera.map(|c| c as usize - 1);
             let mut stage = stage::RouteStage::new(&node, &cfg, file, plan_camera, args.bare)?;
@@ -61,11 +64,14 @@ fn main() {
             return Err(BadInput("--learn needs at least one target".into()).into());
         }
         let start = match args.learn_from_maps {
-            true => Some(stage::load_maps(&args.maps, cfg.n)?.maps),
+            true => {
+                Some(stage::load_maps(&args.maps, cfg.n, &cfg.cell, args.allow_other_cell)?.maps)
+            }
             false => None,
         };
         let setup = vm_control::LearnSetup::from_som(&cfg.som);
-        let (to, from) = learn::spawn(setup, cfg.n, start, total, args.seed, args.save.clone());
+        let save = args.save.clone();
+        let (to, from) = learn::spawn(setup, cfg.n, start, total, args.seed, save, cfg.cell);
         let lp = learn::LearnLoop::new(to, from, cfg.n);
         let node = Node::open(run, "controller", Sender::Controller)?;
         let mut stage = stage::LearnStage::new(&node, cfg.n, lp)?;

@@ -38,15 +38,31 @@ pub struct RunArgs {
     /// Run this many seconds (default: until the goal is reached).
     #[arg(long)]
     duration_s: Option<f64>,
-    /// Give up on reaching the goal after this many seconds.
-    #[arg(long, default_value_t = 120.0)]
-    timeout_s: f64,
+    /// End the run after this many seconds, its goal reached or not
+    /// (default: 120 s; for `learn`, 30 s plus 50 ms per target at 1 kHz,
+    /// about 4× what learning takes).
+    #[arg(long)]
+    timeout_s: Option<f64>,
+    /// Give up on a goal not reached after this many seconds (the report
+    /// says "timed out" and why the controller held); a goal the
+    /// controller cannot reach is given up sooner, with its reason.
+    #[arg(long, default_value_t = 10.0)]
+    goal_timeout_s: f64,
+    /// Take a map file trained on another cell (another arm, cameras,
+    /// obstacles, workspace, maps or training): for learning experiments.
+    /// Without it such a file is refused.
+    #[arg(long)]
+    allow_other_cell: bool,
     /// Write the JSON report here.
     #[arg(long)]
     report: Option<PathBuf>,
-    /// The map file (trained first if missing).
-    #[arg(long, default_value = "out/maps.vmmap")]
-    maps: PathBuf,
+    /// The map file. Default: the config's own, out/maps.vmmap for
+    /// config/default.toml and out/<config name>.vmmap for another, trained
+    /// first if missing and retrained if the config has changed since. A
+    /// file named here is trained if missing, and refused if it was trained
+    /// on another cell.
+    #[arg(long)]
+    maps: Option<PathBuf>,
     /// Write each camera's view with the end effector's path here.
     #[arg(long, default_value = "out/figures")]
     figures: PathBuf,
@@ -105,9 +121,13 @@ impl RunArgs {
     /// The run's options, the report path, and the config file; bad
     /// values are bad input.
     pub fn options(self) -> anyhow::Result<(RunOptions, Option<PathBuf>)> {
-        if let Some(d) = self.duration_s {
-            if !(d > 0.0 && d.is_finite()) {
-                let e = format!("--duration-s {d}: must be a positive number of seconds");
+        for (name, v) in [
+            ("--duration-s", self.duration_s),
+            ("--timeout-s", self.timeout_s),
+            ("--goal-timeout-s", Some(self.goal_timeout_s)),
+        ] {
+            if let Some(d) = v.filter(|d| !(*d > 0.0 && d.is_finite())) {
+                let e = format!("{name} {d}: must be a positive number of seconds");
                 return Err(BadInput(e).into());
             }
         }
@@ -119,11 +139,16 @@ impl RunArgs {
                 .unwrap_or_default(),
         };
         let opts = RunOptions {
-            config_path: self.config,
+            config_path: self.config.clone(),
             scenario: self.scenario,
             duration_s: self.duration_s,
             timeout_s: self.timeout_s,
-            maps: self.maps,
+            goal_timeout_s: self.goal_timeout_s,
+            allow_other_cell: self.allow_other_cell,
+            maps_given: self.maps.is_some(),
+            maps: self
+                .maps
+                .unwrap_or_else(|| supervisor::setup::own_maps_path(&self.config)),
             bin_dir,
             ipc_prefix: self.ipc_prefix,
             ipc_root: self.ipc_root,

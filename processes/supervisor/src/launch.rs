@@ -34,6 +34,8 @@ pub struct Launch {
     pub plan_camera: Option<usize>,
     /// Online learning instead of route following.
     pub learn: Option<LearnLaunch>,
+    /// The controller takes a map file of another cell.
+    pub allow_other_cell: bool,
 }
 
 fn pose_arg(p: &[f64]) -> String {
@@ -67,6 +69,9 @@ impl Launch {
                 if let Some(c) = self.plan_camera {
                     a.extend(["--plan-camera".into(), (c + 1).to_string()]);
                 }
+                if self.allow_other_cell {
+                    a.push("--allow-other-cell".into());
+                }
                 if let Some(l) = &self.learn {
                     a.extend(["--learn".into(), l.targets.to_string()]);
                     a.extend(["--save".into(), l.save.clone()]);
@@ -97,6 +102,7 @@ mod tests {
             bare: false,
             plan_camera: Some(0),
             learn: None,
+            allow_other_cell: false,
         }
     }
 

@@ -24,10 +24,13 @@ fn main() {
                 .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
         }
         supervisor::report::print_summary(&r, opts.verbose, opts.figures.as_deref());
-        match &r.failure {
-            // After the report is written: the exit is non-zero.
-            Some(why) => anyhow::bail!("{why}"),
-            None => Ok(()),
+        // After the report is written: the exit is non-zero.
+        if let Some(why) = &r.failure {
+            anyhow::bail!("{why}");
         }
+        if let Some(why) = &r.missed {
+            anyhow::bail!("{why}");
+        }
+        Ok(())
     })
 }

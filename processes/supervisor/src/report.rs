@@ -2,7 +2,7 @@
 //! goal driver, the faults and the process table.
 
 use crate::faults::FaultReport;
-use crate::goals::GoalDriver;
+use crate::goals::{GoalDriver, GoalOutcome};
 use crate::group::Event;
 use crate::metrics::{DroppedReport, Metrics, Percentiles};
 use serde::Serialize;
@@ -95,6 +95,22 @@ pub struct RunReport {
     /// The maps that commanded the servo, in order (1 or 2; a change is a
     /// changeover or a handover), at most 64.
     pub maps_used: Vec<u32>,
+    /// Goals done (reached, unreachable or timed out; not the one the run
+    /// ended on).
+    pub goals_attempted: usize,
+    /// Of those, reported unreachable, with the controller's reason.
+    pub goals_unreachable: usize,
+    /// Of those, not reached within the goal timeout.
+    pub goals_timed_out: usize,
+    /// Holds of over 1 s for which the controller gave no reason (a
+    /// defect: every hold has one).
+    pub unexplained_holds: u32,
+    /// Every goal shown and what became of it.
+    pub goals: Vec<crate::goals::GoalRecord>,
+    /// Why the run did not do what its scenario asks (a named scenario's
+    /// goal not reached, a goal of `random` timed out, `learn` not
+    /// finished); the exit code is then 1.
+    pub missed: Option<String>,
 }
 
 /// Tracker accuracy.
@@ -170,6 +186,7 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
             .collect::<BTreeMap<_, _>>()
     };
     let tp = m.tracker_error.percentiles();
+    let count = |o| goals.records.iter().filter(|r| r.outcome == o).count();
     RunReport {
         scenario: o.scenario,
         bare: o.bare,
@@ -216,6 +233,12 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         heartbeat_deadline_ms: o.heartbeat_deadline_ms,
         heartbeat_gap_ms: o.heartbeat_gap_ms,
         maps_used: m.maps_used.clone(),
+        goals_attempted: goals.attempted(),
+        goals_unreachable: count(GoalOutcome::Unreachable),
+        goals_timed_out: count(GoalOutcome::TimedOut),
+        unexplained_holds: goals.unexplained_holds,
+        goals: goals.records.clone(),
+        missed: None,
     }
 }
 
@@ -275,6 +298,19 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
     }
     if r.map_switches > 0 {
         println!("map switches after a lost camera: {}", r.map_switches);
+    }
+    if r.goals_attempted > 1 || r.goals_unreachable + r.goals_timed_out > 0 {
+        println!(
+            "goals: {} attempted, {} reached, {} unreachable, {} timed out",
+            r.goals_attempted, r.goals_reached, r.goals_unreachable, r.goals_timed_out
+        );
+        let mut why: BTreeMap<&str, usize> = BTreeMap::new();
+        for g in r.goals.iter().filter(|g| g.reason.is_some()) {
+            *why.entry(g.reason.unwrap_or("?")).or_default() += 1;
+        }
+        for (reason, k) in why {
+            println!("  {k} × {reason}");
+        }
     }
     if r.top_stale_cycles > 0 {
         println!(

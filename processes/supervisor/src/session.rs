@@ -37,8 +37,16 @@ pub struct RunOptions {
     pub scenario: String,
     /// Run this long; `None`: until the goal is reached (named scenarios).
     pub duration_s: Option<f64>,
-    /// Give up on a named scenario after this long.
-    pub timeout_s: f64,
+    /// End the run after this long (`None`: 120 s, or for `learn` a time
+    /// that follows from its targets, see [`RunOptions::run_timeout_s`]).
+    pub timeout_s: Option<f64>,
+    /// Give up on a goal after this long.
+    pub goal_timeout_s: f64,
+    /// Take a map file trained on another cell.
+    pub allow_other_cell: bool,
+    /// `maps` was named by the user (else it is the config's own file,
+    /// retrained when stale).
+    pub maps_given: bool,
     /// The map file (trained first if missing and not `bare`).
     pub maps: PathBuf,
     /// Where the process binaries are.
@@ -69,6 +77,29 @@ pub struct RunOptions {
     pub learn_save: PathBuf,
     /// Faults to inject.
     pub inject: Vec<Fault>,
+}
+
+impl RunOptions {
+    /// How the map file is taken.
+    pub fn maps_policy(&self) -> crate::setup::MapsPolicy {
+        use crate::setup::MapsPolicy as P;
+        match (self.allow_other_cell, self.maps_given) {
+            (true, _) => P::AnyCell,
+            (false, true) => P::Given,
+            (false, false) => P::Own,
+        }
+    }
+
+    /// The run's time limit, s: `--timeout-s`, else 120 s, else for
+    /// `learn` 30 s plus 50 ms per target at a 1 ms period (learning
+    /// measured about 13 ms per target there).
+    pub fn run_timeout_s(&self, learning: bool, targets: usize, period_us: u64) -> f64 {
+        match (self.timeout_s, learning) {
+            (Some(t), _) => t,
+            (None, false) => 120.0,
+            (None, true) => 30.0 + 0.05 * targets as f64 * period_us as f64 / 1000.0,
+        }
+    }
 }
 
 /// Runs the group through a scenario and returns its report. The group is
@@ -211,6 +242,7 @@ pub struct Session<'a> {
     dead_nodes: usize,
     realtime: bool,
     progress: u64,
+    timeout_s: f64,
 }
 
 /// The environment every member gets: the run's prefix, root, run id and
@@ -280,7 +312,13 @@ impl<'a> Session<'a> {
         let n = cfg.arm.joints.len();
         let mut start_rad = [0.0; MAX_JOINTS];
         if !opts.bare && (!learning || opts.learn_from_maps) {
-            let file = ensure_maps(&cfg, &opts.maps, opts.seed, opts.verbose)?;
+            let file = ensure_maps(
+                &cfg,
+                &opts.maps,
+                opts.seed,
+                opts.verbose,
+                opts.maps_policy(),
+            )?;
             if let Some(s) = plan.start_m {
                 start_rad = start_pose(&cfg, &file, s)?;
             }
@@ -297,6 +335,7 @@ impl<'a> Session<'a> {
             start_rad: start_rad[..n].to_vec(),
             bare: opts.bare,
             plan_camera: plan.plan_camera,
+            allow_other_cell: opts.allow_other_cell,
             learn: learning.then(|| LearnLaunch {
                 targets: learn_targets,
                 save: opts.learn_save.display().to_string(),
@@ -313,11 +352,16 @@ impl<'a> Session<'a> {
         let group = Group::new(&opts.bin_dir, launch, member_env(opts, run_id), policy)?;
         let (goals, learn) = match learning {
             true => (
-                GoalDriver::new(vec![], false),
+                GoalDriver::new(vec![], false, Duration::MAX),
                 Some(LearnDriver::new(plan.goals)),
             ),
-            false => (GoalDriver::new(plan.goals, opts.duration_s.is_none()), None),
+            false => {
+                let timeout = Duration::from_secs_f64(opts.goal_timeout_s);
+                let d = GoalDriver::new(plan.goals, opts.duration_s.is_none(), timeout);
+                (d, None)
+            }
         };
+        let timeout_s = opts.run_timeout_s(learning, learn_targets, cfg.group.period_us);
         let faults = FaultTracker::new(&opts.inject, cfg.som.map_cameras);
         Ok(Self {
             cfg,
@@ -336,6 +380,7 @@ impl<'a> Session<'a> {
             dead_nodes: cleaned,
             realtime,
             progress: 0,
+            timeout_s,
         })
     }
 
@@ -393,15 +438,18 @@ impl<'a> Session<'a> {
             }
             match self.opts.duration_s {
                 Some(d) if since >= d => return Ok("duration elapsed".into()),
-                None if since >= self.opts.timeout_s => {
-                    return Ok(format!("timeout after {:.0} s", self.opts.timeout_s))
+                None if since >= self.timeout_s => {
+                    return Ok(format!("timeout after {:.0} s", self.timeout_s))
                 }
                 _ => {}
             }
             let now = Instant::now();
             let pass = match &mut self.learn {
                 Some(l) => l.step(now, &self.inbox.status)?,
-                None => self.goals.step(now, &self.inbox.status),
+                None => {
+                    self.goals.collisions = self.metrics.collisions;
+                    self.goals.step(now, &self.inbox.status)
+                }
             };
             if let Some(why) = self.carry_out(pass, since) {
                 return Ok(why);
@@ -430,6 +478,13 @@ impl<'a> Session<'a> {
         if let (Some((id, err)), true) = (pass.reached, self.opts.verbose) {
             eprintln!("goal {id} reached at {since:.2} s (image error {err:.3} px)");
         }
+        if let Some(r) = &pass.given_up {
+            let (what, why) = (r.outcome_phrase(), r.reason.unwrap_or("?"));
+            tracing::info!("goal {} {what} after {:.2} s: {why}", r.id, r.for_s);
+            if self.opts.verbose {
+                eprintln!("goal {} {what} at {since:.2} s: {why}", r.id);
+            }
+        }
         pass.ended
     }
 
@@ -455,6 +510,8 @@ impl<'a> Session<'a> {
             .iter()
             .map(|m| (m.name.to_string(), m.live.max_gap().as_secs_f64() * 1e3))
             .collect();
+        self.goals.collisions = self.metrics.collisions;
+        self.goals.finish(Instant::now());
         let events = std::mem::take(&mut self.group.events);
         let dropped_messages = self.inbox.dropped_report();
         let Self {
@@ -505,6 +562,20 @@ impl<'a> Session<'a> {
             heartbeat_gap_ms,
         };
         let mut report = report::build(outcome, &metrics, &goals);
+        report.missed = match &scenario {
+            _ if report.failure.is_some() || opts.bare => None,
+            Scenario::Named(_) if !report.goal_reached => {
+                Some(format!("the goal was not reached ({})", report.ended))
+            }
+            Scenario::Random if report.goals_timed_out > 0 => Some(format!(
+                "{} goal(s) timed out without a reason to give up on them",
+                report.goals_timed_out
+            )),
+            Scenario::Learn if report.ended != "learned" => {
+                Some(format!("learning did not finish ({})", report.ended))
+            }
+            _ => None,
+        };
         if scenario.is_learning() && report.ended == "learned" {
             let file = MapFile::load(&opts.learn_save).map_err(|e| {
                 anyhow::anyhow!(

@@ -39,33 +39,79 @@ pub fn start_pose(
     Ok(pose)
 }
 
-/// Loads the map file, training it first if it does not exist.
-pub fn ensure_maps(cfg: &Config, path: &Path, seed: u64, verbose: bool) -> anyhow::Result<MapFile> {
-    if !path.exists() {
-        eprintln!(
-            "no map file at {}: training {} targets (seed {seed}) first",
-            path.display(),
-            cfg.training.targets
-        );
-        let bar = indicatif::ProgressBar::new(cfg.training.targets as u64);
-        if !verbose {
-            bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-        }
-        let (file, report) = vm_sim::train::train(cfg, seed, cfg.training.targets, 30, |d| {
-            bar.set_position(d as u64)
-        })?;
-        bar.finish_and_clear();
-        if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)?;
-        }
-        file.save(path)
-            .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
-        eprintln!("trained in {:.2} s -> {}", report.wall_s, path.display());
-    }
-    MapFile::load(path).map_err(|e| {
+/// Where the maps come from, and what a stale file means.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MapsPolicy {
+    /// The config's own map file: trained if missing, retrained if it is
+    /// of another cell or an older format (an edited config, an old file).
+    Own,
+    /// A file the user named: refused if it is of another cell.
+    Given,
+    /// Any file, of any cell (`--allow-other-cell`).
+    AnyCell,
+}
+
+/// Loads the map file, training it first if it does not exist (or, for the
+/// config's own file, if it is stale).
+pub fn ensure_maps(
+    cfg: &Config,
+    path: &Path,
+    seed: u64,
+    verbose: bool,
+    policy: MapsPolicy,
+) -> anyhow::Result<MapFile> {
+    let bad = |e: String| {
         anyhow::Error::new(vm_node::BadInput(format!(
             "map file {}: {e}",
             path.display()
         )))
-    })
+    };
+    if path.exists() {
+        let stale = match MapFile::load(path) {
+            Ok(f) => match (f.other_cell(&cfg.cell), policy) {
+                (None, _) | (Some(_), MapsPolicy::AnyCell) => return Ok(f),
+                (Some(why), MapsPolicy::Given) => return Err(bad(why)),
+                (Some(why), MapsPolicy::Own) => why,
+            },
+            Err(e @ vm_mapfile::MapFileError::Version { .. }) if policy == MapsPolicy::Own => {
+                e.to_string()
+            }
+            Err(e) => return Err(bad(e.to_string())),
+        };
+        eprintln!("map file {} {stale}: retraining", path.display());
+    } else {
+        eprintln!("no map file at {}: training first", path.display());
+    }
+    train_into(cfg, path, seed, verbose)?;
+    MapFile::load(path).map_err(|e| bad(e.to_string()))
+}
+
+/// Trains the maps for `cfg` and writes them to `path`.
+fn train_into(cfg: &Config, path: &Path, seed: u64, verbose: bool) -> anyhow::Result<()> {
+    eprintln!("training {} targets (seed {seed})", cfg.training.targets);
+    let bar = indicatif::ProgressBar::new(cfg.training.targets as u64);
+    if !verbose {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let (file, report) = vm_sim::train::train(cfg, seed, cfg.training.targets, 30, |d| {
+        bar.set_position(d as u64)
+    })?;
+    bar.finish_and_clear();
+    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    file.save(path)
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+    eprintln!("trained in {:.2} s -> {}", report.wall_s, path.display());
+    Ok(())
+}
+
+/// The config's own map file: `out/maps.vmmap` for `config/default.toml`,
+/// else `out/<config's file stem>.vmmap`, so that cells do not overwrite
+/// each other's maps.
+pub fn own_maps_path(config: &Path) -> std::path::PathBuf {
+    match config.file_stem().and_then(|s| s.to_str()) {
+        None | Some("default") => "out/maps.vmmap".into(),
+        Some(stem) => format!("out/{stem}.vmmap").into(),
+    }
 }

@@ -134,6 +134,60 @@ impl Document {
     }
 }
 
+/// The sections of the config a map file is trained for: what the maps
+/// learned (the arm, the cameras, the obstacles, the workspace) and how
+/// (the maps' own settings, the training run).
+pub const CELL_SECTIONS: [&str; 6] = [
+    "arm",
+    "cameras",
+    "obstacles",
+    "workspace",
+    "som",
+    "training",
+];
+
+/// A stable 64-bit hash of each of [`CELL_SECTIONS`]' values, as parsed
+/// (so comments, order and spacing in the file do not count; a changed
+/// number does). A map file records the fingerprint it was trained under.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct CellFingerprint(pub [u64; 6]);
+
+impl CellFingerprint {
+    /// The fingerprint of a parsed file.
+    pub fn of(raw: &RawConfig) -> Self {
+        // FNV-1a over each section's `Debug` text: field names and values
+        // (f64 printed exactly, shortest round trip), nothing else.
+        fn fnv(text: &str) -> u64 {
+            text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+                (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+            })
+        }
+        Self([
+            fnv(&format!("{:?}", raw.arm)),
+            fnv(&format!("{:?}", raw.cameras)),
+            fnv(&format!("{:?}", raw.obstacles)),
+            fnv(&format!("{:?}", raw.workspace)),
+            fnv(&format!("{:?}", raw.som)),
+            fnv(&format!("{:?}", raw.training)),
+        ])
+    }
+
+    /// The sections in which `other` differs from this one.
+    pub fn differs(&self, other: &Self) -> Vec<&'static str> {
+        (0..CELL_SECTIONS.len())
+            .filter(|&i| self.0[i] != other.0[i])
+            .map(|i| CELL_SECTIONS[i])
+            .collect()
+    }
+}
+
+impl Document {
+    /// The fingerprint of this file's cell ([`CellFingerprint`]).
+    pub fn cell_fingerprint(&self) -> CellFingerprint {
+        CellFingerprint::of(&self.raw)
+    }
+}
+
 /// Folds the TOML reader's multi-line message (with its source excerpt) into
 /// one line.
 fn one_line(s: &str) -> String {

@@ -10,6 +10,7 @@
 //! | 8 | magic `VMMAPS\r\n` (the CR LF catches text-mode mangling) |
 //! | 4 | format version, [`FORMAT_VERSION`] |
 //! | 8 + 8 | training seed, training targets |
+//! | 6 × 8 | the cell's fingerprint ([`vm_config::CellFingerprint`]), one hash per section of [`vm_config::CELL_SECTIONS`] |
 //! | 4 | joint count n |
 //! | per map (2) | cameras (2 × u32), rank (u32), pinv tolerance (f64), neuron count (u32), then per neuron W (4 f64), J (4 × n f64, row-major), θ, ξ_M, ξ_O (n f64 each) |
 //! | 8 | example count, then per example and camera: a seen flag (u8) and u, v (2 f64) |
@@ -31,7 +32,7 @@ use vm_som::{InVec, Jacobian, JointVec, Map, MapError, Neuron, RankPolicy};
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"VMMAPS\r\n";
 /// The format version this build reads and writes.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Everything a trained system needs besides the config.
 #[derive(Clone, Debug)]
@@ -40,6 +41,8 @@ pub struct MapFile {
     pub seed: u64,
     /// Number of learning targets presented.
     pub training_targets: u64,
+    /// The config sections the maps were trained under.
+    pub cell: vm_config::CellFingerprint,
     /// Map 1 and map 2.
     pub maps: [Map; 2],
     /// The example-target database.
@@ -109,6 +112,9 @@ impl MapFile {
         b.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
         b.extend_from_slice(&self.seed.to_le_bytes());
         b.extend_from_slice(&self.training_targets.to_le_bytes());
+        for h in self.cell.0 {
+            b.extend_from_slice(&h.to_le_bytes());
+        }
         b.extend_from_slice(&(n as u32).to_le_bytes());
         let f = |b: &mut Vec<u8>, x: f64| b.extend_from_slice(&x.to_le_bytes());
         for map in &self.maps {
@@ -193,6 +199,10 @@ impl MapFile {
     fn parse_body(r: &mut Reader<'_>) -> Result<Self, MapFileError> {
         let seed = r.u64("the training seed")?;
         let training_targets = r.u64("the training target count")?;
+        let mut cell = vm_config::CellFingerprint::default();
+        for h in &mut cell.0 {
+            *h = r.u64("the cell's fingerprint")?;
+        }
         let n = r.u32("the joint count")? as usize;
         if n == 0 || n > MAX_JOINTS {
             return Err(MapFileError::Invalid(format!(
@@ -290,6 +300,7 @@ impl MapFile {
         Ok(Self {
             seed,
             training_targets,
+            cell,
             maps: [m1, m2],
             database,
         })
@@ -301,6 +312,19 @@ impl MapFile {
         let tmp = path.with_extension("tmp-write");
         std::fs::write(&tmp, self.to_bytes())?;
         std::fs::rename(&tmp, path)
+    }
+
+    /// Why these maps do not belong to the cell with fingerprint `cell`:
+    /// the sections that differ, in one line; `None` if they belong.
+    pub fn other_cell(&self, cell: &vm_config::CellFingerprint) -> Option<String> {
+        let d = self.cell.differs(cell);
+        (!d.is_empty()).then(|| {
+            format!(
+                "was trained on another cell: the config's [{}] differ{} from the one it was trained with (retrain, or pass --allow-other-cell)",
+                d.join("], ["),
+                if d.len() == 1 { "s" } else { "" }
+            )
+        })
     }
 
     /// Reads and validates a file.
@@ -362,6 +386,7 @@ mod tests {
         MapFile {
             seed: 42,
             training_targets: 5,
+            cell: vm_config::CellFingerprint([1, 2, 3, 4, 5, 6]),
             maps: [m1, m2],
             database: vec![
                 TargetView {
@@ -378,6 +403,7 @@ mod tests {
         let g = MapFile::from_bytes(&f.to_bytes()).unwrap();
         assert_eq!(g.seed, 42);
         assert_eq!(g.training_targets, 5);
+        assert_eq!(g.cell, f.cell);
         assert_eq!(g.database, f.database);
         for m in 0..2 {
             assert_eq!(g.maps[m].neurons(), f.maps[m].neurons());
@@ -433,11 +459,25 @@ mod tests {
     }
 
     #[test]
+    fn a_file_of_another_cell_names_the_sections_that_differ() {
+        let f = sample();
+        assert_eq!(f.other_cell(&f.cell), None);
+        let mut other = f.cell;
+        other.0[0] ^= 1;
+        other.0[2] ^= 1;
+        let e = f.other_cell(&other).unwrap();
+        assert!(
+            e.contains("[arm], [obstacles] differ") && !e.contains('\n'),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn nan_inside_a_valid_checksum_is_still_rejected() {
         let f = sample();
         let mut bytes = f.to_bytes();
         // First neuron's W[0] of map 1 sits right after the map header.
-        let at = 8 + 4 + 8 + 8 + 4 + 4 + 4 + 4 + 8 + 4;
+        let at = 8 + 4 + 8 + 8 + 6 * 8 + 4 + 4 + 4 + 4 + 8 + 4;
         bytes[at..at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
         let n = bytes.len();
         let crc = crc32fast::hash(&bytes[..n - 4]);

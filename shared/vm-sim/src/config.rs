@@ -35,6 +35,8 @@ pub struct Config {
     pub scenarios: Vec<Scenario>,
     /// The real-time process group.
     pub group: GroupConfig,
+    /// The fingerprint of the sections a map file is trained for.
+    pub cell: vm_config::CellFingerprint,
 }
 
 /// A named start and goal.
@@ -168,6 +170,7 @@ fn validate(raw: &RawConfig) -> VResult<Config> {
         planner,
         scenarios,
         group,
+        cell: vm_config::CellFingerprint::of(raw),
     })
 }
 

@@ -318,6 +318,7 @@ pub fn oracle_maps(
     Ok(MapFile {
         seed: file.seed,
         training_targets: file.training_targets,
+        cell: file.cell,
         maps: [a, b],
         database: file.database.clone(),
     })

@@ -198,6 +198,7 @@ pub fn learn_stream(
     let file = MapFile {
         seed,
         training_targets: views.len() as u64,
+        cell: cfg.cell,
         maps,
         database: views,
     };

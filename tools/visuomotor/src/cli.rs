@@ -12,6 +12,11 @@ use std::path::PathBuf;
 pub struct Cli {
     #[command(subcommand)]
     pub cmd: Cmd,
+    /// Take a map file trained on another cell (another arm, cameras,
+    /// obstacles, workspace, maps or training): for learning experiments.
+    /// Without it such a file is refused.
+    #[arg(long, global = true)]
+    pub allow_other_cell: bool,
 }
 
 /// The output rule of Eq. (2)-(3).
@@ -63,6 +68,39 @@ pub enum Cmd {
     /// chain (same topology, no work) in the same run, then the fastest
     /// period the group sustains.
     BenchGroup(BenchGroupArgs),
+    /// The cell matrix: train, evaluate, plan random pairs and run the
+    /// group's `random` scenario on each cell; one table (about 2 min a
+    /// cell with the defaults).
+    BenchCells(BenchCellsArgs),
+}
+
+/// `visuomotor bench-cells`.
+#[derive(Args)]
+pub struct BenchCellsArgs {
+    /// The cells' configs [default: config/default.toml and every
+    /// config/cells/*.toml].
+    pub cells: Vec<PathBuf>,
+    /// Training targets [default: each config's training.targets].
+    #[arg(long, default_value_t = 0)]
+    pub train_targets: usize,
+    /// Test targets of the evaluation.
+    #[arg(long, default_value_t = 10_000)]
+    pub eval_targets: usize,
+    /// Random start/goal pairs to plan.
+    #[arg(long, default_value_t = 200)]
+    pub pairs: usize,
+    /// Length of the group's random run on each cell, s (0: none).
+    #[arg(long, default_value_t = 60.0)]
+    pub group_s: f64,
+    /// Seed of everything.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Where the map files go.
+    #[arg(long, default_value = "out/cells")]
+    pub out: PathBuf,
+    /// Write the rows as JSON here.
+    #[arg(long, default_value = "out/bench-cells.json")]
+    pub json: PathBuf,
 }
 
 /// `visuomotor run`.

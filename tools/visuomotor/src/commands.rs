@@ -15,7 +15,20 @@ pub fn main_job(a: RunArgs) -> anyhow::Result<()> {
     } = a;
     let cfg = Config::load(&config)?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    if !maps.exists() {
+    let stale = maps.exists()
+        && match MapFile::load(&maps) {
+            Ok(f) => f
+                .other_cell(&cfg.cell)
+                .inspect(|why| eprintln!("map file {} {why}: retraining", maps.display())),
+            Err(e @ vm_mapfile::MapFileError::Version { .. }) => {
+                eprintln!("map file {}: {e}: retraining", maps.display());
+                Some(String::new())
+            }
+            Err(_) => None, // reported below, by the load that counts
+        }
+        .is_some()
+        && !ALLOW_OTHER_CELL.load(std::sync::atomic::Ordering::Relaxed);
+    if !maps.exists() || stale {
         eprintln!(
             "no map file at {}: training {} targets (seed {seed})",
             maps.display(),
@@ -315,6 +328,61 @@ pub fn bench_group(a: BenchGroupArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `visuomotor bench-cells`.
+pub fn bench_cells(a: BenchCellsArgs) -> anyhow::Result<()> {
+    let mut cells = a.cells;
+    if cells.is_empty() {
+        cells.push("config/default.toml".into());
+        let mut more: Vec<_> = std::fs::read_dir("config/cells")
+            .context("reading config/cells (run from the repository root, or name the cells)")?
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+            .collect();
+        more.sort();
+        cells.extend(more);
+    }
+    anyhow::ensure!(
+        a.eval_targets > 0 && a.pairs > 0 && a.group_s >= 0.0 && a.group_s.is_finite(),
+        "--eval-targets and --pairs must be positive, --group-s at least 0"
+    );
+    let supervisor = std::env::current_exe()?.with_file_name("supervisor");
+    anyhow::ensure!(
+        a.group_s == 0.0 || supervisor.exists(),
+        "{} is missing: build the workspace (cargo build --release)",
+        supervisor.display()
+    );
+    let b = visuomotor::cells::CellBench {
+        train_targets: a.train_targets,
+        eval_targets: a.eval_targets,
+        pairs: a.pairs,
+        group_s: a.group_s,
+        seed: a.seed,
+        out: a.out,
+        supervisor,
+        supervisor_args: vec![
+            "--ipc-prefix".into(),
+            format!("vmcells{}_", std::process::id()),
+        ],
+    };
+    println!("machine: {}", visuomotor::cells::machine());
+    let mut rows = Vec::new();
+    for (i, c) in cells.iter().enumerate() {
+        eprintln!("cell {} of {}: {}", i + 1, cells.len(), c.display());
+        let row = visuomotor::cells::bench_cell(c, &b)
+            .with_context(|| format!("cell {}", c.display()))?;
+        rows.push(row);
+    }
+    print!("{}", visuomotor::cells::table(&rows));
+    if let Some(dir) = a.json.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    std::fs::write(&a.json, serde_json::to_string_pretty(&rows)?)
+        .with_context(|| format!("writing {}", a.json.display()))?;
+    println!("JSON: {}", a.json.display());
+    Ok(())
+}
+
 /// `visuomotor bench`.
 pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
     let BenchArgs {
@@ -413,7 +481,16 @@ fn visuomotor_err(pa: [f64; 2], pb: [f64; 2], w: &vm_som::InVec) -> f64 {
 }
 
 /// The map file must fit the config: same joint count and camera pairs.
+/// `--allow-other-cell`, for [`check_maps_match`].
+pub static ALLOW_OTHER_CELL: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
+
 pub fn check_maps_match(cfg: &Config, file: &MapFile) -> anyhow::Result<()> {
+    if !ALLOW_OTHER_CELL.load(std::sync::atomic::Ordering::Relaxed) {
+        if let Some(why) = file.other_cell(&cfg.cell) {
+            anyhow::bail!("the map file {why}");
+        }
+    }
     let nj = cfg.arm.joints.len();
     anyhow::ensure!(
         file.maps[0].n_joints() == nj,

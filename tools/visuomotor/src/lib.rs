@@ -4,6 +4,7 @@
 //! `vm-sim` (shared with the supervisor) and are re-exported here.
 
 pub mod bench;
+pub mod cells;
 pub mod figure;
 pub mod group_bench;
 pub mod plan;

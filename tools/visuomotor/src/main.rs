@@ -11,6 +11,7 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    commands::ALLOW_OTHER_CELL.store(cli.allow_other_cell, std::sync::atomic::Ordering::Relaxed);
     let result = match cli.cmd {
         Cmd::Run(a) => commands::main_job(a),
         Cmd::Train(a) => commands::train(a),
@@ -20,6 +21,7 @@ fn main() -> ExitCode {
         Cmd::Plan(a) => commands::plan(a),
         Cmd::BenchPlan(a) => commands::bench_plan(a),
         Cmd::BenchGroup(a) => commands::bench_group(a),
+        Cmd::BenchCells(a) => commands::bench_cells(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
