@@ -8,7 +8,7 @@ use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 /// Where cargo put the process binaries (next to this test's `deps/`).
-fn bin_dir() -> PathBuf {
+pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().unwrap();
     let dir = exe.parent().unwrap().parent().unwrap().to_path_buf();
     for b in [
@@ -450,7 +450,86 @@ fn the_random_scenario_reaches_goal_after_goal() {
     let reached = r["goals_reached"].as_u64().unwrap();
     assert!(reached >= 3, "{reached} goals in 6 s: {}", context(&r));
     assert_eq!(r["collisions"], 0, "{r}");
+    // Every goal done is reached or given up with the controller's reason,
+    // and no hold lasted a second without one.
+    for g in r["goals"].as_array().unwrap() {
+        match g["outcome"].as_str().unwrap() {
+            "reached" | "in_progress" => {}
+            "unreachable" => assert!(g["reason"].is_string(), "{g}"),
+            other => panic!("goal {other}: {g}"),
+        }
+    }
+    assert_eq!(r["unexplained_holds"], 0, "{}", context(&r));
     assert_no_restarts(&r);
+    run.assert_clean();
+}
+
+/// The default config with `extra` appended, in a file of its own.
+fn config_with(tag: &str, extra: &str) -> PathBuf {
+    let text = std::fs::read_to_string(repo().join("config/default.toml")).unwrap();
+    let path = std::env::temp_dir().join(format!("vm-cfg-{}-{tag}.toml", std::process::id()));
+    std::fs::write(&path, text + extra).unwrap();
+    path
+}
+
+#[test]
+fn a_goal_inside_the_obstacle_is_reported_unreachable_within_a_second_and_the_run_exits_1() {
+    let maps = crate::shared_map_file();
+    let cfg = config_with(
+        "in-obstacle",
+        "\n[[scenarios]]\nname = \"in-obstacle\"\nstart_m = [0.44, 0.13, 0.123]\ngoal_m = [0.51, 0.0, 0.085]\n",
+    );
+    let run = Isolated::new("inobst");
+    let (code, out, err, r) = run.supervisor(
+        &[
+            "--config",
+            cfg.to_str().unwrap(),
+            "--scenario",
+            "in-obstacle",
+            "--maps",
+            maps.to_str().unwrap(),
+        ],
+        Duration::from_secs(60),
+    );
+    let _ = std::fs::remove_file(&cfg);
+    assert_eq!(code, 1, "{out}{err}");
+    assert!(err.contains("the goal was not reached"), "{err}");
+    let g = &r["goals"][0];
+    assert_eq!(g["outcome"], "unreachable", "{}", context(&r));
+    assert!(g["reason"].is_string(), "{g}");
+    let t = g["for_s"].as_f64().unwrap();
+    assert!(t <= 1.0, "reported after {t} s: {g}");
+    assert_eq!(r["collisions"], 0, "{r}");
+    run.assert_clean();
+}
+
+#[test]
+fn a_map_file_of_another_cell_is_refused_in_one_line_unless_allowed() {
+    let maps = crate::shared_map_file();
+    let other = repo().join("config/cells/turned-obstacle.toml");
+    let run = Isolated::new("othercell");
+    let args = [
+        "--config",
+        other.to_str().unwrap(),
+        "--scenario",
+        "idle",
+        "--duration-s",
+        "1",
+        "--maps",
+        maps.to_str().unwrap(),
+    ];
+    let (code, out, err, _) = run.supervisor(&args, Duration::from_secs(60));
+    assert_eq!(code, 2, "{out}{err}");
+    let line: Vec<&str> = err.lines().filter(|l| l.contains("error")).collect();
+    assert_eq!(line.len(), 1, "{err}");
+    assert!(
+        line[0].contains("[obstacles]") && !line[0].contains("[arm]"),
+        "{err}"
+    );
+    let mut allowed = args.to_vec();
+    allowed.push("--allow-other-cell");
+    let (code, out, err, _) = run.supervisor(&allowed, Duration::from_secs(60));
+    assert_eq!(code, 0, "{out}{err}");
     run.assert_clean();
 }
 

@@ -1,6 +1,7 @@
 //! Integration tests: the learner against the real simulated cell, the
 //! planner, the process group's stages without IPC, and the group itself.
 
+mod cells;
 #[path = "../common/control.rs"]
 mod control;
 mod faults;

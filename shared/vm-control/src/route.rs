@@ -346,16 +346,33 @@ pub fn plan_route(
             "the top camera, which both maps read, does not see the goal whole",
         ));
     }
-    let front = [0usize, 1]
+    // One map, through each front camera that sees both ends in turn: one
+    // camera's image can have an end inside the obstacle's region (in
+    // front of it, as that camera sees it) where the other's has not.
+    let mut first_error = None;
+    for c in [0usize, 1]
         .into_iter()
-        .find(|&c| s[c].is_some() && g[c].is_some() && s[TOP].is_some() && g[TOP].is_some());
-    if let Some(c) = front {
+        .filter(|&c| s[c].is_some() && g[c].is_some())
+    {
         let m = front_map(c)?;
-        let leg = plan_leg(ctx, p, maps, m, plan_camera.unwrap_or(c), s, g)?;
-        return Ok(Route {
-            legs: vec![leg],
-            middle: None,
-        });
+        let cam = match plan_camera {
+            Some(pc) if maps[m].cameras().contains(&pc) => pc,
+            _ => c,
+        };
+        match plan_leg(ctx, p, maps, m, cam, s, g) {
+            Ok(leg) => {
+                return Ok(Route {
+                    legs: vec![leg],
+                    middle: None,
+                })
+            }
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    if let Some(e) = first_error {
+        return Err(e);
     }
     let cs = [0usize, 1]
         .into_iter()

@@ -136,6 +136,11 @@ fn run_group(config: &Path, maps: &Path, b: &CellBench) -> anyhow::Result<GroupR
         maps.file_stem()
             .map_or("cell".into(), |s| s.to_string_lossy())
     ));
+    let log = b.out.join(format!(
+        "{}-group.log",
+        maps.file_stem()
+            .map_or("cell".into(), |s| s.to_string_lossy())
+    ));
     let status = Command::new(&b.supervisor)
         .arg("run")
         .args(["--config", &config.display().to_string()])
@@ -146,6 +151,7 @@ fn run_group(config: &Path, maps: &Path, b: &CellBench) -> anyhow::Result<GroupR
         .args(["--quiet", "--no-figures"])
         .args(&b.supervisor_args)
         .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(&log)?)
         .status()?;
     let text = std::fs::read_to_string(&report).map_err(|e| {
         anyhow::anyhow!(
