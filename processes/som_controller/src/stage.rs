@@ -107,6 +107,7 @@ fn hold_code(h: Hold) -> u32 {
         Hold::NoRoute => hr::NO_ROUTE,
         Hold::PlanFailed => hr::PLAN_FAILED,
         Hold::CameraStale => hr::CAMERA_STALE,
+        Hold::ArmNotFollowing => hr::ARM_NOT_FOLLOWING,
     }
 }
 

@@ -121,7 +121,12 @@ impl GoalRecord {
 fn lasting(hold: u32) -> bool {
     matches!(
         hold,
-        hr::NO_GOAL | hr::GOAL_UNSEEN | hr::END_EFFECTOR_UNSEEN | hr::NO_ROUTE | hr::PLAN_FAILED
+        hr::NO_GOAL
+            | hr::GOAL_UNSEEN
+            | hr::END_EFFECTOR_UNSEEN
+            | hr::NO_ROUTE
+            | hr::PLAN_FAILED
+            | hr::ARM_NOT_FOLLOWING
     )
 }
 

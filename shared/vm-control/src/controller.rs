@@ -60,7 +60,14 @@ pub enum Hold {
     PlanFailed,
     /// A camera the controller needs is stale (its frames do not come).
     CameraStale,
+    /// The arm does not settle on the command (a joint limit, the servo
+    /// refusing it) for [`UNSETTLED_CYCLES`].
+    ArmNotFollowing,
 }
+
+/// The arm has not settled on a still command for this many cycles: it
+/// does not follow (1 s at 1 kHz; settling takes a few cycles).
+pub const UNSETTLED_CYCLES: u32 = 1000;
 
 impl Hold {
     /// A short phrase for logs and reports.
@@ -74,6 +81,7 @@ impl Hold {
             Self::NoRoute => "no collision-free route",
             Self::PlanFailed => "planning failed",
             Self::CameraStale => "a camera is stale",
+            Self::ArmNotFollowing => "the arm does not follow the command",
         }
     }
 
@@ -197,6 +205,8 @@ pub struct Controller {
     /// The route's goal was planned from a partly hidden sighting: it is
     /// replanned as soon as a map sees the goal whole, and never reached.
     goal_partial: bool,
+    /// Cycles the arm has not settled on a command that no longer moves.
+    unsettled: u32,
 }
 
 /// The end effector's position is predicted from the joint angles
@@ -236,6 +246,7 @@ impl Controller {
             hold: Hold::None,
             goal_lost: false,
             goal_partial: false,
+            unsettled: 0,
         }
     }
 
@@ -382,6 +393,7 @@ impl Controller {
         self.hold = Hold::None;
         self.goal_lost = false;
         self.goal_partial = partial;
+        self.unsettled = 0;
         self.aim = self.command;
         RouteRequest { id, from, to }
     }
@@ -642,9 +654,18 @@ impl Controller {
         } else {
             Hold::EndEffectorUnseen
         };
-        if !self.ramp() || !self.settled(&s.joint_rad) {
+        if !self.ramp() {
+            self.unsettled = 0;
             return;
         }
+        if !self.settled(&s.joint_rad) {
+            self.unsettled += 1;
+            if self.unsettled > UNSETTLED_CYCLES {
+                self.lose_goal(Hold::ArmNotFollowing);
+            }
+            return;
+        }
+        self.unsettled = 0;
         let legs = self.route.as_ref().map_or(0, |r| r.legs.len());
         let mids = self
             .route

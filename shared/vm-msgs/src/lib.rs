@@ -601,8 +601,11 @@ pub mod hold_reason {
     /// A camera is stale ([`super::ControllerStatus::stale_cameras`] says
     /// which).
     pub const CAMERA_STALE: u32 = 7;
+    /// The arm does not settle on the command (a joint limit, refused
+    /// commands).
+    pub const ARM_NOT_FOLLOWING: u32 = 8;
     /// The largest code.
-    pub const MAX: u32 = CAMERA_STALE;
+    pub const MAX: u32 = ARM_NOT_FOLLOWING;
 
     /// The reason as a short phrase.
     pub fn name(code: u32) -> &'static str {
@@ -615,6 +618,7 @@ pub mod hold_reason {
             NO_ROUTE => "no collision-free route",
             PLAN_FAILED => "planning failed",
             CAMERA_STALE => "a camera is stale",
+            ARM_NOT_FOLLOWING => "the arm does not follow the command",
             _ => "unknown",
         }
     }
