@@ -346,7 +346,13 @@ fn a_goal_the_other_map_missed_at_planning_is_taken_from_a_later_cycle() {
     assert_eq!((step.mode, step.map), (Mode::Following, 2));
     assert_eq!(c.ctl.map_switches(), 1);
     // Camera 1 is back (it had dropped one frame): map 1, which planned the
-    // leg, takes it back at once.
+    // leg, takes it back once it has seen the end effector for 50 cycles
+    // in a row (a marker flickering on a silhouette's edge must not hand
+    // the leg back and forth every cycle).
+    for k in 0..50 {
+        let step = c.ctl.step(&c.sense(ALL));
+        assert_eq!((step.mode, step.map), (Mode::Following, 2), "cycle {k}");
+    }
     let step = c.ctl.step(&c.sense(ALL));
     assert_eq!((step.mode, step.map), (Mode::Following, 1));
     assert_eq!(c.ctl.map_switches(), 1, "a hand-back is not a switch");

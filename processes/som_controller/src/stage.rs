@@ -118,6 +118,42 @@ struct Change {
     hold: Hold,
     stale: u32,
     map: u32,
+    /// For a hold on sight: per camera, 0 not seen, 1 partly, 2 whole;
+    /// the target's and the end effector's.
+    views: [[u8; NUM_CAMERAS]; 2],
+}
+
+fn view_codes(obs: &Observation) -> [[u8; NUM_CAMERAS]; 2] {
+    let code = |s: &MarkerSighting| match (s.seen, s.partial) {
+        (1, 0) => 2,
+        (1, _) => 1,
+        _ => 0,
+    };
+    [
+        std::array::from_fn(|c| code(&obs.target[c])),
+        std::array::from_fn(|c| code(&obs.end_effector[c])),
+    ]
+}
+
+fn describe_views(v: &[[u8; NUM_CAMERAS]; 2]) -> String {
+    let one = |w: &[u8; NUM_CAMERAS]| {
+        let mut parts = Vec::new();
+        for (name, k) in [("whole", 2), ("partly", 1), ("not", 0)] {
+            let cams: Vec<String> = (0..NUM_CAMERAS)
+                .filter(|&c| w[c] == k)
+                .map(|c| (c + 1).to_string())
+                .collect();
+            if !cams.is_empty() {
+                parts.push(format!("{name} by {}", cams.join("+")));
+            }
+        }
+        parts.join(", ")
+    };
+    format!(
+        " (goal seen {}; end effector seen {})",
+        one(&v[0]),
+        one(&v[1])
+    )
 }
 
 /// A state is logged once it has lasted this many cycles: a frame that
@@ -156,6 +192,10 @@ impl ChangeLog {
                     };
                     match c.hold {
                         Hold::None => tracing::info!("{:?} (map {}){stale}", c.mode, c.map),
+                        h @ (Hold::GoalUnseen | Hold::EndEffectorUnseen | Hold::NoGoal) => {
+                            let v = describe_views(&c.views);
+                            tracing::info!("{:?}: {}{stale}{v}", c.mode, h.as_str())
+                        }
                         h => tracing::info!("{:?}: {}{stale}", c.mode, h.as_str()),
                     }
                 }
@@ -457,6 +497,10 @@ impl Stage for RouteStage {
                 0
             },
             map: step.map,
+            views: match step.hold {
+                Hold::GoalUnseen | Hold::EndEffectorUnseen | Hold::NoGoal => view_codes(&obs),
+                _ => [[0; NUM_CAMERAS]; 2],
+            },
         });
         self.io.answer(node, &obs, t_in, step.joint_rad, s);
         Ok(())

@@ -143,6 +143,9 @@ pub struct RouteRequest {
     pub from: [Sighting; NUM_CAMERAS],
     /// Where the goal is, per camera.
     pub to: [Sighting; NUM_CAMERAS],
+    /// Not to the goal, which no map sees whole: out of its way
+    /// ([`crate::route::plan_aside`]).
+    pub aside: bool,
 }
 
 /// One cycle's output.
@@ -207,7 +210,30 @@ pub struct Controller {
     goal_partial: bool,
     /// Cycles the arm has not settled on a command that no longer moves.
     unsettled: u32,
+    /// Routes out of the way of the current goal so far.
+    asides: u32,
+    /// Cycles in a row the planned map has seen the end effector while the
+    /// other one drives.
+    planned_seen_for: u32,
+    /// Handovers between the maps at the current mid-target.
+    mid_handovers: u32,
+    /// The image error at the goal when the marker last showed, px.
+    goal_err_px: f64,
+    /// The goal's view (whole or partly) when the last route out of its
+    /// way was asked for.
+    aside_view: [Sighting; NUM_CAMERAS],
 }
+
+/// At one mid-target the maps hand over at most this often; then the
+/// active map goes on without sight (see `follow`).
+const MAX_MID_HANDOVERS: u32 = 2;
+
+/// The planned map takes back over once it has seen the end effector for
+/// this many cycles in a row.
+const HAND_BACK_AFTER_CYCLES: u32 = 50;
+
+/// At most this many routes out of the way of one goal no map sees.
+const MAX_ASIDES: u32 = 2;
 
 /// The end effector's position is predicted from the joint angles
 /// ([`Map::predict_input`]) only this close to a neuron's pose, rad.
@@ -247,6 +273,11 @@ impl Controller {
             goal_lost: false,
             goal_partial: false,
             unsettled: 0,
+            asides: 0,
+            planned_seen_for: 0,
+            mid_handovers: 0,
+            goal_err_px: f64::INFINITY,
+            aside_view: [None; NUM_CAMERAS],
         }
     }
 
@@ -296,6 +327,29 @@ impl Controller {
             }
         }
         differ || !agree
+    }
+
+    /// Does a camera that saw the goal (whole or partly) when the last
+    /// route out of its way was asked for see it elsewhere now? Partial
+    /// centroids shift with what hides them: the threshold is 3× the goal
+    /// change.
+    fn aside_goal_differs(&self, now: &[Sighting; NUM_CAMERAS]) -> bool {
+        let tol = 3.0 * self.params.goal_change_px;
+        (0..NUM_CAMERAS).any(|c| match (self.aside_view[c], now[c]) {
+            (Some(a), Some(b)) => dist(a, b) > tol,
+            _ => false,
+        })
+    }
+
+    /// Does a camera that saw the planned goal see the target elsewhere?
+    fn goal_differs(&self, now: &[Sighting; NUM_CAMERAS]) -> bool {
+        let Some(g) = &self.goal_view else {
+            return true;
+        };
+        (0..NUM_CAMERAS).any(|c| match (g[c], now[c]) {
+            (Some(a), Some(b)) => dist(a, b) > self.params.goal_change_px,
+            _ => false,
+        })
     }
 
     /// Has the target's view held still for the settle time? Which cameras
@@ -394,8 +448,27 @@ impl Controller {
         self.goal_lost = false;
         self.goal_partial = partial;
         self.unsettled = 0;
+        self.goal_err_px = f64::INFINITY;
         self.aim = self.command;
-        RouteRequest { id, from, to }
+        RouteRequest {
+            id,
+            from,
+            to,
+            aside: false,
+        }
+    }
+
+    /// A route out of the way of the goal no map sees (`view`: where the
+    /// cameras that see it do), to look again from there; the goal is then
+    /// handled as one seen partly (replanned once seen whole).
+    fn ask_aside(&mut self, from: [Sighting; NUM_CAMERAS], s: &Sensed) -> RouteRequest {
+        let mut r = self.ask_route(from, s.target_any, true);
+        // The goal as a new goal is judged: by its whole sightings.
+        self.goal_view = Some(s.target);
+        r.aside = true;
+        self.asides += 1;
+        self.aside_view = s.target_any;
+        r
     }
 
     /// Where the end effector is, per camera: as seen, and where a camera
@@ -449,7 +522,15 @@ impl Controller {
                 (sees(&s.target_any).then_some(s.target_any), true)
             };
             let stale = self.sight_loss(&s.fresh) == Hold::CameraStale;
-            match (goal, self.end_effector_or_predicted(s)) {
+            if self.goal_differs(&s.target) || self.aside_goal_differs(&s.target_any) {
+                self.asides = 0; // a new goal
+            }
+            let from = self.end_effector_or_predicted(s);
+            let seen_at_all = s.target_any.iter().any(Option::is_some);
+            match (goal, from) {
+                (None, Some(from)) if seen_at_all && !stale && self.asides < MAX_ASIDES => {
+                    request = Some(self.ask_aside(from, s));
+                }
                 (None, _) => self.lose_goal(Hold::GoalUnseen),
                 (Some(_), None) if stale => self.lose_goal(Hold::CameraStale),
                 (Some(_), None) => self.lose_goal(Hold::EndEffectorUnseen),
@@ -464,6 +545,19 @@ impl Controller {
             // towards it from here.
             if let Some(from) = self.end_effector_or_predicted(s) {
                 request = Some(self.ask_route(from, s.target, false));
+            }
+        } else if self.goal_partial
+            && self.pending.is_none()
+            && settled
+            && self.mode == Mode::Holding
+            && self.hold == Hold::GoalUnseen
+            && self.asides < MAX_ASIDES
+            && s.target_any.iter().any(Option::is_some)
+        {
+            // Out of the way, and still no map sees the goal: once more,
+            // from here.
+            if let Some(from) = self.end_effector_or_predicted(s) {
+                request = Some(self.ask_aside(from, s));
             }
         } else if self.mode == Mode::Idle {
             self.hold = if s.target_any.iter().any(Option::is_some) {
@@ -484,10 +578,13 @@ impl Controller {
         // of the planned path (through the database), it takes over at once;
         // else, if it sees the end effector and the goal, it replans from
         // here; otherwise the command stays frozen.
+        let may_hand_over =
+            self.mid_handovers < MAX_MID_HANDOVERS || self.hold == Hold::CameraStale;
         if request.is_none()
             && self.mode == Mode::Holding
             && !self.goal_lost
             && self.pending.is_none()
+            && may_hand_over
             && self.hand_over(s)
         {
             self.switches += 1;
@@ -495,9 +592,20 @@ impl Controller {
         // Back to the planned map once it sees the end effector again: the
         // handover is a fallback, and one dropped frame must not leave the
         // arm on the other map for the rest of the leg.
+        // It must have seen it for a while first: a marker at the edge of
+        // the obstacle's or a link's silhouette flickers between whole and
+        // partial, and handing over on every flicker re-aims the arm every
+        // cycle, so that it never settles.
         if request.is_none() && self.mode == Mode::Following && self.pending.is_none() {
             if let (Some(active), Some(planned)) = (self.active_map(), self.planned_map) {
-                if active != planned && self.maps[planned].input_from(&s.end_effector).is_some() {
+                let sees = self.maps[planned].input_from(&s.end_effector).is_some();
+                self.planned_seen_for = if active != planned && sees {
+                    self.planned_seen_for.saturating_add(1)
+                } else {
+                    0
+                };
+                if self.planned_seen_for > HAND_BACK_AFTER_CYCLES {
+                    self.planned_seen_for = 0;
                     self.hand_over(s);
                 }
             }
@@ -624,6 +732,7 @@ impl Controller {
             leg.mids[i] = alt;
         }
         leg.map = other;
+        self.mid_handovers += 1;
         self.set_aim_from_output();
         self.mode = Mode::Following;
         true
@@ -636,15 +745,18 @@ impl Controller {
         let v = self.maps[m].input_from(&s.end_effector);
         if v.is_none() {
             let why = self.sight_loss(&s.fresh);
-            if why == Hold::CameraStale || self.maps[1 - m].input_from(&s.end_effector).is_some() {
+            let other_sees = self.maps[1 - m].input_from(&s.end_effector).is_some();
+            if why == Hold::CameraStale || other_sees && self.mid_handovers < MAX_MID_HANDOVERS {
                 // No motion from stale data; or the other map sees the end
                 // effector and takes over (below, in `step`).
                 self.mode = Mode::Holding;
                 self.hold = why;
                 return;
             }
-            // Every frame is fresh and no map sees the marker: the arm
-            // hides it from a camera. Go on along the planned mid-targets
+            // Every frame is fresh and no map sees the marker (the arm
+            // hides it from a camera), or the maps have handed over at this
+            // mid-target before (the marker on the edge of a silhouette,
+            // each map's pose hiding it from the other's camera). Go on along the planned mid-targets
             // (each a map output on the collision-free path), without the
             // corrections that need a sighting; at the goal, hold.
         }
@@ -683,6 +795,15 @@ impl Controller {
         };
         let u = self.mid_target().expect("a route is being followed");
         let more = match v {
+            // At the goal, measured within the tolerance the last time the
+            // marker showed, and corrected since: reached.
+            None if at_goal
+                && done > 0
+                && !self.goal_partial
+                && self.goal_err_px <= self.params.reach_tolerance_px =>
+            {
+                false
+            }
             None if at_goal => {
                 self.mode = Mode::Holding;
                 return;
@@ -697,6 +818,9 @@ impl Controller {
                 // its centroid is off.
                 let reached =
                     at_goal && !self.goal_partial && err <= self.params.reach_tolerance_px;
+                if at_goal {
+                    self.goal_err_px = err;
+                }
                 // At the goal, keep correcting until within tolerance (up
                 // to 4× the configured corrections); on the way, the
                 // configured number.
@@ -733,8 +857,10 @@ impl Controller {
         }
         if at_goal {
             self.mode = Mode::Reached;
+            self.asides = 0;
             return;
         }
+        self.mid_handovers = 0;
         if self.mid + 1 < mids {
             self.mid += 1;
         } else {
@@ -764,6 +890,7 @@ impl Controller {
                 let old = self.route.replace(route);
                 self.leg = 0;
                 self.mid = 0;
+                self.mid_handovers = 0;
                 self.planned_map = self.active_map();
                 self.set_aim_from_output();
                 self.mode = Mode::Following;

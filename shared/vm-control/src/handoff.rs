@@ -78,6 +78,7 @@ mod tests {
             id,
             from: [None; NUM_CAMERAS],
             to: [None; NUM_CAMERAS],
+            aside: false,
         }
     }
 

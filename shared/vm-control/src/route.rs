@@ -420,3 +420,60 @@ pub fn plan_route(
         middle: Some(mid.image),
     })
 }
+
+/// Farther than this from where the end effector is, in every camera, an
+/// example is as good a place to step aside to as any, px.
+const ASIDE_PX: f64 = 120.0;
+
+/// A route that takes the end effector out of the way of a goal that no
+/// map sees whole (the arm between it and a camera): to the example target
+/// that lies farthest from the end effector in every camera (up to
+/// [`ASIDE_PX`]), seen whole by all three cameras clear of the obstacle's
+/// region, and among those nearest the goal where a camera sees it. The
+/// arm swings its links out of the cameras' lines of sight to the goal;
+/// the caller looks again from there.
+pub fn plan_aside(
+    ctx: &RouteContext,
+    p: &RouteParams,
+    maps: &[Map; 2],
+    s: &[Sighting; NUM_CAMERAS],
+    g: &[Sighting; NUM_CAMERAS],
+) -> Result<Route, RouteError> {
+    let clear = |c: usize, q: [f64; 2]| {
+        let m = &ctx.masks(c).1;
+        let (x, y) = (q[0] as usize, q[1] as usize);
+        x < m.width() && y < m.height() && !m.get(x, y)
+    };
+    let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    let mut ranked: Vec<(f64, f64, usize)> = ctx
+        .database
+        .iter()
+        .enumerate()
+        .filter_map(|(i, v)| {
+            let im: [[f64; 2]; NUM_CAMERAS] = [v.image[0]?, v.image[1]?, v.image[2]?];
+            if !(0..NUM_CAMERAS).all(|c| clear(c, im[c])) {
+                return None;
+            }
+            let away = (0..NUM_CAMERAS)
+                .filter_map(|c| s[c].map(|e| d(im[c], e)))
+                .fold(f64::INFINITY, f64::min)
+                .min(ASIDE_PX);
+            let near: f64 = (0..NUM_CAMERAS)
+                .filter_map(|c| g[c].map(|q| d(im[c], q)))
+                .sum();
+            Some((away, near, i))
+        })
+        .collect();
+    ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.total_cmp(&b.1)));
+    let mut first_error = None;
+    for &(_, _, i) in ranked.iter().take(4) {
+        match plan_route(ctx, p, maps, s, &ctx.database[i].image, None) {
+            Ok(r) => return Ok(r),
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    Err(first_error
+        .unwrap_or_else(|| RouteError::new(Failure::NoRoute, "no example target to step aside to")))
+}

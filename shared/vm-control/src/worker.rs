@@ -3,7 +3,7 @@
 //! hand them over; old routes come back here to be dropped.
 
 use crate::controller::RouteRequest;
-use crate::route::{plan_route, Route, RouteContext, RouteError, RouteParams};
+use crate::route::{plan_aside, plan_route, Route, RouteContext, RouteError, RouteParams};
 use crossbeam_channel::{bounded, Receiver, Sender};
 use std::sync::Arc;
 use std::time::Instant;
@@ -102,14 +102,18 @@ impl PlannerThread {
                                 }
                                 back = Some(f);
                             }
-                            let result = plan_route(
-                                &ctx,
-                                &params,
-                                &maps,
-                                &request.from,
-                                &request.to,
-                                plan_camera,
-                            );
+                            let result = if request.aside {
+                                plan_aside(&ctx, &params, &maps, &request.from, &request.to)
+                            } else {
+                                plan_route(
+                                    &ctx,
+                                    &params,
+                                    &maps,
+                                    &request.from,
+                                    &request.to,
+                                    plan_camera,
+                                )
+                            };
                             if let Err(e) = &result {
                                 // Here, not on the cycle thread, which
                                 // only takes the kind of failure.
