@@ -576,6 +576,12 @@ fn the_maps_learn_online_through_the_group() {
     assert!(mean <= mean_px, "mean error {mean} px: {l}");
     // At 1,000 targets the maps still collide on a few test targets (2 of
     // 80 seen); the full 15,000 give 0 (README).
+    let per_1000 = r["learn_collisions_per_1000_targets"].as_f64().unwrap();
+    let ticks = r["collisions"].as_f64().unwrap();
+    assert!(
+        (per_1000 - ticks).abs() < 1e-9,
+        "1,000 targets: {per_1000} vs {ticks}"
+    );
     assert_no_restarts(&r);
     let _ = std::fs::remove_file(&save);
     run.assert_clean();

@@ -4,7 +4,7 @@
 
 use rand::{Rng, SeedableRng};
 
-use vm_control::{Mode, PlanJob, Sensed};
+use vm_control::{Hold, Mode, PlanJob, Sensed};
 use vm_msgs::FRAME_PIXELS;
 use vm_world::{Arm, Camera, Scene, Servo, Vec3};
 
@@ -415,4 +415,48 @@ fn a_new_goal_is_planned_for_once_its_view_holds_still() {
         .find(|_| c.ctl.step(&down).request.is_some())
         .expect("planned without the camera that is down");
     assert_eq!(first, 2 * settle - 1);
+}
+
+#[test]
+fn every_hold_says_why_and_a_goal_no_map_sees_is_stepped_aside_from() {
+    let mut c = OneMap::new();
+    // No camera sees a target: idle, and says so.
+    let mut none = c.sense(ALL);
+    none.target = [None; 3];
+    none.target_any = [None; 3];
+    let step = c.ctl.step(&none);
+    assert_eq!((step.mode, step.hold), (Mode::Idle, Hold::NoGoal));
+    // The top camera does not see the goal (as if a link hid it): no map
+    // sees it. The controller asks for routes out of its way, twice, then
+    // holds, saying why; no pose on the way collides.
+    let hidden = |c: &OneMap| {
+        let mut s = c.sense(ALL);
+        s.target[2] = None;
+        s.target_any[2] = None;
+        s
+    };
+    let mut asides = 0;
+    let mut min_clear = f64::INFINITY;
+    for _ in 0..30_000 {
+        let step = c.ctl.step(&hidden(&c));
+        if let Some(r) = step.request {
+            assert!(r.aside, "a route to a goal no map sees");
+            asides += 1;
+            c.plan(r);
+        }
+        c.theta = step.joint_rad;
+        min_clear = min_clear.min(c.cell.min_clearance_m(&c.theta[..c.n]));
+        if asides == 2 && (step.mode, step.hold) == (Mode::Holding, Hold::GoalUnseen) {
+            break;
+        }
+    }
+    assert_eq!(asides, 2, "{:?}", c.ctl);
+    assert_eq!(c.ctl.hold(), Hold::GoalUnseen);
+    assert!(
+        min_clear > 0.0,
+        "a pose collided stepping aside: {min_clear} m"
+    );
+    // The top camera sees it again: a route to it, and the goal reached.
+    c.run(20_000, |c| c.sense(ALL));
+    assert_eq!(c.ctl.mode(), Mode::Reached, "{:?}", c.ctl);
 }

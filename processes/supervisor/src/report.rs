@@ -82,6 +82,10 @@ pub struct RunReport {
     /// The `learn` scenario: the learned maps evaluated on test targets
     /// (ground truth), as `visuomotor eval` reports it.
     pub learned: Option<serde_json::Value>,
+    /// The `learn` scenario: servo ticks with a link in an obstacle while
+    /// learning, per 1,000 targets learned (beside the accuracy: on a real
+    /// cell each is a touch of the arm).
+    pub learn_collisions_per_1000_targets: Option<f64>,
     /// The run id every member's messages carried (hex).
     pub run_id: String,
     /// Messages each member (and the supervisor itself) dropped: of another
@@ -228,6 +232,7 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         faults: o.faults,
         map_switches: goals.map_switches,
         learned: None,
+        learn_collisions_per_1000_targets: None,
         run_id: o.run_id,
         dropped_messages: o.dropped_messages,
         heartbeat_deadline_ms: o.heartbeat_deadline_ms,
@@ -320,10 +325,13 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
     }
     if let Some(l) = &r.learned {
         println!(
-            "learned online: mean error {:.3} px over {} test targets, {} colliding poses",
+            "learned online: mean error {:.3} px over {} test targets, {} colliding poses; while learning {} collision ticks ({:.1} per 1,000 targets), min clearance {:.1} mm",
             l["mean_error_px"].as_f64().unwrap_or(f64::NAN),
             l["targets"],
-            l["colliding_poses"]
+            l["colliding_poses"],
+            r.collisions,
+            r.learn_collisions_per_1000_targets.unwrap_or(f64::NAN),
+            r.min_clearance_m * 1e3,
         );
     }
     if r.failure.is_some() {

@@ -585,6 +585,9 @@ impl<'a> Session<'a> {
             })?;
             let (eval, _) = vm_sim::eval::evaluate(&cfg, &file, cfg.eval.targets, 2)?;
             report.learned = Some(serde_json::to_value(&eval)?);
+            let targets = file.training_targets.max(1) as f64;
+            report.learn_collisions_per_1000_targets =
+                Some(report.collisions as f64 * 1000.0 / targets);
         }
         if let (Some(dir), false) = (&opts.figures, scenario.is_learning()) {
             crate::figure::trajectories(&cfg, metrics.poses.poses(), goals.current(), dir)?;

@@ -697,16 +697,17 @@ impl Controller {
     /// effector and every remaining mid-target has a counterpart in its
     /// space; true if it did. No allocation: the two sets of mid-targets
     /// swap in place.
-    fn hand_over(&mut self, s: &Sensed) -> bool {
+    /// Could the other map take the current leg over: does it see the end
+    /// effector, and does every remaining mid-target (but at most
+    /// `MAX_SKIPPED` in a row) have a counterpart in its space?
+    fn can_hand_over(&self, s: &Sensed) -> bool {
         let Some(active) = self.active_map() else {
             return false;
         };
-        let other = 1 - active;
-        if self.maps[other].input_from(&s.end_effector).is_none() {
+        if self.maps[1 - active].input_from(&s.end_effector).is_none() {
             return false;
         }
-        let (leg_i, mid) = (self.leg, self.mid);
-        let Some(leg) = self.route.as_mut().and_then(|r| r.legs.get_mut(leg_i)) else {
+        let Some(leg) = self.route.as_ref().and_then(|r| r.legs.get(self.leg)) else {
             return false;
         };
         let n = leg.mids.len();
@@ -718,12 +719,28 @@ impl Controller {
         // MAX_SKIPPED in a row: the mid-targets are a few pixels apart, and
         // the path between the rest stays close to the planned one.
         let mut gap = 0;
-        for a in &leg.alt_mids[mid..] {
+        for a in &leg.alt_mids[self.mid..] {
             gap = if a.is_none() { gap + 1 } else { 0 };
             if gap > MAX_SKIPPED {
                 return false;
             }
         }
+        true
+    }
+
+    fn hand_over(&mut self, s: &Sensed) -> bool {
+        if !self.can_hand_over(s) {
+            return false;
+        }
+        let Some(active) = self.active_map() else {
+            return false;
+        };
+        let other = 1 - active;
+        let (leg_i, mid) = (self.leg, self.mid);
+        let Some(leg) = self.route.as_mut().and_then(|r| r.legs.get_mut(leg_i)) else {
+            return false;
+        };
+        let n = leg.mids.len();
         let mut next = leg.alt_mids[n - 1].expect("checked above");
         for i in (mid..n).rev() {
             let alt = leg.alt_mids[i].unwrap_or(next);
@@ -745,8 +762,14 @@ impl Controller {
         let v = self.maps[m].input_from(&s.end_effector);
         if v.is_none() {
             let why = self.sight_loss(&s.fresh);
-            let other_sees = self.maps[1 - m].input_from(&s.end_effector).is_some();
-            if why == Hold::CameraStale || other_sees && self.mid_handovers < MAX_MID_HANDOVERS {
+            // The other map sees the end effector and can drive the rest
+            // of the leg, or sees it and the goal and can replan from here.
+            let other = &self.maps[1 - m];
+            let replan = other.input_from(&s.end_effector).is_some()
+                && other.input_from(&s.target).is_some();
+            let other_takes =
+                self.mid_handovers < MAX_MID_HANDOVERS && (self.can_hand_over(s) || replan);
+            if why == Hold::CameraStale || other_takes {
                 // No motion from stale data; or the other map sees the end
                 // effector and takes over (below, in `step`).
                 self.mode = Mode::Holding;
