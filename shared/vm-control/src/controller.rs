@@ -508,7 +508,13 @@ impl Controller {
         }
         let mut request = None;
         let settled = self.goal_settled(&s.target, &s.fresh);
-        let moved = self.pending.is_none() && self.goal_moved(&s.target);
+        // Holding on a goal no map sees, a new goal seen only partly is a
+        // new goal too (elsewhere by more than the partial centroids shift).
+        let moved_partly = self.mode == Mode::Holding
+            && matches!(self.hold, Hold::GoalUnseen | Hold::GoalSettling)
+            && s.target.iter().all(Option::is_none)
+            && self.aside_goal_differs(&s.target_any);
+        let moved = self.pending.is_none() && (self.goal_moved(&s.target) || moved_partly);
         if moved && !settled {
             self.hold = Hold::GoalSettling;
         } else if moved {
@@ -531,7 +537,10 @@ impl Controller {
                 (None, Some(from)) if seen_at_all && !stale && self.asides < MAX_ASIDES => {
                     request = Some(self.ask_aside(from, s));
                 }
-                (None, _) => self.lose_goal(Hold::GoalUnseen),
+                (None, _) => {
+                    self.lose_goal(Hold::GoalUnseen);
+                    self.aside_view = s.target_any; // the goal given up on
+                }
                 (Some(_), None) if stale => self.lose_goal(Hold::CameraStale),
                 (Some(_), None) => self.lose_goal(Hold::EndEffectorUnseen),
                 (Some(g), Some(from)) => request = Some(self.ask_route(from, g, partial)),
