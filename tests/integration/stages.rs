@@ -460,3 +460,59 @@ fn every_hold_says_why_and_a_goal_no_map_sees_is_stepped_aside_from() {
     c.run(20_000, |c| c.sense(ALL));
     assert_eq!(c.ctl.mode(), Mode::Reached, "{:?}", c.ctl);
 }
+
+#[test]
+fn a_target_the_end_effector_partly_covers_is_found_whole_at_its_centre() {
+    // The end-effector marker is drawn over the target: where the two
+    // overlap, the tracker fits the target's disc around the lens the
+    // other marker hides, instead of flagging it partial.
+    let cfg = cfg();
+    let params = tracker::TrackParams {
+        search_radius_px: cfg.group.tracker_search_radius_px,
+        partial_ratio: cfg.group.tracker_partial_ratio,
+    };
+    let arm = Arm::new(cfg.arm.clone());
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+    let mut frame = vec![0u8; FRAME_PIXELS];
+    let (mut hidden, mut fitted, mut sum, mut max) = (0, 0, 0.0, 0.0f64);
+    for r in renderers(&cfg).iter() {
+        for _ in 0..300 {
+            let theta = [
+                rng.random_range(-0.3..0.3),
+                rng.random_range(0.6..1.0),
+                rng.random_range(1.2..1.6),
+                rng.random_range(0.3..0.7),
+            ];
+            let ee = arm.end_effector(&theta);
+            let off = Vec3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+            .normalize()
+                * rng.random_range(0.008..0.02);
+            let truth = r.render(&theta, Some(ee + off), &mut frame);
+            let [e, tg] = tracker::MarkerTracker::new(params).find_full(&frame);
+            if truth.target_whole == 1 || tg.seen == 0 || e.whole().is_none() {
+                continue;
+            }
+            hidden += 1;
+            if let Some(uv) = tg.whole() {
+                fitted += 1;
+                let err = (uv[0] - truth.target_uv_px[0]).hypot(uv[1] - truth.target_uv_px[1]);
+                sum += err;
+                max = max.max(err);
+            }
+        }
+    }
+    let mean = sum / fitted.max(1) as f64;
+    eprintln!(
+        "{fitted} of {hidden} partly covered targets fitted: mean {mean:.3} px, max {max:.3} px"
+    );
+    assert!(hidden >= 100, "{hidden} covered targets");
+    assert!(fitted * 2 >= hidden, "{fitted} of {hidden} fitted");
+    assert!(
+        mean <= 0.3 && max <= 1.5,
+        "mean {mean:.3} px, max {max:.3} px"
+    );
+}
