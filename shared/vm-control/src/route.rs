@@ -423,12 +423,13 @@ pub fn plan_route(
 
 /// Farther than this from where the end effector is, in every camera, an
 /// example is as good a place to step aside to as any, px.
-const ASIDE_PX: f64 = 120.0;
+const ASIDE_PX: f64 = 150.0;
 
 /// A route that takes the end effector out of the way of a goal that no
 /// map sees whole (the arm between it and a camera): to the example target
-/// that lies farthest from the end effector in every camera (up to
-/// [`ASIDE_PX`]), seen whole by all three cameras clear of the obstacle's
+/// that lies farthest from the end effector (up to [`ASIDE_PX`]) in the
+/// cameras that do not see the goal at all (in every camera if each sees
+/// some of it), seen whole by all three cameras clear of the obstacle's
 /// region, and among those nearest the goal where a camera sees it. The
 /// arm swings its links out of the cameras' lines of sight to the goal;
 /// the caller looks again from there.
@@ -454,8 +455,18 @@ pub fn plan_aside(
             if !(0..NUM_CAMERAS).all(|c| clear(c, im[c])) {
                 return None;
             }
-            let away = (0..NUM_CAMERAS)
-                .filter_map(|c| s[c].map(|e| d(im[c], e)))
+            // Away from where the end effector is in the cameras that do
+            // not see the goal at all (the arm's silhouette hides it
+            // there), or in every camera if each sees some of it.
+            let hidden = (0..NUM_CAMERAS).filter(|&c| g[c].is_none());
+            let cams: Vec<usize> = if g.iter().any(Option::is_none) {
+                hidden.collect()
+            } else {
+                (0..NUM_CAMERAS).collect()
+            };
+            let away = cams
+                .iter()
+                .filter_map(|&c| s[c].map(|e| d(im[c], e)))
                 .fold(f64::INFINITY, f64::min)
                 .min(ASIDE_PX);
             let near: f64 = (0..NUM_CAMERAS)
