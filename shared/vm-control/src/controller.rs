@@ -326,15 +326,21 @@ impl Controller {
                 }
             }
         }
-        differ || !agree
+        // No camera in common: a new goal only if a map sees it whole now
+        // (two views a map saw share the top camera, which decides then);
+        // else a marker flickering whole and partial in the front cameras
+        // would replan the route over and over.
+        differ || !agree && self.maps.iter().any(|m| m.input_from(now).is_some())
     }
 
     /// Does a camera that saw the goal (whole or partly) when the last
-    /// route out of its way was asked for see it elsewhere now? Partial
-    /// centroids shift with what hides them: the threshold is 3× the goal
-    /// change.
+    /// route out of its way, or towards its partial view, was asked for see
+    /// it elsewhere now? Partial centroids shift with what hides them: the
+    /// threshold is 6× the goal change.
     fn aside_goal_differs(&self, now: &[Sighting; NUM_CAMERAS]) -> bool {
-        let tol = 3.0 * self.params.goal_change_px;
+        // Two partial views of one goal, hidden by different parts of the
+        // arm, were measured 12 px apart.
+        let tol = 6.0 * self.params.goal_change_px;
         (0..NUM_CAMERAS).any(|c| match (self.aside_view[c], now[c]) {
             (Some(a), Some(b)) => dist(a, b) > tol,
             _ => false,
@@ -447,6 +453,9 @@ impl Controller {
         self.hold = Hold::None;
         self.goal_lost = false;
         self.goal_partial = partial;
+        if partial {
+            self.aside_view = to;
+        }
         self.unsettled = 0;
         self.goal_err_px = f64::INFINITY;
         self.aim = self.command;
