@@ -217,12 +217,18 @@ pub struct Controller {
     planned_seen_for: u32,
     /// Handovers between the maps at the current mid-target.
     mid_handovers: u32,
+    /// Cycles in a row the active map has not seen the end effector.
+    hidden_for: u32,
     /// The image error at the goal when the marker last showed, px.
     goal_err_px: f64,
     /// The goal's view (whole or partly) when the last route out of its
     /// way was asked for.
     aside_view: [Sighting; NUM_CAMERAS],
 }
+
+/// A marker hidden (not stale) this many cycles in a row is gone on
+/// without, before the other map takes over.
+const HIDDEN_GRACE_CYCLES: u32 = 5;
 
 /// At one mid-target the maps hand over at most this often; then the
 /// active map goes on without sight (see `follow`).
@@ -276,6 +282,7 @@ impl Controller {
             asides: 0,
             planned_seen_for: 0,
             mid_handovers: 0,
+            hidden_for: 0,
             goal_err_px: f64::INFINITY,
             aside_view: [None; NUM_CAMERAS],
         }
@@ -778,8 +785,17 @@ impl Controller {
             return;
         };
         let v = self.maps[m].input_from(&s.end_effector);
-        if v.is_none() {
-            let why = self.sight_loss(&s.fresh);
+        self.hidden_for = if v.is_none() {
+            self.hidden_for.saturating_add(1)
+        } else {
+            0
+        };
+        let why = self.sight_loss(&s.fresh);
+        // A marker hidden for a cycle or two (on the edge of a silhouette)
+        // is no lost camera: go on a few cycles before handing over. A
+        // stale camera is handed over at once.
+        let brief = why != Hold::CameraStale && self.hidden_for <= HIDDEN_GRACE_CYCLES;
+        if v.is_none() && !brief {
             // The other map sees the end effector and can drive the rest
             // of the leg, or sees it and the goal and can replan from here.
             let other = &self.maps[1 - m];
@@ -797,7 +813,8 @@ impl Controller {
             // Every frame is fresh and no map sees the marker (the arm
             // hides it from a camera), or the maps have handed over at this
             // mid-target before (the marker on the edge of a silhouette,
-            // each map's pose hiding it from the other's camera). Go on along the planned mid-targets
+            // each map's pose hiding it from the other's camera). Go on
+            // along the planned mid-targets
             // (each a map output on the collision-free path), without the
             // corrections that need a sighting; at the goal, hold.
         }
@@ -819,6 +836,9 @@ impl Controller {
             return;
         }
         self.unsettled = 0;
+        if v.is_none() && brief {
+            return; // settled; wait a cycle or two for the marker
+        }
         let legs = self.route.as_ref().map_or(0, |r| r.legs.len());
         let mids = self
             .route
