@@ -194,9 +194,9 @@ impl ChangeLog {
                         Hold::None => tracing::info!("{:?} (map {}){stale}", c.mode, c.map),
                         h @ (Hold::GoalUnseen | Hold::EndEffectorUnseen | Hold::NoGoal) => {
                             let v = describe_views(&c.views);
-                            tracing::info!("{:?}: {}{stale}{v}", c.mode, h.as_str())
+                            tracing::info!("{:?}: {}{stale}{v}", c.mode, hr::name(hold_code(h)))
                         }
-                        h => tracing::info!("{:?}: {}{stale}", c.mode, h.as_str()),
+                        h => tracing::info!("{:?}: {}{stale}", c.mode, hr::name(hold_code(h))),
                     }
                 }
             })

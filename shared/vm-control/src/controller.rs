@@ -70,21 +70,6 @@ pub enum Hold {
 pub const UNSETTLED_CYCLES: u32 = 1000;
 
 impl Hold {
-    /// A short phrase for logs and reports.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::None => "none",
-            Self::NoGoal => "no camera sees a goal",
-            Self::GoalSettling => "waiting for the goal to settle",
-            Self::GoalUnseen => "no map sees the goal",
-            Self::EndEffectorUnseen => "no map sees the end effector",
-            Self::NoRoute => "no collision-free route",
-            Self::PlanFailed => "planning failed",
-            Self::CameraStale => "a camera is stale",
-            Self::ArmNotFollowing => "the arm does not follow the command",
-        }
-    }
-
     /// The hold for a route that could not be planned.
     pub fn of_failure(f: Failure) -> Self {
         match f {
@@ -249,6 +234,22 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
+/// Two views of a target compared in the cameras that saw it in both:
+/// (some camera sees it within `tol` of before, some sees it farther).
+fn compare(was: &[Sighting; NUM_CAMERAS], now: &[Sighting; NUM_CAMERAS], tol: f64) -> (bool, bool) {
+    let (mut agree, mut differ) = (false, false);
+    for c in 0..NUM_CAMERAS {
+        if let (Some(a), Some(b)) = (was[c], now[c]) {
+            if dist(a, b) > tol {
+                differ = true;
+            } else {
+                agree = true;
+            }
+        }
+    }
+    (agree, differ)
+}
+
 impl Controller {
     /// A controller over the two maps for an arm of `n_joints` joints.
     pub fn new(maps: Arc<[Map; 2]>, n_joints: usize, params: ControlParams) -> Self {
@@ -323,21 +324,12 @@ impl Controller {
         let Some(g) = &self.goal_view else {
             return true;
         };
-        let (mut agree, mut differ) = (false, false);
-        for c in 0..NUM_CAMERAS {
-            if let (Some(a), Some(b)) = (g[c], now[c]) {
-                if dist(a, b) > self.params.goal_change_px {
-                    differ = true;
-                } else {
-                    agree = true;
-                }
-            }
-        }
+        let (agree, differ) = compare(g, now, self.params.goal_change_px);
         // No camera in common: a new goal only if a map sees it whole now
         // (two views a map saw share the top camera, which decides then);
         // else a marker flickering whole and partial in the front cameras
         // would replan the route over and over.
-        differ || !agree && self.maps.iter().any(|m| m.input_from(now).is_some())
+        differ || !agree && self.seen_by_a_map(now)
     }
 
     /// Does a camera that saw the goal (whole or partly) when the last
@@ -347,22 +339,18 @@ impl Controller {
     fn aside_goal_differs(&self, now: &[Sighting; NUM_CAMERAS]) -> bool {
         // Two partial views of one goal, hidden by different parts of the
         // arm, were measured 12 px apart.
-        let tol = 6.0 * self.params.goal_change_px;
-        (0..NUM_CAMERAS).any(|c| match (self.aside_view[c], now[c]) {
-            (Some(a), Some(b)) => dist(a, b) > tol,
-            _ => false,
-        })
+        compare(&self.aside_view, now, 6.0 * self.params.goal_change_px).1
     }
 
     /// Does a camera that saw the planned goal see the target elsewhere?
     fn goal_differs(&self, now: &[Sighting; NUM_CAMERAS]) -> bool {
-        let Some(g) = &self.goal_view else {
-            return true;
-        };
-        (0..NUM_CAMERAS).any(|c| match (g[c], now[c]) {
-            (Some(a), Some(b)) => dist(a, b) > self.params.goal_change_px,
-            _ => false,
-        })
+        self.goal_view
+            .is_none_or(|g| compare(&g, now, self.params.goal_change_px).1)
+    }
+
+    /// Does some map see all of `v` it reads, whole?
+    fn seen_by_a_map(&self, v: &[Sighting; NUM_CAMERAS]) -> bool {
+        self.maps.iter().any(|m| m.input_from(v).is_some())
     }
 
     /// Has the target's view held still for the settle time? Which cameras
@@ -492,9 +480,7 @@ impl Controller {
     /// the arm's joint angles (a marker hidden by the arm itself). `None`
     /// if no map then sees it.
     fn end_effector_or_predicted(&self, s: &Sensed) -> Option<[Sighting; NUM_CAMERAS]> {
-        let sees =
-            |v: &[Sighting; NUM_CAMERAS]| self.maps.iter().any(|m| m.input_from(v).is_some());
-        if sees(&s.end_effector) {
+        if self.seen_by_a_map(&s.end_effector) {
             return Some(s.end_effector);
         }
         let mut theta = JointVec::zeros();
@@ -511,7 +497,7 @@ impl Controller {
                 v[c] = Some([u[2 * k], u[2 * k + 1]]);
             }
         }
-        sees(&v).then_some(v)
+        self.seen_by_a_map(&v).then_some(v)
     }
 
     /// One cycle.
@@ -534,14 +520,15 @@ impl Controller {
         if moved && !settled {
             self.hold = Hold::GoalSettling;
         } else if moved {
-            let sees =
-                |v: &[Sighting; NUM_CAMERAS]| self.maps.iter().any(|m| m.input_from(v).is_some());
             // A goal partly hidden (by the arm, the other marker) is
             // planned towards as seen, and replanned once seen whole.
-            let (goal, partial) = if sees(&s.target) {
+            let (goal, partial) = if self.seen_by_a_map(&s.target) {
                 (Some(s.target), false)
             } else {
-                (sees(&s.target_any).then_some(s.target_any), true)
+                (
+                    self.seen_by_a_map(&s.target_any).then_some(s.target_any),
+                    true,
+                )
             };
             let stale = self.sight_loss(&s.fresh) == Hold::CameraStale;
             if self.goal_differs(&s.target) || self.aside_goal_differs(&s.target_any) {
@@ -564,7 +551,7 @@ impl Controller {
         } else if self.goal_partial
             && self.pending.is_none()
             && settled
-            && self.maps.iter().any(|m| m.input_from(&s.target).is_some())
+            && self.seen_by_a_map(&s.target)
         {
             // The goal planned from a partial view shows whole: replan
             // towards it from here.

@@ -346,12 +346,11 @@ pub fn bench_cells(a: BenchCellsArgs) -> anyhow::Result<()> {
         a.eval_targets > 0 && a.pairs > 0 && a.group_s >= 0.0 && a.group_s.is_finite(),
         "--eval-targets and --pairs must be positive, --group-s at least 0"
     );
-    let supervisor = std::env::current_exe()?.with_file_name("supervisor");
-    anyhow::ensure!(
-        a.group_s == 0.0 || supervisor.exists(),
-        "{} is missing: build the workspace (cargo build --release)",
-        supervisor.display()
-    );
+    let supervisor = if a.group_s > 0.0 {
+        visuomotor::group_bench::supervisor_bin()?
+    } else {
+        std::path::PathBuf::new() // no group run
+    };
     let b = visuomotor::cells::CellBench {
         train_targets: a.train_targets,
         eval_targets: a.eval_targets,

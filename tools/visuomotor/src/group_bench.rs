@@ -50,7 +50,9 @@ pub struct GroupBench {
     pub fastest_sustained_period_us: Option<u64>,
 }
 
-fn supervisor_bin() -> anyhow::Result<PathBuf> {
+/// The `supervisor` binary next to this one (an error saying to build it
+/// if it is missing).
+pub fn supervisor_bin() -> anyhow::Result<PathBuf> {
     let exe = std::env::current_exe()?;
     let p = exe.with_file_name("supervisor");
     anyhow::ensure!(
