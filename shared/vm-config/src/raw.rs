@@ -84,6 +84,7 @@ pub struct RawPlanner {
     pub relative_tolerance: f64,
     pub max_iterations: usize,
     pub mid_target_spacing_px: f64,
+    pub mid_target_path_weight: f64,
     pub joint_step_deg: f64,
     pub feedback_steps: usize,
     pub reach_tolerance_px: f64,

@@ -21,6 +21,9 @@ pub struct PlannerConfig {
     pub max_iterations: usize,
     /// Mid-targets are taken this far apart along the planned path, px.
     pub mid_target_spacing_px: f64,
+    /// Weight of the planned camera against the other in the match of a
+    /// path point to its nearest example (1 = the paper's 4-D distance).
+    pub mid_target_path_weight: f64,
     /// The arm moves between poses in joint steps of at most this, radians
     /// (every intermediate pose is checked for collision).
     pub joint_step_rad: f64,
@@ -44,6 +47,7 @@ impl PlannerConfig {
             relative_tolerance: self.relative_tolerance,
             max_iterations: self.max_iterations,
             mid_target_spacing_px: self.mid_target_spacing_px,
+            mid_target_path_weight: self.mid_target_path_weight,
         }
     }
 }
@@ -67,6 +71,12 @@ pub fn validate_planner(raw: &RawConfig) -> VResult<PlannerConfig> {
             p.mid_target_spacing_px,
             0.5,
             200.0,
+        )?,
+        mid_target_path_weight: range(
+            "planner.mid_target_path_weight",
+            p.mid_target_path_weight,
+            1.0,
+            1e6,
         )?,
         joint_step_rad: range("planner.joint_step_deg", p.joint_step_deg, 0.01, 45.0)?.to_radians(),
         feedback_steps: range(

@@ -28,6 +28,8 @@ pub struct RouteParams {
     pub max_iterations: usize,
     /// Mid-targets this far apart along the path, px.
     pub mid_target_spacing_px: f64,
+    /// Weight of the planned camera in the example match (1 = the paper).
+    pub mid_target_path_weight: f64,
 }
 
 /// What routes need that changes rarely: the obstacle's region per camera,
@@ -239,6 +241,7 @@ fn plan_segment(
         &ctx.examples[m],
         goal,
         p.mid_target_spacing_px,
+        p.mid_target_path_weight,
     );
     Ok(Leg {
         map: m,

@@ -29,7 +29,17 @@ pub fn examples_for(db: &[TargetView], cameras: [usize; 2]) -> Examples {
 impl Examples {
     /// The example nearest to `q` (Euclidean in the 4-D input space).
     pub fn nearest(&self, q: [f64; 4]) -> Option<[f64; 4]> {
-        let d2 = |p: &[f64; 4]| (0..4).map(|k| (p[k] - q[k]).powi(2)).sum::<f64>();
+        self.nearest_weighted(q, [1.0, 1.0])
+    }
+
+    /// The example nearest to `q` with camera `k`'s squared distance
+    /// weighted by `weight[k]`.
+    pub fn nearest_weighted(&self, q: [f64; 4], weight: [f64; 2]) -> Option<[f64; 4]> {
+        let d2 = |p: &[f64; 4]| {
+            (0..4)
+                .map(|k| weight[k / 2] * (p[k] - q[k]).powi(2))
+                .sum::<f64>()
+        };
         self.points
             .iter()
             .copied()
@@ -71,6 +81,15 @@ fn resample(path: &[[f64; 2]], spacing: f64) -> Vec<[f64; 2]> {
 /// calibration. `planned_slot` says which camera of the map the path is in
 /// (0 = its first, 1 = its second). Consecutive duplicates are dropped; the
 /// exact goal is appended last.
+///
+/// `path_weight` weighs the planned camera's squared distance against the
+/// other's. The paper's match is the plain 4-D distance (`1.0`). There, where
+/// the examples thin out (they keep clear of the obstacles, so they do so
+/// exactly along the obstacle's margin, where the path runs), the nearest
+/// 4-D example can sit tens of pixels off the path in the planned camera,
+/// to match a straight-line guess in the other camera: the mid-targets then
+/// leave the collision-free path the potential chose. A weight above 1 keeps
+/// them on the path and lets the other camera break ties.
 pub fn mid_targets(
     planned: &[[f64; 2]],
     planned_slot: usize,
@@ -79,7 +98,10 @@ pub fn mid_targets(
     examples: &Examples,
     goal: [f64; 4],
     spacing_px: f64,
+    path_weight: f64,
 ) -> Vec<[f64; 4]> {
+    let mut weight = [1.0; 2];
+    weight[planned_slot] = path_weight;
     if planned.is_empty() {
         return vec![goal];
     }
@@ -97,7 +119,7 @@ pub fn mid_targets(
         } else {
             [o[0], o[1], p[0], p[1]]
         };
-        if let Some(e) = examples.nearest(q) {
+        if let Some(e) = examples.nearest_weighted(q, weight) {
             if out.last() != Some(&e) {
                 out.push(e);
             }
@@ -174,12 +196,48 @@ mod tests {
             &ex,
             goal,
             10.0,
+            1.0,
         );
         assert_eq!(*mids.last().unwrap(), goal);
         for m in &mids[..mids.len() - 1] {
             assert!(ex.points.contains(m));
         }
         assert!(mids.len() >= 10);
+    }
+
+    #[test]
+    fn a_path_weight_keeps_the_mid_targets_on_the_planned_path() {
+        // Examples on the path (v = 0) at heights 0..100 in the other camera
+        // that do not follow the straight guess, and one off the path
+        // (v = 12) whose other-camera view matches the guess exactly.
+        let mut db: Vec<TargetView> = (0..=10)
+            .map(|k| TargetView {
+                image: [Some([k as f64 * 10.0, 0.0]), None, Some([0.0, 40.0])],
+            })
+            .collect();
+        db.push(TargetView {
+            image: [Some([50.0, 12.0]), None, Some([0.0, 0.0])],
+        });
+        let ex = examples_for(&db, [0, 2]);
+        let goal = [100.0, 0.0, 0.0, 0.0];
+        let run = |w| {
+            mid_targets(
+                &[[0.0, 0.0], [100.0, 0.0]],
+                0,
+                [0.0, 0.0],
+                [0.0, 0.0],
+                &ex,
+                goal,
+                10.0,
+                w,
+            )
+        };
+        let off = |m: &Vec<[f64; 4]>| m.iter().any(|q| q[1] != 0.0);
+        assert!(off(&run(1.0)), "the 4-D match takes the off-path example");
+        assert!(
+            !off(&run(16.0)),
+            "weighted, every mid-target is on the path"
+        );
     }
 
     #[test]
