@@ -73,7 +73,7 @@ fn scenarios_reach_their_goals_without_collisions() {
 fn random_pairs_are_planned_and_reached_without_collision() {
     let cfg = default_config();
     let file = vm_mapfile::MapFile::load(&crate::shared_map_file()).unwrap();
-    let r = visuomotor::plan::run_random(&cfg, &file, 24, 3).unwrap();
+    let (r, _) = visuomotor::plan::run_random(&cfg, &file, 24, 3).unwrap();
     eprintln!(
         "24 random pairs: success {:.3}, collisions {}, min clearance {:.1} mm; baseline {:.3} with {} colliding poses",
         r.success_rate,

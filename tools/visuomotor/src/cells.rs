@@ -106,7 +106,7 @@ pub fn bench_cell(config: &Path, b: &CellBench) -> anyhow::Result<CellRow> {
     let maps = b.out.join(format!("{name}.vmmap"));
     file.save(&maps)?;
     let (eval, _) = vm_sim::eval::evaluate(&cfg, &file, b.eval_targets, b.seed.wrapping_add(1))?;
-    let plan = run_random(&cfg, &file, b.pairs, b.seed.wrapping_add(2))?;
+    let (plan, _) = run_random(&cfg, &file, b.pairs, b.seed.wrapping_add(2))?;
     let group = (b.group_s > 0.0)
         .then(|| run_group(config, &maps, b))
         .transpose()?;

@@ -231,7 +231,7 @@ pub struct PlanArgs {
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
-    /// Write figures (one PNG per camera) into this directory.
+    /// Write figures (one PNG per camera) into this directory: of the scenario, or with --random of each failed pair (the first ten).
     #[arg(long)]
     pub figures: Option<PathBuf>,
 }

@@ -257,7 +257,21 @@ pub fn plan(a: PlanArgs) -> anyhow::Result<()> {
                 (1..=100_000).contains(&n),
                 "--random must be in 1..=100000, got {n}"
             );
-            let report = visuomotor::plan::run_random(&cfg, &file, n, seed)?;
+            let (report, failed) = visuomotor::plan::run_random(&cfg, &file, n, seed)?;
+            if let Some(dir) = figures {
+                // The failed pairs are the ones worth looking at.
+                let cell = visuomotor::setup::build_cell(&cfg);
+                for f in &failed {
+                    let name = format!("random-{}", f.index);
+                    for p in visuomotor::figure::draw_plan(&cell, &f.trace, f.goal_m, &dir, &name)?
+                    {
+                        eprintln!("wrote {}", p.display());
+                    }
+                }
+                if failed.is_empty() {
+                    eprintln!("no pair failed: no figures to write");
+                }
+            }
             if json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {

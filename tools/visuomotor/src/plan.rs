@@ -615,13 +615,24 @@ pub struct RandomReport {
     pub baseline_min_clearance_m: f64,
 }
 
-/// Runs `n` random start/goal pairs (test targets of stream `seed`).
+/// A pair of `run_random` that failed, with what its figures need.
+pub struct FailedPair {
+    /// Index of the pair.
+    pub index: usize,
+    /// Its goal, m.
+    pub goal_m: Vec3,
+    /// Its planned and executed motion.
+    pub trace: PlanTrace,
+}
+
+/// Runs `n` random start/goal pairs (test targets of stream `seed`). Returns
+/// the summary and the first ten failed pairs' traces (for figures).
 pub fn run_random(
     cfg: &Config,
     file: &MapFile,
     n: usize,
     seed: u64,
-) -> anyhow::Result<RandomReport> {
+) -> anyhow::Result<(RandomReport, Vec<FailedPair>)> {
     let (targets, _) = crate::train::sample_targets(
         cfg,
         crate::streams::derive(seed, crate::streams::EVAL_TARGETS),
@@ -647,9 +658,10 @@ pub fn run_random(
     let ctx = PlanContext::new(cfg, file);
     let (mut ok, mut base_ok) = (0, 0);
     let mut plan_ms = Vec::new();
+    let mut failed = Vec::new();
     for k in 0..n {
         let (a, b) = (targets[2 * k].position_m, targets[2 * k + 1].position_m);
-        let (p, _) = run_motion_in(&ctx, cfg, file, &format!("random-{k}"), a, b, None);
+        let (p, trace) = run_motion_in(&ctx, cfg, file, &format!("random-{k}"), a, b, None);
         r.reached += usize::from(p.reached);
         r.collisions += p.collisions;
         r.pairs_with_collision += usize::from(p.collisions > 0);
@@ -662,6 +674,11 @@ pub fn run_random(
         if p.reached && p.collisions == 0 {
             ok += 1;
         } else if r.failures.len() < 10 {
+            failed.push(FailedPair {
+                index: k,
+                goal_m: b,
+                trace,
+            });
             r.failures.push(format!(
                 "pair {k}: reached {} ({:.2} px), {} colliding poses{}",
                 p.reached,
@@ -679,5 +696,5 @@ pub fn run_random(
     r.plan_ms_median = crate::bench::Stats::of(plan_ms).p50;
     r.success_rate = ok as f64 / n as f64;
     r.baseline_success_rate = base_ok as f64 / n as f64;
-    Ok(r)
+    Ok((r, failed))
 }
