@@ -472,10 +472,18 @@ pub fn plan_aside(
                 .filter_map(|&c| s[c].map(|e| d(im[c], e)))
                 .fold(f64::INFINITY, f64::min)
                 .min(ASIDE_PX);
+            // Where a camera sees the goal, away from it too, by half as
+            // much: an example right above or below the goal would leave
+            // the links in the front cameras' lines of sight to it.
+            let off_goal = (0..NUM_CAMERAS)
+                .filter(|c| !cams.contains(c))
+                .filter_map(|c| g[c].map(|q| d(im[c], q)))
+                .fold(f64::INFINITY, f64::min)
+                .min(0.5 * ASIDE_PX);
             let near: f64 = (0..NUM_CAMERAS)
                 .filter_map(|c| g[c].map(|q| d(im[c], q)))
                 .sum();
-            Some((away, near, i))
+            Some((away.min(2.0 * off_goal), near, i))
         })
         .collect();
     ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.total_cmp(&b.1)));
