@@ -118,6 +118,8 @@ struct Change {
     hold: Hold,
     stale: u32,
     map: u32,
+    /// The route leads to the goal as seen partly (replanned once whole).
+    partial: bool,
     /// For a hold on sight: per camera, 0 not seen, 1 partly, 2 whole;
     /// the target's and the end effector's.
     views: [[u8; NUM_CAMERAS]; 2],
@@ -190,8 +192,15 @@ impl ChangeLog {
                     } else {
                         format!(", stale camera(s) {}", stale.join(", "))
                     };
+                    let towards = if c.partial && c.mode != Mode::Reached {
+                        ", towards the goal as seen partly"
+                    } else {
+                        ""
+                    };
                     match c.hold {
-                        Hold::None => tracing::info!("{:?} (map {}){stale}", c.mode, c.map),
+                        Hold::None => {
+                            tracing::info!("{:?} (map {}){towards}{stale}", c.mode, c.map)
+                        }
                         h @ (Hold::GoalUnseen | Hold::EndEffectorUnseen | Hold::NoGoal) => {
                             let v = describe_views(&c.views);
                             tracing::info!("{:?}: {}{stale}{v}", c.mode, hr::name(hold_code(h)))
@@ -497,6 +506,7 @@ impl Stage for RouteStage {
                 0
             },
             map: step.map,
+            partial: self.controller.goal_partial(),
             views: match step.hold {
                 Hold::GoalUnseen | Hold::EndEffectorUnseen | Hold::NoGoal => view_codes(&obs),
                 _ => [[0; NUM_CAMERAS]; 2],

@@ -309,6 +309,13 @@ impl Controller {
         self.switches
     }
 
+    /// Does the route lead to the goal as seen partly (hidden in part by
+    /// the arm or the other marker)? It is replanned once the goal shows
+    /// whole, and never counted reached.
+    pub fn goal_partial(&self) -> bool {
+        self.goal_partial
+    }
+
     /// The route being followed.
     pub fn route(&self) -> Option<&Route> {
         self.route.as_ref()
