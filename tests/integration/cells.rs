@@ -32,18 +32,22 @@ fn cell(name: &str) -> (visuomotor::cells::CellRow, Isolated) {
     (row, run)
 }
 
-/// What every cell must do: accuracy, planning, and the group reaching
-/// its goals or saying why not, without a collision.
-fn check(name: &str, max_mean_px: f64, max_colliding: usize) {
+/// What every cell must do: accuracy, no colliding pose, planning, and the
+/// group reaching its random goals or saying why not, without a collision
+/// (a property over the goals the seed draws).
+fn check(name: &str, max_mean_px: f64) {
     let (r, run) = cell(name);
     let show = serde_json::to_string(&r).unwrap();
     assert!(r.mean_error_px <= max_mean_px, "{show}");
-    assert!(r.mean_error_pct_of_workspace <= 0.2, "{show}");
-    assert!(r.colliding_poses <= max_colliding, "{show}");
+    assert!(r.mean_error_pct_of_workspace <= 0.15, "{show}");
+    assert_eq!(r.colliding_poses, 0, "{show}");
     assert!(r.plan_success_rate >= 7.0 / 8.0, "{show}");
+    assert_eq!(r.plan_collisions, 0, "{show}");
     let g = r.group.as_ref().unwrap();
     assert_eq!(g.collisions, 0, "{show}");
     assert_eq!(g.timed_out, 0, "{show}");
+    assert_eq!(g.without_reason, 0, "{show}");
+    assert_eq!(g.unexplained_holds, 0, "{show}");
     assert!(g.attempted >= 2 && g.reached >= 1, "{show}");
     assert!(g.deadline_miss_rate <= 0.05, "{show}");
     run.assert_clean();
@@ -51,27 +55,25 @@ fn check(name: &str, max_mean_px: f64, max_colliding: usize) {
 
 #[test]
 fn cell_five_joint() {
-    // Known short of the 0 colliding: 56 of 2,000 test targets
-    // (2.8 %) collide on this cell (bench-cells, seed 1).
-    check("five-joint", 0.45, 60);
+    check("five-joint", 0.35);
 }
 
 #[test]
 fn cell_turned_obstacle() {
-    check("turned-obstacle", 0.25, 2);
+    check("turned-obstacle", 0.25);
 }
 
 #[test]
 fn cell_two_obstacles() {
-    check("two-obstacles", 0.25, 2);
+    check("two-obstacles", 0.25);
 }
 
 #[test]
 fn cell_moved_cameras() {
-    check("moved-cameras", 0.25, 2);
+    check("moved-cameras", 0.25);
 }
 
 #[test]
 fn cell_other_links() {
-    check("other-links", 0.25, 2);
+    check("other-links", 0.25);
 }

@@ -426,13 +426,16 @@ fn every_hold_says_why_and_a_goal_no_map_sees_is_stepped_aside_from() {
     none.target_any = [None; 3];
     let step = c.ctl.step(&none);
     assert_eq!((step.mode, step.hold), (Mode::Idle, Hold::NoGoal));
-    // The top camera does not see the goal (as if a link hid it): no map
-    // sees it. The controller asks for routes out of its way, twice, then
-    // holds, saying why; no pose on the way collides.
+    // Only camera 1 sees the goal (as if links hid it from the others): no
+    // map sees it, and one camera cannot complete the view. The controller
+    // asks for routes out of its way, twice, then holds, saying why; no
+    // pose on the way collides.
     let hidden = |c: &OneMap| {
         let mut s = c.sense(ALL);
-        s.target[2] = None;
-        s.target_any[2] = None;
+        for k in [1, 2] {
+            s.target[k] = None;
+            s.target_any[k] = None;
+        }
         s
     };
     let mut asides = 0;
@@ -459,6 +462,44 @@ fn every_hold_says_why_and_a_goal_no_map_sees_is_stepped_aside_from() {
     // The top camera sees it again: a route to it, and the goal reached.
     c.run(20_000, |c| c.sense(ALL));
     assert_eq!(c.ctl.mode(), Mode::Reached, "{:?}", c.ctl);
+}
+
+#[test]
+fn a_goal_the_top_camera_does_not_see_is_completed_from_the_front_cameras_and_reached() {
+    // A link hides the goal from the top camera, which both maps read; both
+    // front cameras see it whole. The planner completes the top camera's
+    // view through the example database, and the goal is planned at once
+    // (no step aside) and reached, within the reach tolerance of where the
+    // top camera really sees it.
+    let mut c = OneMap::new();
+    let top_hidden = |c: &OneMap| {
+        let mut s = c.sense(ALL);
+        s.target[2] = None;
+        s.target_any[2] = None;
+        s
+    };
+    let full = c.sense(ALL);
+    assert!(full.target.iter().all(Option::is_some), "every camera sees the goal");
+    let mut planned = 0;
+    for _ in 0..20_000 {
+        let step = c.ctl.step(&top_hidden(&c));
+        if let Some(r) = step.request {
+            assert!(!r.aside, "planned for, not stepped aside from");
+            planned += 1;
+            c.plan(r);
+        }
+        c.theta = step.joint_rad;
+        if step.mode == Mode::Reached {
+            break;
+        }
+    }
+    assert_eq!(planned, 1);
+    assert_eq!(c.ctl.mode(), Mode::Reached, "{:?}", c.ctl);
+    let seen = c.sense(ALL);
+    let (e, g) = (seen.end_effector[2].unwrap(), full.target[2].unwrap());
+    let err = (e[0] - g[0]).hypot(e[1] - g[1]);
+    let tol = cfg().planner.reach_tolerance_px;
+    assert!(err <= tol + 0.35, "{err:.3} px from the goal in the top camera");
 }
 
 #[test]

@@ -332,11 +332,11 @@ impl Controller {
             return true;
         };
         let (agree, differ) = compare(g, now, self.params.goal_change_px);
-        // No camera in common: a new goal only if a map sees it whole now
+        // No camera in common: a new goal only if it can be planned for now
         // (two views a map saw share the top camera, which decides then);
         // else a marker flickering whole and partial in the front cameras
         // would replan the route over and over.
-        differ || !agree && self.seen_by_a_map(now)
+        differ || !agree && self.plannable(now)
     }
 
     /// Does a camera that saw the goal (whole or partly) when the last
@@ -353,6 +353,13 @@ impl Controller {
     fn goal_differs(&self, now: &[Sighting; NUM_CAMERAS]) -> bool {
         self.goal_view
             .is_none_or(|g| compare(&g, now, self.params.goal_change_px).1)
+    }
+
+    /// Can a route be planned to `v`: does a map see all of it that it
+    /// reads, or do both front cameras see it whole (the planner completes
+    /// the top camera's view from theirs through the database)?
+    fn plannable(&self, v: &[Sighting; NUM_CAMERAS]) -> bool {
+        self.seen_by_a_map(v) || v[..TOP].iter().all(Option::is_some)
     }
 
     /// Does some map see all of `v` it reads, whole?
@@ -529,7 +536,7 @@ impl Controller {
         } else if moved {
             // A goal partly hidden (by the arm, the other marker) is
             // planned towards as seen, and replanned once seen whole.
-            let (goal, partial) = if self.seen_by_a_map(&s.target) {
+            let (goal, partial) = if self.plannable(&s.target) {
                 (Some(s.target), false)
             } else {
                 (
@@ -558,7 +565,7 @@ impl Controller {
         } else if self.goal_partial
             && self.pending.is_none()
             && settled
-            && self.seen_by_a_map(&s.target)
+            && self.plannable(&s.target)
         {
             // The goal planned from a partial view shows whole: replan
             // towards it from here.

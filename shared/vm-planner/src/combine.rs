@@ -159,6 +159,117 @@ pub fn choose_middle(
         .map(|(_, v)| v)
 }
 
+/// Neighbours [`complete_view`] fits its local affine map to.
+const COMPLETE_NEIGHBOURS: usize = 16;
+
+/// Where the one camera that does not see a point would see it, from the
+/// two that do, through the example database: no calibration, only the
+/// correspondences the examples carry (as the paper links the cameras).
+///
+/// The examples nearest to the point in the two seeing cameras (their 4-D
+/// distance) that all three cameras saw are fitted with an affine map from
+/// those two cameras' coordinates to the third's, which is evaluated at the
+/// point. Two cameras fix a 3-D point, so the third camera's image of it is a
+/// smooth function of theirs. Returns the completed view and the fit's RMS
+/// residual, px; `None` unless exactly one camera is missing, or when the
+/// neighbours lie farther than `max_px` from the point (it is outside the
+/// database) or do not span an affine fit.
+pub fn complete_view(
+    db: &[TargetView],
+    seen: &[Option<[f64; 2]>; NUM_CAMERAS],
+    max_px: f64,
+) -> Option<([Option<[f64; 2]>; NUM_CAMERAS], f64)> {
+    let missing: Vec<usize> = (0..NUM_CAMERAS).filter(|&c| seen[c].is_none()).collect();
+    let &[m] = missing.as_slice() else {
+        return None;
+    };
+    let known: Vec<usize> = (0..NUM_CAMERAS).filter(|&c| c != m).collect();
+    let (ka, kb) = (known[0], known[1]);
+    let (qa, qb) = (seen[ka]?, seen[kb]?);
+    let x_of = |v: &TargetView| -> Option<([f64; 4], [f64; 2])> {
+        let (a, b, y) = (v.image[ka]?, v.image[kb]?, v.image[m]?);
+        Some(([a[0] - qa[0], a[1] - qa[1], b[0] - qb[0], b[1] - qb[1]], y))
+    };
+    let d2 = |x: &[f64; 4]| x.iter().map(|e| e * e).sum::<f64>();
+    // The k nearest by a bounded insertion (the database has ~10^4 entries).
+    let mut best: Vec<(f64, [f64; 4], [f64; 2])> = Vec::with_capacity(COMPLETE_NEIGHBOURS + 1);
+    for (x, y) in db.iter().filter_map(x_of) {
+        let d = d2(&x);
+        if best.len() < COMPLETE_NEIGHBOURS || d < best[best.len() - 1].0 {
+            let at = best.partition_point(|e| e.0 <= d);
+            best.insert(at, (d, x, y));
+            best.truncate(COMPLETE_NEIGHBOURS);
+        }
+    }
+    if best.len() < COMPLETE_NEIGHBOURS || best[best.len() - 1].0.sqrt() > max_px {
+        return None;
+    }
+    // Least squares y = b + A x over the neighbours (x centred on the
+    // point, so the prediction is b): normal equations of [1, x] (5 x 5).
+    let mut ata = [[0.0f64; 5]; 5];
+    let mut aty = [[0.0f64; 2]; 5];
+    for (_, x, y) in &best {
+        let r = [1.0, x[0], x[1], x[2], x[3]];
+        for i in 0..5 {
+            for j in 0..5 {
+                ata[i][j] += r[i] * r[j];
+            }
+            aty[i][0] += r[i] * y[0];
+            aty[i][1] += r[i] * y[1];
+        }
+    }
+    // Two cameras' images of 3-D points fill only a 3-D part of their 4-D
+    // space, so the normal equations are singular along the fourth: a ridge
+    // too small to bias the fit picks the least-norm slope there.
+    let ridge = 1e-9 * (1..5).map(|i| ata[i][i]).fold(0.0, f64::max);
+    for (i, row) in ata.iter_mut().enumerate().skip(1) {
+        row[i] += ridge;
+    }
+    let coef = solve5(ata, aty)?;
+    let mut sq = 0.0;
+    for (_, x, y) in &best {
+        let r = [1.0, x[0], x[1], x[2], x[3]];
+        for k in 0..2 {
+            let p: f64 = (0..5).map(|i| r[i] * coef[i][k]).sum();
+            sq += (p - y[k]).powi(2);
+        }
+    }
+    let mut out = *seen;
+    out[m] = Some([coef[0][0], coef[0][1]]);
+    Some((out, (sq / best.len() as f64).sqrt()))
+}
+
+/// Solves `a x = b` (5 x 5, two right-hand sides) by Gaussian elimination
+/// with partial pivoting; `None` if `a` is singular.
+fn solve5(mut a: [[f64; 5]; 5], mut b: [[f64; 2]; 5]) -> Option<[[f64; 2]; 5]> {
+    let scale = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    for col in 0..5 {
+        let piv = (col..5).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
+        if a[piv][col].abs() <= 1e-15 * scale {
+            return None;
+        }
+        a.swap(col, piv);
+        b.swap(col, piv);
+        for row in col + 1..5 {
+            let f = a[row][col] / a[col][col];
+            for k in col..5 {
+                a[row][k] -= f * a[col][k];
+            }
+            for k in 0..2 {
+                b[row][k] -= f * b[col][k];
+            }
+        }
+    }
+    let mut x = [[0.0; 2]; 5];
+    for row in (0..5).rev() {
+        for k in 0..2 {
+            let s: f64 = (row + 1..5).map(|j| a[row][j] * x[j][k]).sum();
+            x[row][k] = (b[row][k] - s) / a[row][row];
+        }
+    }
+    Some(x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -203,6 +314,38 @@ mod tests {
             assert!(ex.points.contains(m));
         }
         assert!(mids.len() >= 10);
+    }
+
+    #[test]
+    fn a_view_is_completed_exactly_where_the_cameras_are_affine() {
+        // Camera 3 sees (u1 + u2, v1 - v2): an affine function of the other
+        // two, so the completion is exact up to rounding.
+        let mut db = Vec::new();
+        for i in 0..10 {
+            for j in 0..10 {
+                let (a, b) = (
+                    [i as f64 * 7.0, j as f64 * 5.0],
+                    [j as f64 * 3.0, i as f64 * 2.0],
+                );
+                db.push(TargetView {
+                    image: [Some(a), Some(b), Some([a[0] + b[0], a[1] - b[1]])],
+                });
+            }
+        }
+        // The point of (i, j) = (4.5, 4.1), between the examples.
+        let seen = [Some([31.5, 20.5]), Some([12.3, 9.0]), None];
+        let (v, rms) = complete_view(&db, &seen, 100.0).expect("inside the database");
+        let c = v[2].unwrap();
+        assert!(
+            (c[0] - 43.8).abs() < 1e-6 && (c[1] - 11.5).abs() < 1e-6,
+            "{c:?}"
+        );
+        assert!(rms < 1e-6);
+        // Outside the examples' reach, or with two cameras missing: none.
+        assert!(
+            complete_view(&db, &[Some([900.0, 900.0]), Some([0.0, 0.0]), None], 100.0).is_none()
+        );
+        assert!(complete_view(&db, &[Some([30.0, 20.0]), None, None], 100.0).is_none());
     }
 
     #[test]

@@ -85,6 +85,11 @@ pub struct GroupRow {
     pub deadline_miss_rate: f64,
     /// Each reason goals were given up for, with its count.
     pub reasons: Vec<(String, u64)>,
+    /// Goals given up on (unreachable or timed out) without a reason: a
+    /// defect.
+    pub without_reason: u64,
+    /// Holds of the controller over 1 s that the report could not explain.
+    pub unexplained_holds: u64,
     /// The supervisor's exit code.
     pub exit_code: i32,
 }
@@ -181,6 +186,14 @@ fn run_group(config: &Path, maps: &Path, b: &CellBench) -> anyhow::Result<GroupR
         collisions: r["collisions"].as_u64().unwrap_or(0),
         deadline_miss_rate: r["deadline_miss_rate"].as_f64().unwrap_or(f64::NAN),
         reasons,
+        without_reason: goals
+            .iter()
+            .filter(|g| {
+                (g["outcome"] == "unreachable" || g["outcome"] == "timed_out")
+                    && g["reason"].as_str().is_none_or(str::is_empty)
+            })
+            .count() as u64,
+        unexplained_holds: r["unexplained_holds"].as_u64().unwrap_or(u64::MAX),
         exit_code: status.code().unwrap_or(-1),
     })
 }
