@@ -479,7 +479,10 @@ fn a_goal_the_top_camera_does_not_see_is_completed_from_the_front_cameras_and_re
         s
     };
     let full = c.sense(ALL);
-    assert!(full.target.iter().all(Option::is_some), "every camera sees the goal");
+    assert!(
+        full.target.iter().all(Option::is_some),
+        "every camera sees the goal"
+    );
     let mut planned = 0;
     for _ in 0..20_000 {
         let step = c.ctl.step(&top_hidden(&c));
@@ -499,7 +502,10 @@ fn a_goal_the_top_camera_does_not_see_is_completed_from_the_front_cameras_and_re
     let (e, g) = (seen.end_effector[2].unwrap(), full.target[2].unwrap());
     let err = (e[0] - g[0]).hypot(e[1] - g[1]);
     let tol = cfg().planner.reach_tolerance_px;
-    assert!(err <= tol + 0.35, "{err:.3} px from the goal in the top camera");
+    assert!(
+        err <= tol + 0.35,
+        "{err:.3} px from the goal in the top camera"
+    );
 }
 
 #[test]

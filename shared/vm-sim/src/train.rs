@@ -51,6 +51,13 @@ pub struct TrainReport {
     pub trials_end_effector_unseen: u64,
     /// Trials learned from a babbling pose (bootstrap).
     pub trials_babbled: u64,
+    /// Poses the learner commanded.
+    pub moves: u64,
+    /// Of those, poses with a link inside an obstacle (the simulated cell
+    /// teleports, so these are poses, not the sweeps between them).
+    pub colliding_moves: u64,
+    /// `colliding_moves` per 1,000 learning targets.
+    pub colliding_moves_per_1000_targets: f64,
 
     /// The learning curve.
     pub curve: Vec<CurvePoint>,
@@ -265,6 +272,10 @@ pub fn train(
         trials_map2_updated: stats.updates[1],
         trials_end_effector_unseen: stats.end_effector_unseen,
         trials_babbled: stats.babbled,
+        moves: stats.moves,
+        colliding_moves: stats.colliding_moves,
+        colliding_moves_per_1000_targets: 1000.0 * stats.colliding_moves as f64
+            / n_targets.max(1) as f64,
         curve,
         sampler: counts.into(),
     };

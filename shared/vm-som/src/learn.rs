@@ -199,6 +199,18 @@ pub struct LearnStats {
     pub end_effector_unseen: u64,
     /// Trials that learned from a babbling pose instead of the target.
     pub babbled: u64,
+    /// Commanded poses at which the cell measured a link inside an
+    /// obstacle (a negative clearance): what the learning costs the arm.
+    pub colliding_moves: u64,
+    /// Poses commanded.
+    pub moves: u64,
+}
+
+impl LearnStats {
+    fn count_move(&mut self, m: &vm_cell::Measurement) {
+        self.moves += 1;
+        self.colliding_moves += u64::from(m.clearances().iter().any(|&d| d < 0.0));
+    }
 }
 
 /// H_O of Eq. (5): `Σ_l (1 − D0 / (d_l + D0))`; grows with clearance. For a
@@ -340,6 +352,7 @@ impl CoupledLearner {
             true,
         );
         let mut meas0 = cell.move_to(&theta0_cmd.as_slice()[..n_joints])?;
+        self.stats.count_move(&meas0);
         let mut commander = commander;
         let mut babbled = false;
         let other = 1 - commander;
@@ -391,6 +404,7 @@ impl CoupledLearner {
         let mut theta1_cmd = theta0 + limit_norm(fb, p.max_step_rad);
         self.explore(&mut theta1_cmd, commander, lambda, progress, rng);
         let meas1 = cell.move_to(&theta1_cmd.as_slice()[..n_joints])?;
+        self.stats.count_move(&meas1);
         let theta1 = JointVec::from_column_slice(&meas1.joint_rad);
         let error_px = image_error_px(&uc, &v0c);
         let error_after_feedback_px = mc
@@ -438,7 +452,7 @@ impl CoupledLearner {
     /// when no try was seen.
     #[allow(clippy::type_complexity)]
     fn babble<C: Cell, R: Rng>(
-        &self,
+        &mut self,
         cell: &mut C,
         theta0_cmd: &JointVec,
         meas0: &vm_cell::Measurement,
@@ -453,6 +467,7 @@ impl CoupledLearner {
                 tb[k] = theta0_cmd[k] + p.babble_rad * gaussian(rng);
             }
             let mb = cell.move_to(&tb.as_slice()[..n_joints])?;
+            self.stats.count_move(&mb);
             let seen = [
                 self.maps[0].input_from(&mb.end_effector),
                 self.maps[1].input_from(&mb.end_effector),

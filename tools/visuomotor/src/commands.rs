@@ -112,13 +112,16 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     } else {
         let last = report.curve.last();
         println!(
-            "trained {} targets ({} neurons per map) in {:.2} s wall (learning {:.2} s, sampling {:.2} s overlapped); last-window error {:.3} px -> {}",
+            "trained {} targets ({} neurons per map) in {:.2} s wall (learning {:.2} s, sampling {:.2} s overlapped); last-window error {:.3} px; {} of {} commanded poses collided ({:.1} per 1,000 targets) -> {}",
             report.targets,
             report.neurons,
             report.wall_s,
             report.learning_s,
             report.sampling_s,
             last.map_or(f64::NAN, |c| c.mean_error_px),
+            report.colliding_moves,
+            report.moves,
+            report.colliding_moves_per_1000_targets,
             out.display()
         );
     }
