@@ -349,6 +349,19 @@ impl Controller {
         compare(&self.aside_view, now, 6.0 * self.params.goal_change_px).1
     }
 
+    /// Is a partial view of a target not the goal last planned for, nor the
+    /// one last stepped aside from (each within the 6× tolerance of partial
+    /// views)? The reached goal, covered in part by the end effector's
+    /// marker at it, is the same goal.
+    fn partial_view_is_new(&self, now: &[Sighting; NUM_CAMERAS]) -> bool {
+        let tol = 6.0 * self.params.goal_change_px;
+        let differs = |was: &[Sighting; NUM_CAMERAS]| {
+            let (agree, differ) = compare(was, now, tol);
+            differ || !agree
+        };
+        self.goal_view.as_ref().is_none_or(differs) && differs(&self.aside_view)
+    }
+
     /// Does a camera that saw the planned goal see the target elsewhere?
     fn goal_differs(&self, now: &[Sighting; NUM_CAMERAS]) -> bool {
         self.goal_view
@@ -525,11 +538,17 @@ impl Controller {
         let mut request = None;
         let settled = self.goal_settled(&s.target, &s.fresh);
         // Holding on a goal no map sees, a new goal seen only partly is a
-        // new goal too (elsewhere by more than the partial centroids shift).
-        let moved_partly = self.mode == Mode::Holding
-            && matches!(self.hold, Hold::GoalUnseen | Hold::GoalSettling)
-            && s.target.iter().all(Option::is_none)
-            && self.aside_goal_differs(&s.target_any);
+        // new goal too (elsewhere by more than the partial centroids shift);
+        // so is the first goal, or one after a goal reached, seen only
+        // partly (the arm at its start or its last goal in front of it).
+        let idle = matches!(self.mode, Mode::Idle | Mode::Reached);
+        let moved_partly = s.target.iter().all(Option::is_none)
+            && (self.mode == Mode::Holding
+                && matches!(self.hold, Hold::GoalUnseen | Hold::GoalSettling)
+                && self.aside_goal_differs(&s.target_any)
+                || idle
+                    && s.target_any.iter().any(Option::is_some)
+                    && self.partial_view_is_new(&s.target_any));
         let moved = self.pending.is_none() && (self.goal_moved(&s.target) || moved_partly);
         if moved && !settled {
             self.hold = Hold::GoalSettling;
