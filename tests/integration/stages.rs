@@ -465,6 +465,46 @@ fn every_hold_says_why_and_a_goal_no_map_sees_is_stepped_aside_from() {
 }
 
 #[test]
+fn a_marker_found_by_a_sliver_of_a_search_stripe_is_measured_whole_soon_after() {
+    // A target lost for a while is searched one stripe of 64 rows a cycle.
+    // One whose disc crosses a stripe boundary can be found first by the
+    // few rows in the stripe above it; the window it is then measured in
+    // must grow to the whole disc, not keep the sliver's size (which left
+    // a goal unseen in camera 2 for 2 s on the five-joint cell).
+    let cfg = cfg();
+    let params = tracker::TrackParams {
+        search_radius_px: cfg.group.tracker_search_radius_px,
+        partial_ratio: cfg.group.tracker_partial_ratio,
+    };
+    let (c, r) = ([325.65, 328.75], 10.1); // rows 318.65..338.85; a boundary at 320
+    let mut disc = vec![0u8; FRAME_PIXELS];
+    for y in 300..360 {
+        for x in 300..350 {
+            let d = (x as f64 + 0.5 - c[0]).hypot(y as f64 + 0.5 - c[1]);
+            let cover = (r + 0.5 - d).clamp(0.0, 1.0) as f32;
+            if let Some(code) = vm_msgs::pixel::marker(vm_msgs::pixel::TARGET_BASE, cover) {
+                disc[y * 512 + x] = code;
+            }
+        }
+    }
+    let empty = vec![0u8; FRAME_PIXELS];
+    // Every phase of the stripe search when the target appears.
+    for lost in 3..11 {
+        let mut t = tracker::MarkerTracker::new(params);
+        for _ in 0..lost {
+            t.find(&empty);
+        }
+        let seen = (0..20).find_map(|k| {
+            let [_, tg] = t.find(&disc);
+            tg.whole().map(|uv| (k, uv))
+        });
+        let (k, uv) = seen.unwrap_or_else(|| panic!("lost {lost} cycles: never measured whole"));
+        assert!(k <= 10, "lost {lost} cycles: whole after {k} cycles");
+        assert!((uv[0] - c[0]).hypot(uv[1] - c[1]) < 0.05, "{uv:?}");
+    }
+}
+
+#[test]
 fn a_goal_the_top_camera_does_not_see_is_completed_from_the_front_cameras_and_reached() {
     // A link hides the goal from the top camera, which both maps read; both
     // front cameras see it whole. The planner completes the top camera's

@@ -235,6 +235,9 @@ fn lens(d: f64, r: f64, big_r: f64) -> (f64, f64) {
     (a, (a1 * c1 + a2 * (d - c2)) / a)
 }
 
+/// The largest marker radius a tracking window is sized for, px.
+const MAX_WINDOW_RADIUS_PX: f64 = 64.0;
+
 /// Cycles a lost marker is searched for in the whole frame before the
 /// search falls back to one stripe per cycle.
 const FULL_SCANS: u32 = 2;
@@ -319,8 +322,13 @@ impl MarkerTracker {
                 self.radius[m] = (a.area() / std::f64::consts::PI).sqrt();
                 self.last[m] = Some(out[m].uv_px);
             } else {
-                // Moved too far for the window: look there next cycle.
+                // Moved too far for the window, or larger than the window
+                // was sized for (found by a sliver at the edge of a search
+                // stripe): look there next cycle, in a window that holds
+                // what was seen and twice the radius it was sized for.
                 self.last[m] = Some(c);
+                let seen_r = (a.area() / std::f64::consts::PI).sqrt();
+                self.radius[m] = (2.0 * self.radius[m]).max(seen_r).min(MAX_WINDOW_RADIUS_PX);
             }
         }
         if lost[0] || lost[1] {
