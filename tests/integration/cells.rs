@@ -48,6 +48,9 @@ fn check(name: &str, max_mean_px: f64) {
     assert_eq!(g.timed_out, 0, "{show}");
     assert_eq!(g.without_reason, 0, "{show}");
     assert_eq!(g.unexplained_holds, 0, "{show}");
+    // Of the goals a map can see whole (ground truth, the arm aside), at
+    // most one missed in the short run (bench-cells: all, on every cell).
+    assert!(g.a_map_sees_reached + 1 >= g.a_map_sees, "{show}");
     assert!(g.attempted >= 2 && g.reached >= 1, "{show}");
     assert!(g.deadline_miss_rate <= 0.05, "{show}");
     run.assert_clean();

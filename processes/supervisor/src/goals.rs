@@ -102,6 +102,11 @@ pub struct GoalRecord {
     /// Servo ticks with a link in an obstacle while it was shown (ground
     /// truth, for the report only).
     pub collisions: u64,
+    /// Ground truth, for the report only: with the arm out of the way, both
+    /// cameras of some map see the goal's marker whole (`null`: not
+    /// judged). A goal no map can see whole (an obstacle cuts its marker in
+    /// both front cameras) is unreachable by construction.
+    pub a_map_sees_it: Option<bool>,
 }
 
 impl GoalRecord {
@@ -190,6 +195,8 @@ pub struct GoalDriver {
     pub unexplained_holds: u32,
     /// The run's collision ticks so far (set by the caller each pass).
     pub collisions: u64,
+    /// Per goal, [`GoalRecord::a_map_sees_it`].
+    seen: Vec<bool>,
 }
 
 impl GoalDriver {
@@ -214,7 +221,29 @@ impl GoalDriver {
             map_switches: 0,
             unexplained_holds: 0,
             collisions: 0,
+            seen: Vec::new(),
         }
+    }
+
+    /// Notes, per goal in order, whether a map can see it whole with the
+    /// arm out of the way (ground truth; the report only).
+    pub fn with_visibility(mut self, seen: Vec<bool>) -> Self {
+        self.seen = seen;
+        self
+    }
+
+    /// Goals done that a map can see whole, and of those, reached.
+    pub fn seen_by_a_map(&self) -> (usize, usize) {
+        let done = self
+            .records
+            .iter()
+            .filter(|r| r.outcome != GoalOutcome::InProgress && r.a_map_sees_it == Some(true));
+        let (mut n, mut ok) = (0, 0);
+        for r in done {
+            n += 1;
+            ok += usize::from(r.outcome == GoalOutcome::Reached);
+        }
+        (n, ok)
     }
 
     /// The goal being shown (or the last one).
@@ -294,6 +323,7 @@ impl GoalDriver {
                     error_px: None,
                     holds: Vec::new(),
                     collisions: 0,
+                    a_map_sees_it: self.seen.get(self.next - 1).copied(),
                 },
                 shown: now,
                 engaged: false,

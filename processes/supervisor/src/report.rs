@@ -106,6 +106,11 @@ pub struct RunReport {
     pub goals_unreachable: usize,
     /// Of those, not reached within the goal timeout.
     pub goals_timed_out: usize,
+    /// Goals done that a map can see whole with the arm out of the way
+    /// (ground truth; the others an obstacle hides from every map).
+    pub goals_a_map_sees: usize,
+    /// Of those, reached.
+    pub goals_a_map_sees_reached: usize,
     /// Holds of over 1 s for which the controller gave no reason (a
     /// defect: every hold has one).
     pub unexplained_holds: u32,
@@ -241,6 +246,8 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         goals_attempted: goals.attempted(),
         goals_unreachable: count(GoalOutcome::Unreachable),
         goals_timed_out: count(GoalOutcome::TimedOut),
+        goals_a_map_sees: goals.seen_by_a_map().0,
+        goals_a_map_sees_reached: goals.seen_by_a_map().1,
         unexplained_holds: goals.unexplained_holds,
         goals: goals.records.clone(),
         missed: None,
@@ -306,8 +313,13 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
     }
     if r.goals_attempted > 1 || r.goals_unreachable + r.goals_timed_out > 0 {
         println!(
-            "goals: {} attempted, {} reached, {} unreachable, {} timed out",
-            r.goals_attempted, r.goals_reached, r.goals_unreachable, r.goals_timed_out
+            "goals: {} attempted, {} reached, {} unreachable, {} timed out; of the {} a map can see whole (ground truth, the arm aside), {} reached",
+            r.goals_attempted,
+            r.goals_reached,
+            r.goals_unreachable,
+            r.goals_timed_out,
+            r.goals_a_map_sees,
+            r.goals_a_map_sees_reached
         );
         let mut why: BTreeMap<&str, usize> = BTreeMap::new();
         for g in r.goals.iter().filter(|g| g.reason.is_some()) {

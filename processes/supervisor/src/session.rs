@@ -357,7 +357,9 @@ impl<'a> Session<'a> {
             ),
             false => {
                 let timeout = Duration::from_secs_f64(opts.goal_timeout_s);
-                let d = GoalDriver::new(plan.goals, opts.duration_s.is_none(), timeout);
+                let seen = crate::setup::seen_whole_by_a_map(&cfg, &plan.goals);
+                let d = GoalDriver::new(plan.goals, opts.duration_s.is_none(), timeout)
+                    .with_visibility(seen);
                 (d, None)
             }
         };

@@ -115,3 +115,39 @@ pub fn own_maps_path(config: &Path) -> std::path::PathBuf {
         Some(stem) => format!("out/{stem}.vmmap").into(),
     }
 }
+
+/// Per goal, whether both cameras of some map see its marker whole with the
+/// arm out of the way (standing straight up, its marker far above the
+/// workspace). Ground truth, for the report only: it tells goals an
+/// obstacle hides from every map from goals the group failed at.
+pub fn seen_whole_by_a_map(cfg: &Config, goals: &[vm_world::Vec3]) -> Vec<bool> {
+    let arm = vm_world::Arm::new(cfg.arm.clone());
+    let scene = vm_world::Scene::new(cfg.obstacles.clone());
+    let renderers: Vec<vm_render::Renderer> = cfg
+        .cameras
+        .iter()
+        .map(|c| {
+            vm_render::Renderer::new(
+                vm_world::Camera::new(c.clone()),
+                arm.clone(),
+                &scene,
+                cfg.group.marker_radius_m,
+            )
+        })
+        .collect();
+    let up = vec![0.0; arm.n_joints()];
+    let mut frame = vec![0u8; vm_msgs::FRAME_PIXELS];
+    goals
+        .iter()
+        .map(|&g| {
+            let whole: Vec<bool> = renderers
+                .iter()
+                .map(|r| r.render(&up, Some(g), &mut frame).target_whole == 1)
+                .collect();
+            cfg.som
+                .map_cameras
+                .iter()
+                .any(|cams| cams.iter().all(|&c| whole[c]))
+        })
+        .collect()
+}

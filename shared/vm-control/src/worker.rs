@@ -102,6 +102,13 @@ impl PlannerThread {
                                 }
                                 back = Some(f);
                             }
+                            tracing::debug!(
+                                "request {}: {} from {:?} to {:?}",
+                                request.id,
+                                if request.aside { "step aside" } else { "route" },
+                                request.from,
+                                request.to
+                            );
                             let result = if request.aside {
                                 plan_aside(&ctx, &params, &maps, &request.from, &request.to)
                             } else {

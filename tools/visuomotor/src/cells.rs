@@ -79,6 +79,11 @@ pub struct GroupRow {
     pub unreachable: u64,
     /// Timed out.
     pub timed_out: u64,
+    /// Goals done that a map can see whole with the arm out of the way
+    /// (ground truth; the rest an obstacle hides from every map).
+    pub a_map_sees: u64,
+    /// Of those, reached.
+    pub a_map_sees_reached: u64,
     /// Servo ticks in collision.
     pub collisions: u64,
     /// Deadline misses / cycles.
@@ -183,6 +188,8 @@ fn run_group(config: &Path, maps: &Path, b: &CellBench) -> anyhow::Result<GroupR
         reached: count("reached"),
         unreachable: count("unreachable"),
         timed_out: count("timed_out"),
+        a_map_sees: r["goals_a_map_sees"].as_u64().unwrap_or(0),
+        a_map_sees_reached: r["goals_a_map_sees_reached"].as_u64().unwrap_or(0),
         collisions: r["collisions"].as_u64().unwrap_or(0),
         deadline_miss_rate: r["deadline_miss_rate"].as_f64().unwrap_or(f64::NAN),
         reasons,
@@ -201,7 +208,7 @@ fn run_group(config: &Path, maps: &Path, b: &CellBench) -> anyhow::Result<GroupR
 /// The table of rows, one line a cell.
 pub fn table(rows: &[CellRow]) -> String {
     let mut s = format!(
-        "{:<16} {:>2} {:>3} | {:>6} {:>6} {:>6} {:>11} | {:>9} {:>8} | {:>15} {:>5} {:>7}\n",
+        "{:<16} {:>2} {:>3} | {:>6} {:>6} {:>6} {:>11} | {:>9} {:>8} | {:>15} {:>15} {:>5} {:>7}\n",
         "cell",
         "j",
         "obs",
@@ -212,20 +219,22 @@ pub fn table(rows: &[CellRow]) -> String {
         "plan ok",
         "plan col",
         "group reached",
+        "of those seen",
         "col",
         "misses"
     );
     for r in rows {
-        let g = r.group.as_ref().map_or("-".to_string(), |g| {
-            format!(
-                "{}/{} ({:.0} %)",
-                g.reached,
-                g.attempted,
-                100.0 * g.reached as f64 / g.attempted.max(1) as f64
-            )
+        let ratio =
+            |a: u64, b: u64| format!("{a}/{b} ({:.0} %)", 100.0 * a as f64 / b.max(1) as f64);
+        let g = r
+            .group
+            .as_ref()
+            .map_or("-".to_string(), |g| ratio(g.reached, g.attempted));
+        let seen = r.group.as_ref().map_or("-".to_string(), |g| {
+            ratio(g.a_map_sees_reached, g.a_map_sees)
         });
         s += &format!(
-            "{:<16} {:>2} {:>3} | {:>6.3} {:>6.3} {:>6.3} {:>5}/{:<5} | {:>8.1}% {:>8} | {:>15} {:>5} {:>6.3}%\n",
+            "{:<16} {:>2} {:>3} | {:>6.3} {:>6.3} {:>6.3} {:>5}/{:<5} | {:>8.1}% {:>8} | {:>15} {:>15} {:>5} {:>6.3}%\n",
             r.cell,
             r.joints,
             r.obstacles,
@@ -237,6 +246,7 @@ pub fn table(rows: &[CellRow]) -> String {
             100.0 * r.plan_success_rate,
             r.plan_collisions,
             g,
+            seen,
             r.group.as_ref().map_or("-".into(), |g| g.collisions.to_string()),
             r.group.as_ref().map_or(f64::NAN, |g| 100.0 * g.deadline_miss_rate),
         );
