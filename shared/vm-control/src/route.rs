@@ -262,8 +262,10 @@ fn plan_segment(
         xy(to, other),
         &ctx.examples[m],
         goal,
-        p.mid_target_spacing_px,
-        p.mid_target_path_weight,
+        vm_planner::MidTargetSpacing {
+            spacing_px: p.mid_target_spacing_px,
+            path_weight: p.mid_target_path_weight,
+        },
     );
     Ok(Leg {
         map: m,

@@ -69,6 +69,16 @@ fn resample(path: &[[f64; 2]], spacing: f64) -> Vec<[f64; 2]> {
     out
 }
 
+/// How [`mid_targets`] takes its points.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MidTargetSpacing {
+    /// Along the planned path, this far apart, px.
+    pub spacing_px: f64,
+    /// The planned camera's weight in the match to an example (1 = the
+    /// paper's 4-D distance).
+    pub path_weight: f64,
+}
+
 /// Mid-targets for a map from a path planned in one of its cameras and the
 /// straight (shortest) path in the other, as the paper does.
 ///
@@ -97,9 +107,12 @@ pub fn mid_targets(
     other_goal: [f64; 2],
     examples: &Examples,
     goal: [f64; 4],
-    spacing_px: f64,
-    path_weight: f64,
+    spacing: MidTargetSpacing,
 ) -> Vec<[f64; 4]> {
+    let MidTargetSpacing {
+        spacing_px,
+        path_weight,
+    } = spacing;
     let mut weight = [1.0; 2];
     weight[planned_slot] = path_weight;
     if planned.is_empty() {
@@ -250,13 +263,14 @@ fn solve5(mut a: [[f64; 5]; 5], mut b: [[f64; 2]; 5]) -> Option<[[f64; 2]; 5]> {
         }
         a.swap(col, piv);
         b.swap(col, piv);
-        for row in col + 1..5 {
-            let f = a[row][col] / a[col][col];
-            for k in col..5 {
-                a[row][k] -= f * a[col][k];
+        let (pa, pb) = (a[col], b[col]);
+        for (ar, br) in a.iter_mut().zip(b.iter_mut()).skip(col + 1) {
+            let f = ar[col] / pa[col];
+            for (x, p) in ar.iter_mut().zip(&pa).skip(col) {
+                *x -= f * p;
             }
-            for k in 0..2 {
-                b[row][k] -= f * b[col][k];
+            for (x, p) in br.iter_mut().zip(&pb) {
+                *x -= f * p;
             }
         }
     }
@@ -306,8 +320,10 @@ mod tests {
             [0.0, 100.0],
             &ex,
             goal,
-            10.0,
-            1.0,
+            MidTargetSpacing {
+                spacing_px: 10.0,
+                path_weight: 1.0,
+            },
         );
         assert_eq!(*mids.last().unwrap(), goal);
         for m in &mids[..mids.len() - 1] {
@@ -371,8 +387,10 @@ mod tests {
                 [0.0, 0.0],
                 &ex,
                 goal,
-                10.0,
-                w,
+                MidTargetSpacing {
+                    spacing_px: 10.0,
+                    path_weight: w,
+                },
             )
         };
         let off = |m: &Vec<[f64; 4]>| m.iter().any(|q| q[1] != 0.0);

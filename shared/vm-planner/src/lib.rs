@@ -40,7 +40,9 @@ mod descend;
 mod mask;
 mod solve;
 
-pub use combine::{choose_middle, complete_view, examples_for, mid_targets, Examples};
+pub use combine::{
+    choose_middle, complete_view, examples_for, mid_targets, Examples, MidTargetSpacing,
+};
 pub use descend::{Path, PlanError};
 pub use mask::Mask;
 pub use solve::{solve, Potential, Problem, SolveError, SolveParams, SolveStats, Solver};
