@@ -20,7 +20,7 @@ pub fn controller(
     let planner = PlannerThread::spawn(
         maps.clone(),
         ctx,
-        cfg.planner.route_params(),
+        cfg.planner.route_params(cfg.som.output),
         vm_msgs::FRAME_SIDE_PX,
         vm_msgs::pixel::OBSTACLE,
         None,

@@ -374,7 +374,7 @@ impl RouteStage {
         let side = FRAME_SIDE_PX;
         let masks = std::array::from_fn(|_| Mask::new(side, side));
         let ctx = RouteContext::new(masks, cams, &file.database, cfg.planner.margin_px);
-        let rp = cfg.planner.route_params();
+        let rp = cfg.planner.route_params(cfg.som.output);
         let planner =
             PlannerThread::spawn(maps.clone(), ctx, rp, side, pixel::OBSTACLE, plan_camera);
         let ipc = &node.ipc;

@@ -39,8 +39,8 @@ impl PlannerConfig {
         doc.section(validate_planner)
     }
 
-    /// The route planner's settings.
-    pub fn route_params(&self) -> RouteParams {
+    /// The route planner's settings; `output`: the maps' output rule.
+    pub fn route_params(&self, output: vm_som::OutputParams) -> RouteParams {
         RouteParams {
             margin_px: self.margin_px,
             step_px: self.step_px,
@@ -48,6 +48,7 @@ impl PlannerConfig {
             max_iterations: self.max_iterations,
             mid_target_spacing_px: self.mid_target_spacing_px,
             mid_target_path_weight: self.mid_target_path_weight,
+            output,
         }
     }
 }

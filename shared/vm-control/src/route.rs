@@ -30,7 +30,18 @@ pub struct RouteParams {
     pub mid_target_spacing_px: f64,
     /// Weight of the planned camera in the example match (1 = the paper).
     pub mid_target_path_weight: f64,
+    /// The maps' output rule, to look at the poses a leg's mid-targets ask.
+    pub output: vm_som::OutputParams,
 }
+
+/// Two consecutive mid-targets whose poses (the map's outputs) differ by
+/// more than this in a joint get examples between them, rad. The arm moves
+/// between them on a straight line in joint space, which the map's
+/// obstacle-aware poses do not vouch for.
+const MAX_MID_JUMP_RAD: f64 = 0.05;
+
+/// Examples inserted between two mid-targets at most.
+const MAX_INSERTED: usize = 8;
 
 /// What routes need that changes rarely: the obstacle's region per camera,
 /// raw and inflated, and each map's example targets.
@@ -267,6 +278,15 @@ fn plan_segment(
             path_weight: p.mid_target_path_weight,
         },
     );
+    let mids = densify(
+        map,
+        &p.output,
+        &ctx.examples[m],
+        from,
+        mids,
+        slot,
+        p.mid_target_path_weight,
+    );
     Ok(Leg {
         map: m,
         camera: plan_cam,
@@ -275,6 +295,56 @@ fn plan_segment(
         potential,
         alt_mids: Vec::new(),
     })
+}
+
+/// Where the map's poses for two consecutive mid-targets (from the start
+/// `from`) differ by more than [`MAX_MID_JUMP_RAD`] in a joint, examples
+/// nearest to points evenly between them (weighted as the mid-targets
+/// were matched) are put between, so that the arm moves through poses the
+/// map chose instead of a long straight line in joint space. The goal
+/// (last) stays last.
+fn densify(
+    map: &Map,
+    out: &vm_som::OutputParams,
+    examples: &Examples,
+    from: &InVec,
+    mids: Vec<[f64; 4]>,
+    slot: usize,
+    path_weight: f64,
+) -> Vec<[f64; 4]> {
+    let mut ranking = vm_som::Ranking::with_capacity(map.len());
+    let n = map.n_joints();
+    let mut pose = |q: &[f64; 4]| {
+        map.output(&InVec::new(q[0], q[1], q[2], q[3]), out, &mut ranking)
+            .theta_rad
+    };
+    let mut weight = [1.0; 2];
+    weight[slot] = path_weight;
+    let mut prev = [from[0], from[1], from[2], from[3]];
+    let mut prev_pose = pose(&prev);
+    let mut done = Vec::with_capacity(mids.len());
+    for q in mids {
+        let q_pose = pose(&q);
+        let jump = (0..n)
+            .map(|j| (q_pose[j] - prev_pose[j]).abs())
+            .fold(0.0, f64::max);
+        if jump > MAX_MID_JUMP_RAD {
+            let k = ((jump / MAX_MID_JUMP_RAD).ceil() as usize - 1).min(MAX_INSERTED);
+            for i in 1..=k {
+                let f = i as f64 / (k + 1) as f64;
+                let p: [f64; 4] = std::array::from_fn(|c| prev[c] + f * (q[c] - prev[c]));
+                if let Some(e) = examples.nearest_weighted(p, weight) {
+                    if done.last() != Some(&e) && e != q && e != prev {
+                        done.push(e);
+                    }
+                }
+            }
+        }
+        done.push(q);
+        prev = q;
+        prev_pose = q_pose;
+    }
+    done
 }
 
 /// A leg with map `m` between two sets of sightings, planned in camera

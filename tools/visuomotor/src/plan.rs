@@ -485,8 +485,15 @@ pub fn run_motion_in(
         let s = ex.seen();
         let g = ex.cell.see_point(goal_m);
         let t_plan = Instant::now();
-        let route = plan_route(&ctx.route, &pc.route_params(), maps, &s, &g, plan_camera)
-            .map_err(|e| anyhow::anyhow!(e))?;
+        let route = plan_route(
+            &ctx.route,
+            &pc.route_params(cfg.som.output),
+            maps,
+            &s,
+            &g,
+            plan_camera,
+        )
+        .map_err(|e| anyhow::anyhow!(e))?;
         report.plan_ms = t_plan.elapsed().as_secs_f64() * 1e3;
         trace.middle = route.middle;
         report.changeover = route.middle.is_some();
