@@ -5,8 +5,24 @@ use vm_node::BadInput;
 use vm_sim::Config;
 use vm_world::Vec3;
 
-/// Goals drawn for the `random` scenario (more than any run reaches).
+/// Goals drawn for the `random` scenario at the least.
 pub const RANDOM_GOALS: usize = 200;
+
+/// Goals a `random` run of `duration_s` is given: 3 a second (a goal took
+/// about 1.1 s on the development VM, 0.5 s at the quickest), and at least
+/// [`RANDOM_GOALS`], at most [`MAX_RANDOM_GOALS`] (drawn and judged in a
+/// few seconds at the start). The same seed draws the same goals in the
+/// same order however many are drawn.
+pub fn random_goals(duration_s: Option<f64>) -> usize {
+    duration_s.map_or(RANDOM_GOALS, |d| {
+        RANDOM_GOALS
+            .max((3.0 * d).ceil() as usize)
+            .min(MAX_RANDOM_GOALS)
+    })
+}
+
+/// The most goals a `random` run is given (some 6 hours of goals).
+pub const MAX_RANDOM_GOALS: usize = 20_000;
 
 /// The scenario of a run.
 #[derive(Clone, Debug, PartialEq)]
@@ -59,9 +75,15 @@ impl Scenario {
     }
 
     /// The start and goals: `seed` draws the random goals and the learning
-    /// targets (the targets offline training would draw), `learn_targets`
-    /// says how many of the latter.
-    pub fn plan(&self, cfg: &Config, seed: u64, learn_targets: usize) -> anyhow::Result<Plan> {
+    /// targets (the targets offline training would draw); `learn_targets`
+    /// and `random_goals` say how many of each.
+    pub fn plan(
+        &self,
+        cfg: &Config,
+        seed: u64,
+        learn_targets: usize,
+        random_goals: usize,
+    ) -> anyhow::Result<Plan> {
         use vm_sim::streams::{derive, EVAL_TARGETS, TRAIN_TARGETS};
         let draw = |tag, n| -> anyhow::Result<Vec<Vec3>> {
             let (t, _) = vm_sim::train::sample_targets(cfg, derive(seed, tag), n)?;
@@ -79,7 +101,7 @@ impl Scenario {
                 plan_camera: None,
             },
             Self::Random => {
-                let pts = draw(EVAL_TARGETS, RANDOM_GOALS + 1)?;
+                let pts = draw(EVAL_TARGETS, random_goals + 1)?;
                 Plan {
                     start_m: Some(pts[0]),
                     goals: pts[1..].to_vec(),
@@ -127,16 +149,33 @@ mod tests {
         let cfg = cfg();
         let named = Scenario::resolve("one-map", &cfg)
             .unwrap()
-            .plan(&cfg, 1, 0)
+            .plan(&cfg, 1, 0, RANDOM_GOALS)
             .unwrap();
         assert_eq!(named.goals.len(), 1);
         assert_eq!(named.plan_camera, Some(0));
-        assert_eq!(Scenario::Idle.plan(&cfg, 1, 0).unwrap().goals, vec![]);
-        let a = Scenario::Random.plan(&cfg, 4, 0).unwrap();
-        let b = Scenario::Random.plan(&cfg, 4, 0).unwrap();
+        assert_eq!(
+            Scenario::Idle.plan(&cfg, 1, 0, RANDOM_GOALS).unwrap().goals,
+            vec![]
+        );
+        let a = Scenario::Random.plan(&cfg, 4, 0, RANDOM_GOALS).unwrap();
+        let b = Scenario::Random.plan(&cfg, 4, 0, RANDOM_GOALS).unwrap();
         assert_eq!(a, b, "the same seed draws the same goals");
         assert_eq!(a.goals.len(), RANDOM_GOALS);
         assert!(a.start_m.is_some());
-        assert_eq!(Scenario::Learn.plan(&cfg, 1, 30).unwrap().goals.len(), 30);
+        assert_eq!(
+            Scenario::Learn
+                .plan(&cfg, 1, 30, RANDOM_GOALS)
+                .unwrap()
+                .goals
+                .len(),
+            30
+        );
+        // A long run gets more goals; the first ones are the same.
+        assert_eq!(random_goals(Some(600.0)), 1800);
+        assert_eq!(random_goals(Some(15.0)), RANDOM_GOALS);
+        assert_eq!(random_goals(Some(1e9)), MAX_RANDOM_GOALS);
+        let long = Scenario::Random.plan(&cfg, 4, 0, 300).unwrap();
+        assert_eq!(long.goals.len(), 300);
+        assert_eq!(long.goals[..RANDOM_GOALS], a.goals[..]);
     }
 }

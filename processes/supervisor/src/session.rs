@@ -308,7 +308,8 @@ impl<'a> Session<'a> {
             0 => cfg.training.targets,
             k => k,
         };
-        let plan = scenario.plan(&cfg, opts.seed, learn_targets)?;
+        let random_goals = crate::scenario::random_goals(opts.duration_s);
+        let plan = scenario.plan(&cfg, opts.seed, learn_targets, random_goals)?;
         let n = cfg.arm.joints.len();
         let mut start_rad = [0.0; MAX_JOINTS];
         if !opts.bare && (!learning || opts.learn_from_maps) {
