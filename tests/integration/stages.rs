@@ -16,6 +16,13 @@ fn cfg() -> vm_sim::Config {
     .unwrap()
 }
 
+fn track_params(cfg: &vm_sim::Config) -> tracker::TrackParams {
+    tracker::TrackParams {
+        search_radius_px: cfg.group.tracker_search_radius_px,
+        partial_ratio: cfg.group.tracker_partial_ratio,
+    }
+}
+
 fn renderers(cfg: &vm_sim::Config) -> Vec<vm_render::Renderer> {
     let arm = Arm::new(cfg.arm.clone());
     let scene = Scene::new(cfg.obstacles.clone());
@@ -34,10 +41,7 @@ fn renderers(cfg: &vm_sim::Config) -> Vec<vm_render::Renderer> {
 #[test]
 fn tracker_centroids_are_subpixel_and_partial_markers_are_flagged() {
     let cfg = cfg();
-    let params = tracker::TrackParams {
-        search_radius_px: cfg.group.tracker_search_radius_px,
-        partial_ratio: cfg.group.tracker_partial_ratio,
-    };
+    let params = track_params(&cfg);
     let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
     let mut frame = vec![0u8; FRAME_PIXELS];
     let (mut sum, mut count, mut max) = (0.0, 0usize, 0.0f64);
@@ -472,10 +476,7 @@ fn a_marker_found_by_a_sliver_of_a_search_stripe_is_measured_whole_soon_after() 
     // must grow to the whole disc, not keep the sliver's size (which left
     // a goal unseen in camera 2 for 2 s on the five-joint cell).
     let cfg = cfg();
-    let params = tracker::TrackParams {
-        search_radius_px: cfg.group.tracker_search_radius_px,
-        partial_ratio: cfg.group.tracker_partial_ratio,
-    };
+    let params = track_params(&cfg);
     let (c, r) = ([325.65, 328.75], 10.1); // rows 318.65..338.85; a boundary at 320
     let mut disc = vec![0u8; FRAME_PIXELS];
     for y in 300..360 {
@@ -554,10 +555,7 @@ fn a_target_the_end_effector_partly_covers_is_found_whole_at_its_centre() {
     // overlap, the tracker fits the target's disc around the lens the
     // other marker hides, instead of flagging it partial.
     let cfg = cfg();
-    let params = tracker::TrackParams {
-        search_radius_px: cfg.group.tracker_search_radius_px,
-        partial_ratio: cfg.group.tracker_partial_ratio,
-    };
+    let params = track_params(&cfg);
     let arm = Arm::new(cfg.arm.clone());
     let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
     let mut frame = vec![0u8; FRAME_PIXELS];

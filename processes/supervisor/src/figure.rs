@@ -6,7 +6,7 @@ use std::path::Path;
 use vm_msgs::pixel;
 use vm_raster::{Canvas, Rgb};
 use vm_sim::Config;
-use vm_world::{Arm, Camera, Scene, Vec3};
+use vm_world::{Arm, Camera, Vec3};
 
 fn colour(code: u8) -> Rgb {
     match code {
@@ -27,19 +27,14 @@ pub fn trajectories(
 ) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir)?;
     let arm = Arm::new(cfg.arm.clone());
-    let scene = Scene::new(cfg.obstacles.clone());
+    let renderers = crate::setup::renderers(cfg);
     let n = cfg.arm.joints.len();
     let Some(last) = poses.last() else {
         return Ok(());
     };
     for (k, spec) in cfg.cameras.iter().enumerate() {
         let camera = Camera::new(spec.clone());
-        let r = vm_render::Renderer::new(
-            camera.clone(),
-            arm.clone(),
-            &scene,
-            cfg.group.marker_radius_m,
-        );
+        let r = &renderers[k];
         let side = vm_msgs::FRAME_SIDE_PX;
         let mut codes = vec![0u8; side * side];
         r.render(&last[..n], goal, &mut codes);

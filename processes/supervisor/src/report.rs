@@ -196,6 +196,7 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
     };
     let tp = m.tracker_error.percentiles();
     let count = |o| goals.records.iter().filter(|r| r.outcome == o).count();
+    let seen = goals.seen_by_a_map();
     RunReport {
         scenario: o.scenario,
         bare: o.bare,
@@ -246,8 +247,8 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         goals_attempted: goals.attempted(),
         goals_unreachable: count(GoalOutcome::Unreachable),
         goals_timed_out: count(GoalOutcome::TimedOut),
-        goals_a_map_sees: goals.seen_by_a_map().0,
-        goals_a_map_sees_reached: goals.seen_by_a_map().1,
+        goals_a_map_sees: seen.0,
+        goals_a_map_sees_reached: seen.1,
         unexplained_holds: goals.unexplained_holds,
         goals: goals.records.clone(),
         missed: None,

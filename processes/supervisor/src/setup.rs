@@ -121,21 +121,8 @@ pub fn own_maps_path(config: &Path) -> std::path::PathBuf {
 /// workspace). Ground truth, for the report only: it tells goals an
 /// obstacle hides from every map from goals the group failed at.
 pub fn seen_whole_by_a_map(cfg: &Config, goals: &[vm_world::Vec3]) -> Vec<bool> {
-    let arm = vm_world::Arm::new(cfg.arm.clone());
-    let scene = vm_world::Scene::new(cfg.obstacles.clone());
-    let renderers: Vec<vm_render::Renderer> = cfg
-        .cameras
-        .iter()
-        .map(|c| {
-            vm_render::Renderer::new(
-                vm_world::Camera::new(c.clone()),
-                arm.clone(),
-                &scene,
-                cfg.group.marker_radius_m,
-            )
-        })
-        .collect();
-    let up = vec![0.0; arm.n_joints()];
+    let renderers = renderers(cfg);
+    let up = vec![0.0; cfg.arm.joints.len()];
     let mut frame = vec![0u8; vm_msgs::FRAME_PIXELS];
     goals
         .iter()
@@ -148,6 +135,24 @@ pub fn seen_whole_by_a_map(cfg: &Config, goals: &[vm_world::Vec3]) -> Vec<bool> 
                 .map_cameras
                 .iter()
                 .any(|cams| cams.iter().all(|&c| whole[c]))
+        })
+        .collect()
+}
+
+/// One renderer per camera of the config, as the camera simulators draw
+/// (for the supervisor's ground truth and figures).
+pub fn renderers(cfg: &Config) -> Vec<vm_render::Renderer> {
+    let arm = vm_world::Arm::new(cfg.arm.clone());
+    let scene = vm_world::Scene::new(cfg.obstacles.clone());
+    cfg.cameras
+        .iter()
+        .map(|c| {
+            vm_render::Renderer::new(
+                vm_world::Camera::new(c.clone()),
+                arm.clone(),
+                &scene,
+                cfg.group.marker_radius_m,
+            )
         })
         .collect()
 }
