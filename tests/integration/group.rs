@@ -327,6 +327,15 @@ fn the_group_starts_runs_and_stops_leaving_nothing_behind() {
             "{hop}: {h}"
         );
     }
+    // With two or more CPUs, every member's cycle runs on the last one
+    // (group.cycle_cpu = "auto").
+    let cpus = vm_ipc::cpus_allowed(0).unwrap();
+    if cpus.len() >= 2 {
+        assert_eq!(r["cycle_cpu"].as_u64(), cpus.last().map(|&c| c as u64));
+        assert_eq!(r["members_on_cycle_cpu"], 6, "{}", context(&r));
+    } else {
+        assert!(r["cycle_cpu"].is_null());
+    }
     // Each member's heartbeat kept well inside its deadline.
     let deadline = r["heartbeat_deadline_ms"].as_f64().unwrap();
     for (p, gap) in r["heartbeat_gap_ms"].as_object().unwrap() {

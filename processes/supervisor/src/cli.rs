@@ -88,6 +88,10 @@ pub struct RunArgs {
     /// Cycle period, µs (overrides group.period_us).
     #[arg(long)]
     period_us: Option<u64>,
+    /// The CPU the members' cycle threads share: auto, off or a CPU number
+    /// (overrides group.cycle_cpu).
+    #[arg(long)]
+    cycle_cpu: Option<vm_config::CycleCpu>,
     /// A member silent this long is hung, ms (overrides
     /// group.heartbeat_deadline_ms). On a shared or virtual machine under
     /// load, members can be held up for tens of milliseconds without being
@@ -155,6 +159,7 @@ impl RunArgs {
             bare: self.bare,
             seed: self.seed,
             period_us: self.period_us,
+            cycle_cpu: self.cycle_cpu,
             heartbeat_deadline_ms: self.heartbeat_deadline_ms,
             verbose: !self.quiet,
             figures: (!self.no_figures && !self.bare).then_some(self.figures),

@@ -72,6 +72,12 @@ pub struct RunReport {
     pub failure: Option<String>,
     /// `SCHED_FIFO` priority the members ran at (0: normal scheduling).
     pub realtime_priority: u32,
+    /// The CPU the members' cycle threads shared (`group.cycle_cpu`), if
+    /// any.
+    pub cycle_cpu: Option<usize>,
+    /// How many of the six members ran their cycle on it (from their
+    /// affinity once all were ready).
+    pub members_on_cycle_cpu: usize,
     /// Dead iceoryx2 nodes whose resources were removed (a killed earlier
     /// run's, a killed member's).
     pub dead_nodes_cleaned: usize,
@@ -161,6 +167,10 @@ pub struct Outcome {
     pub failure: Option<String>,
     /// `SCHED_FIFO` priority of the members (0: normal).
     pub realtime_priority: u32,
+    /// The members' cycle CPU, if any.
+    pub cycle_cpu: Option<usize>,
+    /// Members found on it once all were ready.
+    pub members_on_cycle_cpu: usize,
     /// Dead nodes whose resources were removed.
     pub dead_nodes_cleaned: usize,
     /// The injected faults.
@@ -234,6 +244,8 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         ended: o.ended,
         failure: o.failure,
         realtime_priority: o.realtime_priority,
+        cycle_cpu: o.cycle_cpu,
+        members_on_cycle_cpu: o.members_on_cycle_cpu,
         dead_nodes_cleaned: o.dead_nodes_cleaned,
         faults: o.faults,
         map_switches: goals.map_switches,

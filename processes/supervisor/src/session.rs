@@ -61,6 +61,8 @@ pub struct RunOptions {
     pub seed: u64,
     /// Override of the config's cycle period, µs.
     pub period_us: Option<u64>,
+    /// Override of the config's cycle CPU.
+    pub cycle_cpu: Option<vm_config::CycleCpu>,
     /// Override of the config's heartbeat deadline, ms.
     pub heartbeat_deadline_ms: Option<u64>,
     /// Print progress.
@@ -241,6 +243,8 @@ pub struct Session<'a> {
     faults: FaultTracker,
     dead_nodes: usize,
     realtime: bool,
+    cycle_cpu: Option<usize>,
+    members_on_cycle_cpu: usize,
     progress: u64,
     timeout_s: f64,
 }
@@ -285,6 +289,39 @@ fn enter_realtime(g: &vm_config::GroupConfig, verbose: bool) -> bool {
     allowed
 }
 
+/// The CPU the members' cycle threads share, if any (see
+/// `group.cycle_cpu`). A CPU this process may not use is bad input.
+fn cycle_cpu(choice: vm_config::CycleCpu) -> anyhow::Result<Option<usize>> {
+    use vm_config::CycleCpu;
+    let allowed = vm_ipc::cpus_allowed(0)?;
+    Ok(match choice {
+        CycleCpu::Off => None,
+        CycleCpu::Auto => allowed.last().copied().filter(|_| allowed.len() >= 2),
+        CycleCpu::Cpu(c) if allowed.contains(&c) => Some(c),
+        CycleCpu::Cpu(c) => {
+            let list: Vec<String> = allowed.iter().map(|c| c.to_string()).collect();
+            let e = format!(
+                "group.cycle_cpu = {c}: this process may run on CPU(s) {} only",
+                list.join(", ")
+            );
+            return Err(BadInput(e).into());
+        }
+    })
+}
+
+/// Moves the supervisor off the cycle CPU onto the others it may use (the
+/// members start there, so their set-up stays off it too).
+fn leave_cycle_cpu(cpu: usize) -> anyhow::Result<()> {
+    let rest: Vec<usize> = vm_ipc::cpus_allowed(0)?
+        .into_iter()
+        .filter(|&a| a != cpu)
+        .collect();
+    if !rest.is_empty() {
+        vm_ipc::pin_to(&rest)?;
+    }
+    Ok(())
+}
+
 impl<'a> Session<'a> {
     /// Everything before the first member starts: the scenario and its
     /// goals, the maps (trained if missing), the start pose, the ports.
@@ -303,6 +340,7 @@ impl<'a> Session<'a> {
             cfg.group.heartbeat_deadline_ms = d;
         }
         let scenario = Scenario::resolve(&opts.scenario, &cfg)?;
+        let cycle_cpu = cycle_cpu(opts.cycle_cpu.unwrap_or(cfg.group.cycle_cpu))?;
         let learning = scenario.is_learning();
         let learn_targets = match opts.learn_targets {
             0 => cfg.training.targets,
@@ -346,11 +384,16 @@ impl<'a> Session<'a> {
             }),
         };
         let realtime = enter_realtime(&cfg.group, opts.verbose);
+        let mut env = member_env(opts, run_id);
+        if let Some(c) = cycle_cpu {
+            leave_cycle_cpu(c)?;
+            env.push((vm_ipc::ENV_CYCLE_CPU.to_string(), c.to_string()));
+        }
         let node = Ipc::with_config("supervisor", &ipc_config)?;
         let inbox = Inbox::open(&node, run_id, &opts.ipc_prefix)?;
         let goal_pub = node.publisher::<SceneGoal>(service::SCENE_GOAL)?;
         let policy = Policy::from_config(&cfg.group);
-        let group = Group::new(&opts.bin_dir, launch, member_env(opts, run_id), policy)?;
+        let group = Group::new(&opts.bin_dir, launch, env, policy)?;
         let (goals, learn) = match learning {
             true => (
                 GoalDriver::new(vec![], false, Duration::MAX),
@@ -382,6 +425,8 @@ impl<'a> Session<'a> {
             faults,
             dead_nodes: cleaned,
             realtime,
+            cycle_cpu,
+            members_on_cycle_cpu: 0,
             progress: 0,
             timeout_s,
         })
@@ -400,9 +445,21 @@ impl<'a> Session<'a> {
                 std::thread::sleep(Duration::from_millis(2));
             }
         }
+        // Each member moved onto the cycle CPU before it reported ready.
+        self.members_on_cycle_cpu = (0..MEMBERS.len())
+            .filter_map(|i| self.group.pid(i))
+            .filter(|&pid| {
+                self.cycle_cpu.is_some()
+                    && vm_ipc::cpus_allowed(pid as libc::pid_t).ok()
+                        == self.cycle_cpu.map(|c| vec![c])
+            })
+            .count();
         if self.opts.verbose {
+            let on = self
+                .cycle_cpu
+                .map_or(String::new(), |c| format!("; cycles on CPU {c}"));
             eprintln!(
-                "group up in {:.2} s: {}",
+                "group up in {:.2} s: {}{on}",
                 self.group.elapsed_s(),
                 MEMBERS.map(|m| m.0).join(", ")
             );
@@ -532,6 +589,8 @@ impl<'a> Session<'a> {
             faults,
             dead_nodes,
             realtime,
+            cycle_cpu,
+            members_on_cycle_cpu,
             ..
         } = self;
         drop(group);
@@ -557,6 +616,8 @@ impl<'a> Session<'a> {
             } else {
                 0
             },
+            cycle_cpu,
+            members_on_cycle_cpu,
             dead_nodes_cleaned: dead_nodes,
             faults: faults.reports(),
             run_id: run_id.to_string(),

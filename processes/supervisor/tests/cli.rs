@@ -36,3 +36,28 @@ fn run_help_names_the_scenario_option() {
     assert_eq!(code, 0);
     assert!(out.contains("--scenario"), "{out}");
 }
+
+#[test]
+fn a_bad_cycle_cpu_exits_2_in_one_line() {
+    let (code, _, err) = run(&["run", "--cycle-cpu", "last"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("--cycle-cpu") && err.lines().count() == 1,
+        "{err}"
+    );
+    // A CPU this machine does not let it use: refused before anything runs.
+    let (code, _, err) = run(&[
+        "run",
+        "--scenario",
+        "idle",
+        "--maps",
+        "/nonexistent/m.vmmap",
+        "--cycle-cpu",
+        "1023",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("group.cycle_cpu = 1023") && err.lines().count() == 1,
+        "{err}"
+    );
+}

@@ -2,7 +2,19 @@
 //! stage's settings and the supervisor's policy.
 
 use crate::check::{err, range, VResult};
-use crate::raw::RawGroup;
+use crate::raw::{RawCycleCpu, RawGroup};
+
+/// Where the members' cycle threads run (`group.cycle_cpu`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CycleCpu {
+    /// The last CPU the supervisor may use, when it may use two or more;
+    /// else as [`CycleCpu::Off`].
+    Auto,
+    /// Where the scheduler puts them.
+    Off,
+    /// This CPU, always.
+    Cpu(usize),
+}
 
 /// The real-time process group: its cycle, each stage's settings and the
 /// supervisor's policy.
@@ -54,6 +66,9 @@ pub struct GroupConfig {
     /// For this long after a member's (re)start, its heartbeat deadline is
     /// at least this long, ms.
     pub startup_grace_ms: u64,
+    /// The CPU the members' cycle threads share (the supervisor and the
+    /// members' other threads keep off it).
+    pub cycle_cpu: CycleCpu,
 }
 
 impl GroupConfig {
@@ -159,5 +174,38 @@ fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
             0.0,
             60_000.0,
         )? as u64,
+        cycle_cpu: cycle_cpu(&g.cycle_cpu)?,
     })
+}
+
+impl std::str::FromStr for CycleCpu {
+    type Err = String;
+
+    /// `auto`, `off` or a CPU number (the command line's form).
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Self::Auto),
+            "off" => Ok(Self::Off),
+            n => match n.parse::<usize>() {
+                Ok(c) if c < 1024 => Ok(Self::Cpu(c)),
+                _ => Err(format!(
+                    "must be auto, off or a CPU number in [0, 1023], got {n:?}"
+                )),
+            },
+        }
+    }
+}
+
+fn cycle_cpu(raw: &RawCycleCpu) -> VResult<CycleCpu> {
+    const FIELD: &str = "group.cycle_cpu";
+    match raw {
+        RawCycleCpu::Cpu(n) if (0..1024).contains(n) => Ok(CycleCpu::Cpu(*n as usize)),
+        RawCycleCpu::Word(w) if w == "auto" => Ok(CycleCpu::Auto),
+        RawCycleCpu::Word(w) if w == "off" => Ok(CycleCpu::Off),
+        RawCycleCpu::Cpu(n) => err(FIELD, format!("must be a CPU number in [0, 1023], got {n}")),
+        RawCycleCpu::Word(w) => err(
+            FIELD,
+            format!("must be \"auto\", \"off\" or a CPU number, got {w:?}"),
+        ),
+    }
 }

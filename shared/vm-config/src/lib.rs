@@ -24,7 +24,7 @@ mod group;
 #[allow(missing_docs)] // the fields are the file's keys, documented there
 pub mod raw;
 
-pub use group::GroupConfig;
+pub use group::{CycleCpu, GroupConfig};
 use raw::RawConfig;
 
 /// Why a configuration could not be loaded.
@@ -232,6 +232,21 @@ mod tests {
         let doc = Document::from_toml_str(DEFAULT, "default.toml").unwrap();
         assert_eq!(doc.group().unwrap().period_us, 1000);
         assert_eq!(doc.n_joints().unwrap(), 4);
+    }
+
+    #[test]
+    fn the_cycle_cpu_is_a_word_or_a_number() {
+        let cpu = |v: &str| {
+            let text = with("cycle_cpu = \"auto\"", &format!("cycle_cpu = {v}"));
+            Document::from_toml_str(&text, "t.toml").unwrap().group()
+        };
+        assert_eq!(cpu("\"auto\"").unwrap().cycle_cpu, CycleCpu::Auto);
+        assert_eq!(cpu("\"off\"").unwrap().cycle_cpu, CycleCpu::Off);
+        assert_eq!(cpu("1").unwrap().cycle_cpu, CycleCpu::Cpu(1));
+        for bad in ["-1", "5000", "\"last\""] {
+            let e = cpu(bad).unwrap_err().to_string();
+            assert!(e.contains("group.cycle_cpu"), "{bad}: {e}");
+        }
     }
 
     #[test]

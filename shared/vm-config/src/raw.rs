@@ -47,6 +47,15 @@ pub struct RawGroup {
     pub restart_window_s: f64,
     pub realtime_priority: u32,
     pub startup_grace_ms: u64,
+    pub cycle_cpu: RawCycleCpu,
+}
+
+/// `group.cycle_cpu`: a CPU number or a word (`"auto"`, `"off"`).
+#[derive(Deserialize, Debug, Clone, PartialEq)]
+#[serde(untagged)]
+pub enum RawCycleCpu {
+    Cpu(i64),
+    Word(String),
 }
 
 impl Default for RawGroup {
@@ -72,6 +81,7 @@ impl Default for RawGroup {
             restart_window_s: 10.0,
             realtime_priority: 10,
             startup_grace_ms: 300,
+            cycle_cpu: RawCycleCpu::Word("auto".into()),
         }
     }
 }

@@ -112,6 +112,54 @@ pub fn realtime_allowed(priority: i32) -> bool {
 /// run their cycle at (absent or 0: normal scheduling).
 pub const ENV_RT_PRIORITY: &str = "VM_RT_PRIORITY";
 
+/// Environment variable with the CPU the members' cycle threads share
+/// (absent: where the scheduler puts them).
+pub const ENV_CYCLE_CPU: &str = "VM_CYCLE_CPU";
+
+/// The CPUs thread `tid` may run on (0: the calling thread), ascending.
+pub fn cpus_allowed(tid: libc::pid_t) -> std::io::Result<Vec<usize>> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; the size is its own.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: a valid out-pointer of the given size.
+    if unsafe { libc::sched_getaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &mut set) }
+        != 0
+    {
+        return Err(std::io::Error::last_os_error());
+    }
+    let n = 8 * std::mem::size_of::<libc::cpu_set_t>();
+    // SAFETY: CPU_ISSET reads the set within its size.
+    Ok((0..n)
+        .filter(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+        .collect())
+}
+
+/// Restricts the calling thread (threads it starts later inherit it) to
+/// `cpus`.
+pub fn pin_to(cpus: &[usize]) -> std::io::Result<()> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    let n = 8 * std::mem::size_of::<libc::cpu_set_t>();
+    for &c in cpus.iter().filter(|&&c| c < n) {
+        // SAFETY: c is within the set.
+        unsafe { libc::CPU_SET(c, &mut set) };
+    }
+    // SAFETY: a valid set of the given size, for the calling thread.
+    if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(())
+}
+
+/// Moves the calling thread onto the CPU the supervisor named in
+/// [`ENV_CYCLE_CPU`], as each member does just before its loop: its `Some`
+/// (or the error of a CPU it may not use), `None` if none was named. Only
+/// the calling thread moves: threads started before (a planner, a log
+/// writer) keep the CPUs the member was started on, off the cycle CPU.
+pub fn enter_cycle_cpu() -> Option<Result<usize, (usize, std::io::Error)>> {
+    let cpu = std::env::var(ENV_CYCLE_CPU).ok()?.parse::<usize>().ok()?;
+    Some(pin_to(&[cpu]).map(|()| cpu).map_err(|e| (cpu, e)))
+}
+
 /// Switches the calling thread to `SCHED_FIFO` at the priority the
 /// supervisor handed down, if any and if allowed: called by each member
 /// just before its cycle loop, so that start-up work (ray casting the

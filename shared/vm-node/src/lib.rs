@@ -207,10 +207,14 @@ impl Node {
     }
 }
 
-/// Runs `stage` until the process is told to stop: enters real-time
-/// scheduling (if the supervisor handed a priority down), reports ready,
+/// Runs `stage` until the process is told to stop: moves onto the cycle
+/// CPU and enters real-time scheduling (if the supervisor named them),
+/// reports ready,
 /// then waits, steps and keeps the heartbeat alive.
 pub fn run(mut node: Node, stage: &mut impl Stage) -> anyhow::Result<()> {
+    if let Some(Err((cpu, e))) = vm_ipc::enter_cycle_cpu() {
+        tracing::warn!("cannot run the cycle on CPU {cpu} ({e}): the scheduler places it");
+    }
     vm_ipc::enter_realtime();
     node.hb.beat(0, 0); // ready
     while node.running() {

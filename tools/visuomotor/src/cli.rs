@@ -274,6 +274,10 @@ pub struct BenchGroupArgs {
     /// Length of each sweep run, s.
     #[arg(long, default_value_t = 5.0)]
     pub sweep_s: f64,
+    /// The CPU the members' cycles share: auto, off or a CPU number
+    /// (default: the config's group.cycle_cpu).
+    #[arg(long)]
+    pub cycle_cpu: Option<String>,
     /// Also write the JSON here.
     #[arg(long, default_value = "out/bench-group.json")]
     pub out: PathBuf,

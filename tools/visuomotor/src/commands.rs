@@ -327,14 +327,22 @@ pub fn bench_group(a: BenchGroupArgs) -> anyhow::Result<()> {
         duration_s,
         sweep_us,
         sweep_s,
+        cycle_cpu,
         out,
     } = a;
     anyhow::ensure!(
         duration_s > 0.0 && sweep_s > 0.0,
         "--duration-s and --sweep-s must be positive"
     );
-    let report =
-        visuomotor::group_bench::run(&config, &maps, period_us, duration_s, &sweep_us, sweep_s)?;
+    let report = visuomotor::group_bench::run(
+        &config,
+        &maps,
+        cycle_cpu.as_deref(),
+        period_us,
+        duration_s,
+        &sweep_us,
+        sweep_s,
+    )?;
     if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }

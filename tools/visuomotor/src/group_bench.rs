@@ -31,11 +31,15 @@ pub struct Leg {
     pub execution_us: Value,
     /// Collisions during the run.
     pub collisions: u64,
+    /// The CPU the members' cycles shared, if any.
+    pub cycle_cpu: Option<u64>,
 }
 
 /// The benchmark's result.
 #[derive(Clone, Debug, Serialize)]
 pub struct GroupBench {
+    /// CPU model and cores of the machine that ran it.
+    pub machine: String,
     /// The full group at the configured period.
     pub group: Leg,
     /// The bare chain at the same period.
@@ -67,6 +71,7 @@ pub fn supervisor_bin() -> anyhow::Result<PathBuf> {
 fn run_once(
     config: &Path,
     maps: &Path,
+    cycle_cpu: Option<&str>,
     bare: bool,
     scenario: &str,
     period_us: u64,
@@ -90,6 +95,9 @@ fn run_once(
     if bare {
         cmd.arg("--bare");
     }
+    if let Some(c) = cycle_cpu {
+        cmd.args(["--cycle-cpu", c]);
+    }
     let status = cmd.status()?;
     anyhow::ensure!(status.success(), "supervisor run failed: {status}");
     let r: Value = serde_json::from_str(&std::fs::read_to_string(&report)?)?;
@@ -105,6 +113,7 @@ fn run_once(
         hops: r["hops"].clone(),
         execution_us: r["execution_us"].clone(),
         collisions: r["collisions"].as_u64().unwrap_or(0),
+        cycle_cpu: r["cycle_cpu"].as_u64(),
     })
 }
 
@@ -115,30 +124,35 @@ fn pct(l: &Leg, k: &str) -> f64 {
 /// Runs the benchmark: the full group (the `random` scenario: the arm keeps
 /// moving, three frames rendered every cycle) and the bare chain, each for
 /// `duration_s` at `period_us`, then the sweep over `sweep_us` periods for
-/// `sweep_s` each.
+/// `sweep_s` each; the members' cycle CPU as `cycle_cpu` says (`auto`,
+/// `off`, a number; `None`: the config's).
 pub fn run(
     config: &Path,
     maps: &Path,
+    cycle_cpu: Option<&str>,
     period_us: u64,
     duration_s: f64,
     sweep_us: &[u64],
     sweep_s: f64,
 ) -> anyhow::Result<GroupBench> {
     eprintln!("full group at {period_us} µs for {duration_s} s ...");
-    let group = run_once(config, maps, false, "random", period_us, duration_s)?;
+    let group = run_once(
+        config, maps, cycle_cpu, false, "random", period_us, duration_s,
+    )?;
     eprintln!("bare hop chain at {period_us} µs for {duration_s} s ...");
-    let bare = run_once(config, maps, true, "idle", period_us, duration_s)?;
+    let bare = run_once(config, maps, cycle_cpu, true, "idle", period_us, duration_s)?;
     let mut sweep = Vec::new();
     let mut fastest = None;
     for &p in sweep_us {
         eprintln!("full group at {p} µs for {sweep_s} s ...");
-        let leg = run_once(config, maps, false, "random", p, sweep_s)?;
+        let leg = run_once(config, maps, cycle_cpu, false, "random", p, sweep_s)?;
         if leg.deadline_miss_rate <= 1e-3 {
             fastest = Some(fastest.map_or(p, |f: u64| f.min(p)));
         }
         sweep.push(leg);
     }
     Ok(GroupBench {
+        machine: crate::cells::machine(),
         p50_ratio: pct(&group, "p50") / pct(&bare, "p50"),
         p99_ratio: pct(&group, "p99") / pct(&bare, "p99"),
         group,
@@ -150,7 +164,17 @@ pub fn run(
 
 /// A side-by-side table of the two legs.
 pub fn table(b: &GroupBench) -> String {
+    let on = |l: &Leg| {
+        l.cycle_cpu
+            .map_or("any CPU".to_string(), |c| format!("CPU {c}"))
+    };
     let mut s = format!(
+        "{}; cycles on {} (group), {} (bare)\n",
+        b.machine,
+        on(&b.group),
+        on(&b.bare)
+    );
+    s += &format!(
         "{:<24}{:>12}{:>12}{:>8}\n",
         "end-to-end, µs", "group", "bare chain", "ratio"
     );
