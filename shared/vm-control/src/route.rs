@@ -413,6 +413,41 @@ fn alternate_mids(
         .collect()
 }
 
+/// Whether `q` lies in camera `c`'s obstacle region grown by the margin.
+fn in_margin(ctx: &RouteContext, c: usize, q: [f64; 2]) -> bool {
+    let m = &ctx.masks(c).1;
+    let (x, y) = (q[0].max(0.0) as usize, q[1].max(0.0) as usize);
+    x >= m.width() || y >= m.height() || m.get(x, y)
+}
+
+/// The camera of map `cams` to plan a one-map route in: the front camera
+/// `front`, unless an end lies within the obstacle's margin there and the
+/// map's other camera sees both ends clear of its margin. Near the
+/// obstacle's outline the margin is cleared around the ends (so they can be
+/// planned from and to); two ends there leave the path unguarded, and a
+/// path that moves mostly along that camera's line of sight, beside the
+/// obstacle, can bring a link into it. The other camera then sees the
+/// motion, and the obstacle's margin, as they are.
+fn plan_camera_of(
+    ctx: &RouteContext,
+    cams: [usize; 2],
+    front: usize,
+    s: &[Sighting; NUM_CAMERAS],
+    g: &[Sighting; NUM_CAMERAS],
+) -> usize {
+    let other = if cams[0] == front { cams[1] } else { cams[0] };
+    let near = |c: usize| {
+        [s[c], g[c]]
+            .iter()
+            .any(|q| q.is_none_or(|q| in_margin(ctx, c, q)))
+    };
+    if near(front) && !near(other) {
+        other
+    } else {
+        front
+    }
+}
+
 /// Plans a collision-free route from the end effector's sightings `s` to
 /// the goal's `g`. One map when a front camera sees both ends (planned in
 /// `plan_camera` if given, else in that front camera); otherwise two maps
@@ -470,7 +505,7 @@ pub fn plan_route(
         let m = front_map(c)?;
         let cam = match plan_camera {
             Some(pc) if maps[m].cameras().contains(&pc) => pc,
-            _ => c,
+            _ => plan_camera_of(ctx, maps[m].cameras(), c, s, g),
         };
         match plan_leg(ctx, p, maps, m, cam, s, g) {
             Ok(leg) => {
@@ -608,4 +643,44 @@ pub fn plan_aside(
     }
     Err(first_error
         .unwrap_or_else(|| RouteError::new(Failure::NoRoute, "no example target to step aside to")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 512² region per camera with a 60×60 px box at (200, 200).
+    fn context() -> RouteContext {
+        let raw = [0, 1, 2].map(|_| {
+            let mut m = Mask::new(512, 512);
+            for y in 200..260 {
+                for x in 200..260 {
+                    m.set(x, y, true);
+                }
+            }
+            m
+        });
+        RouteContext::new(raw, [[0, 2], [1, 2]], &[], 8.0)
+    }
+
+    #[test]
+    fn a_route_whose_ends_are_both_beside_the_obstacle_in_the_front_camera_is_planned_in_the_top_camera(
+    ) {
+        let ctx = context();
+        let clear = Some([100.0, 100.0]);
+        let beside = Some([264.0, 230.0]); // 4 px from the box: in the margin
+        let far = Some([400.0, 400.0]);
+        // Camera 1 sees the start beside the box, the top camera sees both
+        // ends clear of it: the top camera plans.
+        let s = [beside, None, clear];
+        let g = [clear, None, far];
+        assert_eq!(plan_camera_of(&ctx, [0, 2], 0, &s, &g), 2);
+        // Both ends clear in camera 1: camera 1 plans, as the paper does.
+        let s = [clear, None, beside];
+        let g = [far, None, clear];
+        assert_eq!(plan_camera_of(&ctx, [0, 2], 0, &s, &g), 0);
+        // Beside the box in both cameras: camera 1 still plans first.
+        let s = [beside, None, beside];
+        assert_eq!(plan_camera_of(&ctx, [0, 2], 0, &s, &g), 0);
+    }
 }
