@@ -327,6 +327,25 @@ fn the_group_starts_runs_and_stops_leaving_nothing_behind() {
             "{hop}: {h}"
         );
     }
+    // Every tick's wake-up lateness is measured; misses come in runs.
+    let late = &r["tick_late_us"];
+    assert!(late["count"].as_u64().unwrap() >= cycles * 9 / 10, "{late}");
+    let (misses, runs) = (
+        r["deadline_misses"].as_u64().unwrap(),
+        r["miss_runs"].as_u64().unwrap(),
+    );
+    assert!(
+        runs <= misses && (misses == 0) == (runs == 0),
+        "{misses} misses in {runs} runs"
+    );
+    assert!(r["longest_miss_run"].as_u64().unwrap() <= misses);
+    // Idle CPUs poll where the supervisor may ask for it (root). (Opening
+    // the device without writing asks for nothing.)
+    let may = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")
+        .is_ok();
+    assert_eq!(r["idle_poll"].as_bool(), Some(may), "{}", context(&r));
     // With two or more CPUs, every member's cycle runs on the last one
     // (group.cycle_cpu = "auto").
     let cpus = vm_ipc::cpus_allowed(0).unwrap();

@@ -34,6 +34,8 @@ pub struct ServoStage {
     precomputed: Option<JointState>,
     pre_ns: u64,
     exec_ns: u64,
+    /// How late the tick that opened the current cycle woke, ns.
+    tick_late_ns: u64,
 }
 
 impl ServoStage {
@@ -66,6 +68,7 @@ impl ServoStage {
             precomputed: None,
             pre_ns: 0,
             exec_ns: 0,
+            tick_late_ns: 0,
         })
     }
 
@@ -104,6 +107,7 @@ impl ServoStage {
             map: answered
                 .filter(|(c, _)| c.validate(n).is_ok())
                 .map_or(0, |(c, _)| c.map),
+            tick_late_ns: self.tick_late_ns,
         };
         vm_ipc::send(&self.reports, report);
     }
@@ -161,6 +165,9 @@ impl Stage for ServoStage {
 
     fn step(&mut self, node: &mut Node, _event: bool) -> anyhow::Result<()> {
         let t_tick = now_ns();
+        // How late this wake-up is: the machine's share (timer, scheduler,
+        // a host that held the CPU), which the deadline does not move for.
+        let late = t_tick.saturating_sub(self.deadline);
         // Skip whole periods that were lost (a preempted process), counting
         // none of them twice.
         while self.deadline + self.period_ns <= t_tick {
@@ -182,6 +189,7 @@ impl Stage for ServoStage {
         // The command answering the last tick, if it came in time.
         let answered = self.last_cmd.filter(|(c, _)| c.header.seq == self.seq);
         self.report(node, t_tick, answered);
+        self.tick_late_ns = late;
         self.engaged |= answered.is_some();
         self.seq += 1;
         let seq = self.seq;

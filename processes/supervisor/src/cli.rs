@@ -92,6 +92,10 @@ pub struct RunArgs {
     /// (overrides group.cycle_cpu).
     #[arg(long)]
     cycle_cpu: Option<vm_config::CycleCpu>,
+    /// Idle CPUs poll instead of sleeping during the run: true or false
+    /// (overrides group.idle_poll).
+    #[arg(long)]
+    idle_poll: Option<bool>,
     /// A member silent this long is hung, ms (overrides
     /// group.heartbeat_deadline_ms). On a shared or virtual machine under
     /// load, members can be held up for tens of milliseconds without being
@@ -160,6 +164,7 @@ impl RunArgs {
             seed: self.seed,
             period_us: self.period_us,
             cycle_cpu: self.cycle_cpu,
+            idle_poll: self.idle_poll,
             heartbeat_deadline_ms: self.heartbeat_deadline_ms,
             verbose: !self.quiet,
             figures: (!self.no_figures && !self.bare).then_some(self.figures),

@@ -193,6 +193,12 @@ pub struct Metrics {
     pub cycles: u64,
     /// Cycles whose command missed its deadline.
     pub deadline_misses: u64,
+    /// Runs of consecutive missed cycles (a stall shows as one long run,
+    /// a slow chain as many short ones).
+    pub miss_runs: u64,
+    /// The longest run of consecutive missed cycles.
+    pub longest_miss_run: u64,
+    miss_run: u64,
     /// JointState stamp → JointCommand arrival.
     pub e2e: Latency,
     /// servo → camera (the latest of the three).
@@ -205,6 +211,8 @@ pub struct Metrics {
     pub controller_to_servo: Latency,
     /// Execution time per stage.
     pub exec_servo: Latency,
+    /// How late the servo woke for each cycle's tick.
+    pub tick_late: Latency,
     /// Camera rendering (each camera's).
     pub exec_camera: Latency,
     /// Tracker.
@@ -366,7 +374,15 @@ impl Metrics {
         }
         self.cycles += 1;
         self.deadline_misses += r.missed as u64;
+        if r.missed != 0 {
+            self.miss_run += 1;
+            self.miss_runs += u64::from(self.miss_run == 1);
+            self.longest_miss_run = self.longest_miss_run.max(self.miss_run);
+        } else {
+            self.miss_run = 0;
+        }
         self.exec_servo.value(t.servo_exec_ns);
+        self.tick_late.value(r.tick_late_ns.max(1));
         if t.command_in_ns == 0 {
             return;
         }

@@ -23,8 +23,16 @@ pub struct RunReport {
     pub deadline_misses: u64,
     /// `deadline_misses / cycles`.
     pub deadline_miss_rate: f64,
+    /// Runs of consecutive missed cycles: one long run is a stall (the
+    /// machine held the group up), many short ones a chain near its period.
+    pub miss_runs: u64,
+    /// The longest run of consecutive missed cycles.
+    pub longest_miss_run: u64,
     /// JointState stamp → matching JointCommand's arrival at the servo.
     pub e2e_latency_us: Percentiles,
+    /// How late the servo woke for each tick, µs: the machine's timer and
+    /// scheduler, before any hop; the chain has the period minus this.
+    pub tick_late_us: Percentiles,
     /// Per hop (the latest camera for the camera hops).
     pub hops: BTreeMap<String, Percentiles>,
     /// Per stage's work (each camera's rendering counted under `camera`).
@@ -78,6 +86,9 @@ pub struct RunReport {
     /// How many of the six members ran their cycle on it (from their
     /// affinity once all were ready).
     pub members_on_cycle_cpu: usize,
+    /// Whether idle CPUs polled instead of sleeping during the run
+    /// (`group.idle_poll`, where allowed).
+    pub idle_poll: bool,
     /// Dead iceoryx2 nodes whose resources were removed (a killed earlier
     /// run's, a killed member's).
     pub dead_nodes_cleaned: usize,
@@ -171,6 +182,8 @@ pub struct Outcome {
     pub cycle_cpu: Option<usize>,
     /// Members found on it once all were ready.
     pub members_on_cycle_cpu: usize,
+    /// Whether idle CPUs polled.
+    pub idle_poll: bool,
     /// Dead nodes whose resources were removed.
     pub dead_nodes_cleaned: usize,
     /// The injected faults.
@@ -214,7 +227,10 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         period_us: o.period_us,
         deadline_misses: m.deadline_misses,
         deadline_miss_rate: m.deadline_misses as f64 / m.cycles.max(1) as f64,
+        miss_runs: m.miss_runs,
+        longest_miss_run: m.longest_miss_run,
         e2e_latency_us: m.e2e.percentiles(),
+        tick_late_us: m.tick_late.percentiles(),
         hops: table(hops),
         execution_us: table(execution),
         restarts: o.restarts,
@@ -246,6 +262,7 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         realtime_priority: o.realtime_priority,
         cycle_cpu: o.cycle_cpu,
         members_on_cycle_cpu: o.members_on_cycle_cpu,
+        idle_poll: o.idle_poll,
         dead_nodes_cleaned: o.dead_nodes_cleaned,
         faults: o.faults,
         map_switches: goals.map_switches,
@@ -361,6 +378,20 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
     }
     if r.failure.is_some() {
         return; // the caller says why, and exits non-zero
+    }
+    if verbose {
+        let t = &r.tick_late_us;
+        println!(
+            "servo woke late by p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs (the machine's share); {} misses in {} run(s), longest {}; cycles on {}, idle CPUs {}",
+            t.p50,
+            t.p99,
+            t.max,
+            r.deadline_misses,
+            r.miss_runs,
+            r.longest_miss_run,
+            r.cycle_cpu.map_or("any CPU".to_string(), |c| format!("CPU {c}")),
+            if r.idle_poll { "polling" } else { "sleeping" },
+        );
     }
     if verbose && !r.bare {
         println!(

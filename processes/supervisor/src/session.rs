@@ -63,6 +63,8 @@ pub struct RunOptions {
     pub period_us: Option<u64>,
     /// Override of the config's cycle CPU.
     pub cycle_cpu: Option<vm_config::CycleCpu>,
+    /// Override of the config's idle polling.
+    pub idle_poll: Option<bool>,
     /// Override of the config's heartbeat deadline, ms.
     pub heartbeat_deadline_ms: Option<u64>,
     /// Print progress.
@@ -245,6 +247,8 @@ pub struct Session<'a> {
     realtime: bool,
     cycle_cpu: Option<usize>,
     members_on_cycle_cpu: usize,
+    /// The PM QoS request that keeps idle CPUs polling, held for the run.
+    idle_poll: Option<std::fs::File>,
     progress: u64,
     timeout_s: f64,
 }
@@ -307,6 +311,27 @@ fn cycle_cpu(choice: vm_config::CycleCpu) -> anyhow::Result<Option<usize>> {
             return Err(BadInput(e).into());
         }
     })
+}
+
+/// Asks the kernel to keep idle CPUs polling instead of sleeping: a CPU
+/// latency request of 0 µs, which holds while the returned file stays open
+/// (and goes with this process, however it ends). `None` where it may not
+/// (not root), with a note when `verbose`.
+fn hold_idle_poll(verbose: bool) -> Option<std::fs::File> {
+    use std::io::Write;
+    let f = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")
+        .and_then(|mut f| f.write_all(&0i32.to_ne_bytes()).map(|()| f));
+    match f {
+        Ok(f) => Some(f),
+        Err(e) => {
+            if verbose {
+                eprintln!("note: idle CPUs sleep during the run (/dev/cpu_dma_latency: {e})");
+            }
+            None
+        }
+    }
 }
 
 /// Moves the supervisor off the cycle CPU onto the others it may use (the
@@ -384,6 +409,11 @@ impl<'a> Session<'a> {
             }),
         };
         let realtime = enter_realtime(&cfg.group, opts.verbose);
+        let idle_poll = opts
+            .idle_poll
+            .unwrap_or(cfg.group.idle_poll)
+            .then(|| hold_idle_poll(opts.verbose))
+            .flatten();
         let mut env = member_env(opts, run_id);
         if let Some(c) = cycle_cpu {
             leave_cycle_cpu(c)?;
@@ -427,6 +457,7 @@ impl<'a> Session<'a> {
             realtime,
             cycle_cpu,
             members_on_cycle_cpu: 0,
+            idle_poll,
             progress: 0,
             timeout_s,
         })
@@ -591,6 +622,7 @@ impl<'a> Session<'a> {
             realtime,
             cycle_cpu,
             members_on_cycle_cpu,
+            idle_poll,
             ..
         } = self;
         drop(group);
@@ -618,6 +650,7 @@ impl<'a> Session<'a> {
             },
             cycle_cpu,
             members_on_cycle_cpu,
+            idle_poll: idle_poll.is_some(),
             dead_nodes_cleaned: dead_nodes,
             faults: faults.reports(),
             run_id: run_id.to_string(),

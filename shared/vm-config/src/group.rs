@@ -69,6 +69,9 @@ pub struct GroupConfig {
     /// The CPU the members' cycle threads share (the supervisor and the
     /// members' other threads keep off it).
     pub cycle_cpu: CycleCpu,
+    /// While the group runs, idle CPUs poll instead of sleeping (a PM QoS
+    /// latency of 0, held by the supervisor), where allowed.
+    pub idle_poll: bool,
 }
 
 impl GroupConfig {
@@ -175,6 +178,7 @@ fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
             60_000.0,
         )? as u64,
         cycle_cpu: cycle_cpu(&g.cycle_cpu)?,
+        idle_poll: g.idle_poll,
     })
 }
 

@@ -48,6 +48,7 @@ pub struct RawGroup {
     pub realtime_priority: u32,
     pub startup_grace_ms: u64,
     pub cycle_cpu: RawCycleCpu,
+    pub idle_poll: bool,
 }
 
 /// `group.cycle_cpu`: a CPU number or a word (`"auto"`, `"off"`).
@@ -82,6 +83,7 @@ impl Default for RawGroup {
             realtime_priority: 10,
             startup_grace_ms: 300,
             cycle_cpu: RawCycleCpu::Word("auto".into()),
+            idle_poll: true,
         }
     }
 }

@@ -36,8 +36,9 @@ mod trace;
 pub use trace::{CycleReport, Trace, TrackerReport};
 
 /// Version of this contract; a process refuses messages of another version.
-/// Version 2 added [`Header::run_id`].
-pub const PROTOCOL_VERSION: u32 = 3;
+/// Version 2 added [`Header::run_id`]; 4 added
+/// [`CycleReport::tick_late_ns`].
+pub const PROTOCOL_VERSION: u32 = 4;
 
 pub use vm_cell::FRAME_SIDE_PX;
 
@@ -797,7 +798,8 @@ const _: () = assert!(core::mem::size_of::<SceneGoal>() == 40 + 24 + 8);
 const _: () = assert!(core::mem::size_of::<Heartbeat>() == 40 + 16 + 24);
 const _: () = assert!(core::mem::size_of::<ControllerStatus>() == 40 + 6 * 8 + 16);
 const _: () = assert!(core::mem::size_of::<Trace>() == 18 * 8);
-const _: () = assert!(core::mem::size_of::<CycleReport>() == 40 + 144 + 2 * 64 + 8 + 24 + 24 + 16);
+const _: () =
+    assert!(core::mem::size_of::<CycleReport>() == 40 + 144 + 2 * 64 + 8 + 24 + 24 + 16 + 8);
 const _: () = assert!(core::mem::size_of::<TrackerReport>() == 40 + 48 + 8);
 
 #[cfg(test)]
@@ -814,7 +816,7 @@ mod tests {
         assert_eq!(core::mem::size_of::<Heartbeat>(), 80);
         assert_eq!(core::mem::size_of::<ControllerStatus>(), 104);
         assert_eq!(core::mem::size_of::<Trace>(), 144);
-        assert_eq!(core::mem::size_of::<CycleReport>(), 384);
+        assert_eq!(core::mem::size_of::<CycleReport>(), 392);
         assert_eq!(core::mem::size_of::<TrackerReport>(), 96);
     }
 

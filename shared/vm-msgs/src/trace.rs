@@ -42,7 +42,7 @@ pub struct Trace {
 /// One finished cycle, from `servo_sim` to the supervisor: the stamps, the
 /// ground truth and the counters.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmCycleReportV3")]
+#[type_name("VmCycleReportV4")]
 #[repr(C)]
 pub struct CycleReport {
     /// Common header; `seq` is the tick.
@@ -71,6 +71,10 @@ pub struct CycleReport {
     pub n_joints: u32,
     /// The map the command came from (0: holding, or no command).
     pub map: u32,
+    /// How late the servo woke for the tick that opened this cycle, ns: the
+    /// machine's share of the cycle (its timer and scheduler), which the
+    /// chain's deadline does not move for.
+    pub tick_late_ns: u64,
 }
 
 impl CycleReport {

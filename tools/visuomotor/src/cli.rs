@@ -278,6 +278,10 @@ pub struct BenchGroupArgs {
     /// (default: the config's group.cycle_cpu).
     #[arg(long)]
     pub cycle_cpu: Option<String>,
+    /// Idle CPUs poll during the runs: true or false (default: the
+    /// config's group.idle_poll).
+    #[arg(long)]
+    pub idle_poll: Option<bool>,
     /// Also write the JSON here.
     #[arg(long, default_value = "out/bench-group.json")]
     pub out: PathBuf,

@@ -328,6 +328,7 @@ pub fn bench_group(a: BenchGroupArgs) -> anyhow::Result<()> {
         sweep_us,
         sweep_s,
         cycle_cpu,
+        idle_poll,
         out,
     } = a;
     anyhow::ensure!(
@@ -337,7 +338,10 @@ pub fn bench_group(a: BenchGroupArgs) -> anyhow::Result<()> {
     let report = visuomotor::group_bench::run(
         &config,
         &maps,
-        cycle_cpu.as_deref(),
+        &visuomotor::group_bench::HostOptions {
+            cycle_cpu,
+            idle_poll,
+        },
         period_us,
         duration_s,
         &sweep_us,

@@ -33,6 +33,14 @@ pub struct Leg {
     pub collisions: u64,
     /// The CPU the members' cycles shared, if any.
     pub cycle_cpu: Option<u64>,
+    /// Whether idle CPUs polled.
+    pub idle_poll: bool,
+    /// How late the servo woke for its ticks, µs percentiles.
+    pub tick_late_us: Value,
+    /// Runs of consecutive misses, and the longest.
+    pub miss_runs: u64,
+    /// The longest run of consecutive misses.
+    pub longest_miss_run: u64,
 }
 
 /// The benchmark's result.
@@ -54,6 +62,15 @@ pub struct GroupBench {
     pub fastest_sustained_period_us: Option<u64>,
 }
 
+/// How the group uses the machine (each `None`: the config's).
+#[derive(Clone, Debug, Default)]
+pub struct HostOptions {
+    /// `--cycle-cpu`: auto, off or a CPU number.
+    pub cycle_cpu: Option<String>,
+    /// `--idle-poll`.
+    pub idle_poll: Option<bool>,
+}
+
 /// The `supervisor` binary next to this one (an error saying to build it
 /// if it is missing).
 pub fn supervisor_bin() -> anyhow::Result<PathBuf> {
@@ -71,7 +88,7 @@ pub fn supervisor_bin() -> anyhow::Result<PathBuf> {
 fn run_once(
     config: &Path,
     maps: &Path,
-    cycle_cpu: Option<&str>,
+    host: &HostOptions,
     bare: bool,
     scenario: &str,
     period_us: u64,
@@ -95,8 +112,11 @@ fn run_once(
     if bare {
         cmd.arg("--bare");
     }
-    if let Some(c) = cycle_cpu {
+    if let Some(c) = &host.cycle_cpu {
         cmd.args(["--cycle-cpu", c]);
+    }
+    if let Some(p) = host.idle_poll {
+        cmd.args(["--idle-poll", &p.to_string()]);
     }
     let status = cmd.status()?;
     anyhow::ensure!(status.success(), "supervisor run failed: {status}");
@@ -114,6 +134,10 @@ fn run_once(
         execution_us: r["execution_us"].clone(),
         collisions: r["collisions"].as_u64().unwrap_or(0),
         cycle_cpu: r["cycle_cpu"].as_u64(),
+        idle_poll: r["idle_poll"].as_bool().unwrap_or(false),
+        tick_late_us: r["tick_late_us"].clone(),
+        miss_runs: r["miss_runs"].as_u64().unwrap_or(0),
+        longest_miss_run: r["longest_miss_run"].as_u64().unwrap_or(0),
     })
 }
 
@@ -124,12 +148,11 @@ fn pct(l: &Leg, k: &str) -> f64 {
 /// Runs the benchmark: the full group (the `random` scenario: the arm keeps
 /// moving, three frames rendered every cycle) and the bare chain, each for
 /// `duration_s` at `period_us`, then the sweep over `sweep_us` periods for
-/// `sweep_s` each; the members' cycle CPU as `cycle_cpu` says (`auto`,
-/// `off`, a number; `None`: the config's).
+/// `sweep_s` each, with the host settings of `host`.
 pub fn run(
     config: &Path,
     maps: &Path,
-    cycle_cpu: Option<&str>,
+    host: &HostOptions,
     period_us: u64,
     duration_s: f64,
     sweep_us: &[u64],
@@ -137,15 +160,15 @@ pub fn run(
 ) -> anyhow::Result<GroupBench> {
     eprintln!("full group at {period_us} µs for {duration_s} s ...");
     let group = run_once(
-        config, maps, cycle_cpu, false, "random", period_us, duration_s,
+        config, maps, host, false, "random", period_us, duration_s,
     )?;
     eprintln!("bare hop chain at {period_us} µs for {duration_s} s ...");
-    let bare = run_once(config, maps, cycle_cpu, true, "idle", period_us, duration_s)?;
+    let bare = run_once(config, maps, host, true, "idle", period_us, duration_s)?;
     let mut sweep = Vec::new();
     let mut fastest = None;
     for &p in sweep_us {
         eprintln!("full group at {p} µs for {sweep_s} s ...");
-        let leg = run_once(config, maps, cycle_cpu, false, "random", p, sweep_s)?;
+        let leg = run_once(config, maps, host, false, "random", p, sweep_s)?;
         if leg.deadline_miss_rate <= 1e-3 {
             fastest = Some(fastest.map_or(p, |f: u64| f.min(p)));
         }
@@ -196,6 +219,17 @@ pub fn table(b: &GroupBench) -> String {
             g / r
         );
     }
+    for k in ["p50", "p99", "max"] {
+        let g = b.group.tick_late_us[k].as_f64().unwrap_or(f64::NAN);
+        let r = b.bare.tick_late_us[k].as_f64().unwrap_or(f64::NAN);
+        s += &format!("{:<24}{g:>12.1}{r:>12.1}\n", format!("servo woke late {k}"));
+    }
+    s += &format!(
+        "{:<24}{:>12}{:>12}\n",
+        "runs of misses",
+        format!("{} (max {})", b.group.miss_runs, b.group.longest_miss_run),
+        format!("{} (max {})", b.bare.miss_runs, b.bare.longest_miss_run)
+    );
     s += &format!(
         "{:<24}{:>12}{:>12}\n",
         "deadline misses",
