@@ -84,11 +84,12 @@ fn tracker_centroids_are_subpixel_and_partial_markers_are_flagged() {
     assert!(mean <= 0.05, "mean centroid error {mean:.4} px");
     assert!(max <= 0.1, "largest centroid error {max:.4} px");
 
-    // A target marker moved behind the pillar's edge in camera 1: wherever
-    // it is cut, the tracker flags it partial (or the cut is too small to
-    // move its centroid).
+    // A target marker moved behind the pillar's edge in camera 1. Where
+    // enough of its rim shows, the tracker gives its centre from the rim,
+    // as accurately as a whole marker's; where too little shows, it flags
+    // it partial.
     let r1 = &renderers(&cfg)[0];
-    let mut flagged = 0;
+    let (mut flagged, mut fitted, mut sum, mut max) = (0, 0, 0.0, 0.0f64);
     let away = [0.0, 0.2, 0.3, 0.2]; // the arm out of the way
     for i in 0..200 {
         let goal = Vec3::new(0.46, -0.10 + 0.001 * i as f64, 0.12);
@@ -101,11 +102,20 @@ fn tracker_centroids_are_subpixel_and_partial_markers_are_flagged() {
             } else {
                 let uv = truth.target_uv_px;
                 let e = (tg.uv_px[0] - uv[0]).hypot(tg.uv_px[1] - uv[1]);
-                assert!(e < 0.3, "an unflagged cut marker is {e:.3} px off");
+                (fitted, sum, max) = (fitted + 1, sum + e, max.max(e));
             }
         }
     }
+    let mean = sum / fitted.max(1) as f64;
+    eprintln!(
+        "cut by the pillar: {fitted} measured (mean {mean:.4} px, max {max:.4} px), {flagged} flagged partial"
+    );
     assert!(flagged > 0, "no partial marker was flagged");
+    assert!(fitted >= 10, "only {fitted} cut markers were measured");
+    assert!(
+        mean <= 0.05 && max <= 0.1,
+        "cut markers' centres: mean error {mean:.4} px, largest {max:.4} px over {fitted}"
+    );
 }
 
 #[test]
@@ -552,8 +562,9 @@ fn a_goal_the_top_camera_does_not_see_is_completed_from_the_front_cameras_and_re
 #[test]
 fn a_target_the_end_effector_partly_covers_is_found_whole_at_its_centre() {
     // The end-effector marker is drawn over the target: where the two
-    // overlap, the tracker fits the target's disc around the lens the
-    // other marker hides, instead of flagging it partial.
+    // overlap, the tracker finds the target's centre from the rim that
+    // still shows (or fits its disc around the lens the other marker
+    // hides), instead of flagging it partial.
     let cfg = cfg();
     let params = track_params(&cfg);
     let arm = Arm::new(cfg.arm.clone());
@@ -595,9 +606,11 @@ fn a_target_the_end_effector_partly_covers_is_found_whole_at_its_centre() {
         "{fitted} of {hidden} partly covered targets fitted: mean {mean:.3} px, max {max:.3} px"
     );
     assert!(hidden >= 100, "{hidden} covered targets");
-    assert!(fitted * 2 >= hidden, "{fitted} of {hidden} fitted");
+    // Measured: 815 of 866, mean 0.002 px, largest 0.005 px (the lens
+    // fit alone: about half of them, mean 0.054 px).
+    assert!(fitted * 10 >= hidden * 8, "{fitted} of {hidden} fitted");
     assert!(
-        mean <= 0.3 && max <= 1.5,
+        mean <= 0.02 && max <= 0.05,
         "mean {mean:.3} px, max {max:.3} px"
     );
 }

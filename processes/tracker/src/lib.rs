@@ -48,6 +48,122 @@ struct Acc {
     /// A fully covered pixel touches an obstacle pixel (not only the
     /// other marker).
     obstacle_edge: bool,
+    /// The rim's sums, for the centre of a partly hidden marker.
+    rim: Rim,
+}
+
+/// Sums over a marker's rim pixels (coverage below full) for a circle fit.
+///
+/// The renderer, like any area-sampling anti-aliaser, gives a rim pixel the
+/// share of it the disc covers: about `r + 0.5 - d` for a pixel centre at
+/// distance `d` from the disc's centre. So each rim pixel that still shows
+/// the marker says how far the centre is, whatever hides the rest of the
+/// disc: with `δ = coverage - 1/2`, `(x - cx)² + (y - cy)² = (r - δ)²`,
+/// which is linear in `2cx, 2cy, -2r` and `r² - cx² - cy²`. The sums of the
+/// normal equations are kept in coordinates relative to the first rim
+/// pixel, so the fit stays exact in f64.
+#[derive(Clone, Copy, Default)]
+struct Rim {
+    origin: Option<(u64, u64)>,
+    n: f64,
+    /// Σ z zᵀ for z = (x, y, δ, 1), upper triangle row by row.
+    zz: [f64; 10],
+    /// Σ z t for t = x² + y² - δ².
+    zt: [f64; 4],
+    /// Σ t².
+    tt: f64,
+}
+
+/// Fewest rim pixels a circle is fitted to.
+const RIM_MIN_PIXELS: f64 = 12.0;
+/// A rim fit whose residual is above this (RMS, px) is not trusted.
+const RIM_MAX_RMS_PX: f64 = 0.1;
+/// The rim pixels must surround the centre this well: the mean of their
+/// unit vectors from it at most this long (0 for a whole rim, 2/π ≈ 0.64
+/// for half of it, 1 for a point).
+const RIM_MAX_ONE_SIDED: f64 = 0.7;
+
+impl Rim {
+    #[inline]
+    fn add(&mut self, x: u64, y: u64, level: u8) {
+        let (ox, oy) = *self.origin.get_or_insert((x, y));
+        let x = x as f64 - ox as f64 + 0.5;
+        let y = y as f64 - oy as f64 + 0.5;
+        let d = (level as f64 + 1.0) / pixel::COVERAGE_LEVELS as f64 - 0.5;
+        let z = [x, y, d, 1.0];
+        let t = x * x + y * y - d * d;
+        let mut k = 0;
+        for i in 0..4 {
+            for j in i..4 {
+                self.zz[k] += z[i] * z[j];
+                k += 1;
+            }
+            self.zt[i] += z[i] * t;
+        }
+        self.tt += t * t;
+        self.n += 1.0;
+    }
+
+    /// The centre and radius of the circle through the rim, if the rim
+    /// pins it down: enough pixels around enough of it, a small residual.
+    fn fit(&self) -> Option<([f64; 2], f64)> {
+        if self.n < RIM_MIN_PIXELS {
+            return None;
+        }
+        let (ox, oy) = self.origin?;
+        let mut a = [[0.0; 5]; 4];
+        let mut k = 0;
+        for i in 0..4 {
+            for j in i..4 {
+                a[i][j] = self.zz[k];
+                a[j][i] = self.zz[k];
+                k += 1;
+            }
+            a[i][4] = self.zt[i];
+        }
+        let b = solve4(a)?;
+        let (cx, cy, r) = (b[0] / 2.0, b[1] / 2.0, -b[2] / 2.0);
+        if !(1.0..=MAX_WINDOW_RADIUS_PX).contains(&r) {
+            return None;
+        }
+        // Residual of the linear fit from the sums; it is about 2d (= 2r)
+        // times the residual in distance.
+        let fitted: f64 = (0..4).map(|i| b[i] * self.zt[i]).sum();
+        let ssr = (self.tt - fitted).max(0.0);
+        let rms = (ssr / self.n).sqrt() / (2.0 * r);
+        // The constant must agree with the centre and radius.
+        let k_err = (b[3] - (r * r - cx * cx - cy * cy)).abs() / (2.0 * r);
+        // Mean unit vector from the centre to the rim pixels.
+        let (mx, my) = (self.zz[3] / self.n - cx, self.zz[6] / self.n - cy);
+        let one_sided = mx.hypot(my) / r;
+        (rms <= RIM_MAX_RMS_PX && k_err <= RIM_MAX_RMS_PX && one_sided <= RIM_MAX_ONE_SIDED)
+            .then_some(([ox as f64 + cx, oy as f64 + cy], r))
+    }
+}
+
+/// Solves the 4×4 system `a[.][..4] x = a[.][4]` by elimination with
+/// partial pivoting; `None` if it is singular.
+fn solve4(mut a: [[f64; 5]; 4]) -> Option<[f64; 4]> {
+    for c in 0..4 {
+        let p = (c..4).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if a[p][c].abs() < 1e-9 {
+            return None;
+        }
+        a.swap(c, p);
+        let pivot = a[c];
+        for row in a.iter_mut().skip(c + 1) {
+            let f = row[c] / pivot[c];
+            for (v, pv) in row.iter_mut().zip(pivot).skip(c) {
+                *v -= f * pv;
+            }
+        }
+    }
+    let mut x = [0.0; 4];
+    for c in (0..4).rev() {
+        let s: f64 = (c + 1..4).map(|j| a[c][j] * x[j]).sum();
+        x[c] = (a[c][4] - s) / a[c][c];
+    }
+    Some(x)
 }
 
 impl Acc {
@@ -61,6 +177,9 @@ impl Acc {
         self.xx += c * x * x;
         self.yy += c * y * y;
         self.border |= x == 0 || y == 0 || x == SIDE as u64 - 1 || y == SIDE as u64 - 1;
+        if code & 0x3f != 0x3f {
+            self.rim.add(x, y, code & 0x3f);
+        }
     }
 
     /// Notes the 4-neighbours of the fully covered pixel at `i` that hide
@@ -132,6 +251,24 @@ impl Acc {
             })
             .count();
         let partial = self.border || inside >= 2 || moment > partial_ratio * disc;
+        // A marker that something inside the image hides part of (flagged,
+        // or with a hard edge too slight to flag, which still pulls the
+        // centroid by up to a few tenths of a pixel): its centre from the
+        // rim that still shows, where that pins it down (see `Rim::fit`)
+        // and at least 15 % of the disc shows. A marker cut by the image
+        // border stays partial.
+        if (partial || self.edges > 0) && !self.border {
+            if let Some((c, r)) = self.rim.fit() {
+                let full = std::f64::consts::PI * r * r;
+                if area >= 0.15 * full && area <= 1.1 * full {
+                    return MarkerSighting {
+                        uv_px: c,
+                        seen: 1,
+                        partial: 0,
+                    };
+                }
+            }
+        }
         MarkerSighting {
             uv_px: [mx + 0.5, my + 0.5],
             seen: 1,
@@ -397,6 +534,11 @@ fn unhide_target(out: &mut [MarkerSighting; 2], acc: &[Acc; 2]) {
     if a.border || a.obstacle_edge || a.edges == 0 {
         return;
     }
+    // The end effector's radius comes from its area: only a whole one's
+    // (not one whose centre its rim gave) will do.
+    if acc[0].border || acc[0].edges > 0 {
+        return;
+    }
     let r_e = (acc[0].area() / std::f64::consts::PI).sqrt();
     let r_v = (a.area() / std::f64::consts::PI).sqrt();
     let d = (tg.uv_px[0] - e[0]).hypot(tg.uv_px[1] - e[1]);
@@ -445,3 +587,58 @@ fn scan_all(pixels: &[u8], acc: &mut [Acc; 2]) {
 /// The process's cycle: its ports, its step and its wake-up, driven by
 /// `vm_node::run` in the binary (and by the tests without a process).
 pub mod stage;
+
+#[cfg(test)]
+mod rim_tests {
+    use super::*;
+
+    /// A disc of radius `r` at `c` drawn as the renderer draws it, with the
+    /// pixels where `hide(x, y)` left out.
+    fn disc(c: [f64; 2], r: f64, hide: impl Fn(f64, f64) -> bool) -> Rim {
+        let mut rim = Rim::default();
+        let (inner, outer) = ((r - 0.5).max(0.0).powi(2), (r + 0.5).powi(2));
+        for y in 0..SIDE {
+            for x in 0..SIDE {
+                let (dx, dy) = (x as f64 + 0.5 - c[0], y as f64 + 0.5 - c[1]);
+                let d2 = dx * dx + dy * dy;
+                if d2 <= inner || d2 >= outer || hide(x as f64 + 0.5, y as f64 + 0.5) {
+                    continue;
+                }
+                let cover = (r + 0.5 - d2.sqrt()).clamp(0.0, 1.0) as f32;
+                if let Some(code) = pixel::marker(pixel::TARGET_BASE, cover) {
+                    if code & 0x3f != 0x3f {
+                        rim.add(x as u64, y as u64, code & 0x3f);
+                    }
+                }
+            }
+        }
+        rim
+    }
+
+    #[test]
+    fn the_rim_gives_the_centre_of_a_disc_however_much_of_it_is_hidden_until_too_little_shows() {
+        let (c, r) = ([241.25, 250.82], 10.24);
+        // Hidden below a line from 8 px above the centre to 8 px below it:
+        // from a sixth of the rim to most of it.
+        for cut in [-8.0, -4.0, 0.0, 4.0, 8.0] {
+            let rim = disc(c, r, |_, y| y > c[1] + cut);
+            match rim.fit() {
+                Some((f, fr)) => {
+                    let e = (f[0] - c[0]).hypot(f[1] - c[1]);
+                    assert!(e < 0.01 && (fr - r).abs() < 0.02, "cut {cut}: {f:?} r {fr}");
+                }
+                // A rim all on one side is not trusted.
+                None => assert!(cut < 0.0, "cut {cut}: no fit"),
+            }
+        }
+        // A whole rim, and a rim with half its pixels hidden at random
+        // (an arm's thin link across it): the same centre.
+        let whole = disc(c, r, |_, _| false).fit().unwrap().0;
+        let striped = disc(c, r, |x, _| (x as usize) % 2 == 0).fit().unwrap().0;
+        for f in [whole, striped] {
+            assert!((f[0] - c[0]).hypot(f[1] - c[1]) < 0.01, "{f:?}");
+        }
+        // Too few pixels: a tiny disc.
+        assert!(disc([100.3, 80.6], 1.2, |_, _| false).fit().is_none());
+    }
+}

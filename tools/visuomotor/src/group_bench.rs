@@ -159,9 +159,7 @@ pub fn run(
     sweep_s: f64,
 ) -> anyhow::Result<GroupBench> {
     eprintln!("full group at {period_us} µs for {duration_s} s ...");
-    let group = run_once(
-        config, maps, host, false, "random", period_us, duration_s,
-    )?;
+    let group = run_once(config, maps, host, false, "random", period_us, duration_s)?;
     eprintln!("bare hop chain at {period_us} µs for {duration_s} s ...");
     let bare = run_once(config, maps, host, true, "idle", period_us, duration_s)?;
     let mut sweep = Vec::new();
