@@ -111,16 +111,14 @@ impl Rim {
             return None;
         }
         let (ox, oy) = self.origin?;
-        let mut a = [[0.0; 5]; 4];
-        let mut k = 0;
-        for i in 0..4 {
-            for j in i..4 {
-                a[i][j] = self.zz[k];
-                a[j][i] = self.zz[k];
-                k += 1;
-            }
-            a[i][4] = self.zt[i];
-        }
+        // Row i of the upper triangle starts at 4i - i(i-1)/2.
+        let tri = |i: usize, j: usize| 4 * i - i * (i.max(1) - 1) / 2 + (j - i);
+        let a: [[f64; 5]; 4] = std::array::from_fn(|i| {
+            std::array::from_fn(|j| match j {
+                4 => self.zt[i],
+                _ => self.zz[tri(i.min(j), i.max(j))],
+            })
+        });
         let b = solve4(a)?;
         let (cx, cy, r) = (b[0] / 2.0, b[1] / 2.0, -b[2] / 2.0);
         if !(1.0..=MAX_WINDOW_RADIUS_PX).contains(&r) {
