@@ -98,6 +98,10 @@ pub struct Group {
     policy: Policy,
     t0: Instant,
     watch: Watch,
+    /// The cycle CPU's probe, when the members share one.
+    probe: Option<crate::probe::CycleCpuProbe>,
+    /// Since when the cycle CPU has run (silence counts from then).
+    cpu_awake_since: Instant,
     /// What happened.
     pub events: Vec<Event>,
     /// The supervisor's own stalls: when each ended (s since the group was
@@ -141,9 +145,20 @@ impl Group {
             policy,
             t0: now,
             watch: Watch::new(now),
+            probe: None,
+            cpu_awake_since: now,
             events: Vec::new(),
             stalls: Vec::new(),
         })
+    }
+
+    /// Watches the cycle CPU the members share with a probe (see
+    /// [`crate::probe`]) at `priority`, one above the members' (0: normal
+    /// scheduling).
+    pub fn probe_cycle_cpu(&mut self, cpu: usize, priority: i32) -> anyhow::Result<()> {
+        let every = (self.policy.heartbeat_deadline / 10).max(Duration::from_millis(1));
+        self.probe = Some(crate::probe::CycleCpuProbe::start(cpu, priority, every)?);
+        Ok(())
     }
 
     /// Records what happened to `process`.
@@ -239,6 +254,25 @@ impl Group {
                 );
             }
         }
+        if let Some(probe) = &mut self.probe {
+            use crate::probe::ProbeState;
+            match probe.check(now, self.policy.heartbeat_deadline / 2) {
+                ProbeState::Running => {}
+                // Every member is held with it: no silence counts.
+                ProbeState::Held => self.cpu_awake_since = now,
+                ProbeState::Released(held) => {
+                    self.cpu_awake_since = now;
+                    if self.members.iter().any(|m| m.live.ready()) {
+                        let ms = held.as_millis();
+                        self.event(
+                            "cycle-cpu",
+                            EventKind::Stalled,
+                            format!("held up about {ms} ms; silence counts from now"),
+                        );
+                    }
+                }
+            }
+        }
         for i in 0..self.members.len() {
             if let Some((what, detail)) = self.check(i, now) {
                 self.lost(i, what, detail, now)?;
@@ -277,7 +311,8 @@ impl Group {
             Ok(Some(status)) => (EventKind::Exited, status.to_string()),
             Err(e) => (EventKind::Exited, e.to_string()),
             Ok(None) => {
-                let silent = m.live.hung(&p, now, self.watch.awake_since())?;
+                let awake = self.watch.awake_since().max(self.cpu_awake_since);
+                let silent = m.live.hung(&p, now, awake)?;
                 kill_group(child.id(), libc::SIGKILL);
                 let _ = child.wait();
                 let detail = format!("silent for {} ms, killed", silent.as_millis());

@@ -17,6 +17,7 @@ pub mod launch;
 pub mod lock;
 pub mod metrics;
 pub mod policy;
+pub mod probe;
 pub mod report;
 pub mod scenario;
 pub mod session;

@@ -423,7 +423,17 @@ impl<'a> Session<'a> {
         let inbox = Inbox::open(&node, run_id, &opts.ipc_prefix)?;
         let goal_pub = node.publisher::<SceneGoal>(service::SCENE_GOAL)?;
         let policy = Policy::from_config(&cfg.group);
-        let group = Group::new(&opts.bin_dir, launch, env, policy)?;
+        let mut group = Group::new(&opts.bin_dir, launch, env, policy)?;
+        if let Some(c) = cycle_cpu {
+            // One above the members, so that a member that hangs at its
+            // own priority does not hold the probe too.
+            let prio = if realtime {
+                cfg.group.realtime_priority as i32 + 1
+            } else {
+                0
+            };
+            group.probe_cycle_cpu(c, prio.min(99))?;
+        }
         let (goals, learn) = match learning {
             true => (
                 GoalDriver::new(vec![], false, Duration::MAX),
