@@ -180,3 +180,13 @@ pub fn enter_realtime() -> bool {
     // Reset on fork: threads started later (a planner) run normally.
     unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO | libc::SCHED_RESET_ON_FORK, &p) == 0 }
 }
+
+/// Lets the calling thread's timers (its sleeps and waits with a deadline)
+/// expire on time: a thread under normal scheduling has 50 µs of timer
+/// slack by default, which the kernel may add to each of them so as to
+/// batch wake-ups. Real-time threads have none; this makes a member that
+/// may not run real-time as punctual.
+pub fn exact_timers() {
+    // SAFETY: plain prctl on the calling thread; 1 ns is the least slack.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) };
+}

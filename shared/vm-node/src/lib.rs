@@ -216,6 +216,7 @@ pub fn run(mut node: Node, stage: &mut impl Stage) -> anyhow::Result<()> {
         tracing::warn!("cannot run the cycle on CPU {cpu} ({e}): the scheduler places it");
     }
     vm_ipc::enter_realtime();
+    vm_ipc::exact_timers();
     node.hb.beat(0, 0); // ready
     while node.running() {
         let event = match stage.wake() {
