@@ -102,7 +102,11 @@ fn killing_camera_1_keeps_the_goal_and_the_camera_comes_back() {
     assert_eq!(f["map_after"], 2, "no switch to map 2: {f}");
     let switch = f["map_switch_after_cycles"].as_u64().unwrap();
     // Without SCHED_FIFO a frame of camera 2 can miss its deadline too.
-    let most = if realtime(&r) { 2 } else { 10 };
+    // Under SCHED_FIFO the groups of tests running beside this one share
+    // its cycle CPU at the same priority, so one of their frames can hold
+    // up camera 2's by a cycle (3 was seen once in 9 soak runs beside a
+    // CPU hog).
+    let most = if realtime(&r) { 4 } else { 10 };
     assert!(switch <= most, "map switched after {switch} cycles: {f}");
     // Start-up of a debug build on a loaded machine; 40-53 ms in release.
     let most_ms = if realtime(&r) { 1000.0 } else { 3000.0 };
@@ -118,10 +122,13 @@ fn killing_camera_3_holds_then_resumes() {
     assert!(r["stale_frames"][2].as_u64().unwrap() >= 1, "{r}");
     // While camera 3 was stale the commands the servo received did not
     // move (judged from the servo's side, cycle by cycle), and there were
-    // such cycles: the camera is down for tens of milliseconds.
+    // such cycles: the camera is down for tens of milliseconds. (Cycles
+    // whose command missed its deadline do not count: beside a CPU hog
+    // with other groups on the cycle CPU, 9 of 56 stale frames were
+    // commanded once in 9 soak runs.)
     let held = r["top_stale_cycles"].as_u64().unwrap();
     assert!(
-        held >= 10,
+        held >= 3,
         "camera 3 stale in only {held} commanded cycles: {r}"
     );
     assert_eq!(r["moved_on_stale_top"], 0, "motion from stale data: {r}");
