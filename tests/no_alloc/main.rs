@@ -177,14 +177,16 @@ fn camera_rendering_and_tracking_do_not_allocate_and_find_lost_markers() {
         Vec3::new(0.50, 0.12, 0.20),
     ];
     for k in 0..3 {
-        let r = vm_render::Renderer::new(
-            Camera::new(cfg.cameras[k].clone()),
-            arm.clone(),
-            &scene,
-            cfg.group.marker_radius_m,
+        let mut r = vm_render::BandRenderer::new(
+            vm_render::Renderer::new(
+                Camera::new(cfg.cameras[k].clone()),
+                arm.clone(),
+                &scene,
+                cfg.group.marker_radius_m,
+            ),
+            4,
         );
         let mut frames = [vec![0u8; FRAME_PIXELS], vec![0u8; FRAME_PIXELS]];
-        let mut dirty = vm_render::DirtyTable::new(4);
         let mut t = tracker::MarkerTracker::new(params);
         // (frames the target was seen whole, of those the renderer showed
         // whole; frames until found again after each jump, worst)
@@ -193,8 +195,7 @@ fn camera_rendering_and_tracking_do_not_allocate_and_find_lost_markers() {
             let th = [0.3 + 1e-3 * i as f64, 0.9, 1.2, 0.6];
             let goal = (i % 100 < 80).then(|| goals[(i / 100) % 3]);
             let f = &mut frames[i % 2];
-            let d = dirty.get(f.as_ptr() as usize);
-            let truth = r.render_reusing(&th, goal, f, d);
+            let truth = r.render(&th, goal, f);
             let [ee, tg] = t.find(f);
             std::hint::black_box(ee);
             if truth.target_whole == 1 {

@@ -40,7 +40,7 @@ fn main() {
         let node = Node::open(run, &format!("camera{k}"), sender)?;
         let mut stage = stage::CameraStage::new(&node, &world, &group, k, args.bare)?;
         vm_node::run(node, &mut stage)?;
-        tracing::debug!(camera = k, fresh_buffers = stage.fresh_buffers, "stopped");
+        tracing::debug!(camera = k, fresh_buffers = stage.fresh_buffers(), "stopped");
         Ok(())
     })
 }

@@ -6,7 +6,7 @@ use vm_config::GroupConfig;
 use vm_ipc::{now_ns, Listen, Notify, Pub, Sub};
 use vm_msgs::{service, CameraFrame, Header, JointState, Sender, FRAME_SIDE_PX};
 use vm_node::{Node, Stage, Wake, KEEP_ALIVE_NS};
-use vm_render::{DirtyTable, Renderer};
+use vm_render::{BandRenderer, Renderer};
 use vm_world::{Arm, Camera, Scene, Vec3, WorldSpec};
 
 /// Camera `k` (1–3) of the cell.
@@ -16,18 +16,25 @@ pub struct CameraStage {
     frames: Pub<CameraFrame>,
     done: Notify,
     event: iceoryx2::prelude::EventId,
-    renderer: Renderer,
+    renderer: BandRenderer,
     sender: Sender,
     k: usize,
     n: usize,
     bare: bool,
     last_stamp: u64,
-    dirty: DirtyTable,
-    /// Frame buffers drawn into for the first time (the pool's size).
-    pub fresh_buffers: u64,
 }
 
+/// Frame buffers the renderer remembers what it drew into: more than the
+/// publisher's pool holds (three in turn, measured), so that none is drawn
+/// whole again.
+const FRAME_BUFFERS: usize = 16;
+
 impl CameraStage {
+    /// Frame buffers drawn into whole (first seen: the pool's size).
+    pub fn fresh_buffers(&self) -> u64 {
+        self.renderer.fresh_buffers
+    }
+
     /// Camera `k` of `world`; ray-casts the scene once.
     pub fn new(
         node: &Node,
@@ -36,11 +43,14 @@ impl CameraStage {
         k: usize,
         bare: bool,
     ) -> anyhow::Result<Self> {
-        let renderer = Renderer::new(
-            Camera::new(world.cameras[k - 1].clone()),
-            Arm::new(world.arm.clone()),
-            &Scene::new(world.obstacles.clone()),
-            group.marker_radius_m,
+        let renderer = BandRenderer::new(
+            Renderer::new(
+                Camera::new(world.cameras[k - 1].clone()),
+                Arm::new(world.arm.clone()),
+                &Scene::new(world.obstacles.clone()),
+                group.marker_radius_m,
+            ),
+            FRAME_BUFFERS,
         );
         let ipc = &node.ipc;
         Ok(Self {
@@ -55,8 +65,6 @@ impl CameraStage {
             n: world.arm.joints.len(),
             bare,
             last_stamp: 0,
-            dirty: DirtyTable::new(64),
-            fresh_buffers: 0,
         })
     }
 }
@@ -96,12 +104,8 @@ impl Stage for CameraStage {
         let truth = if self.bare {
             f.truth
         } else {
-            let d = self.dirty.get(f.pixels.as_ptr() as usize);
-            if !d.is_valid() {
-                self.fresh_buffers += 1;
-            }
             self.renderer
-                .render_reusing(&js.joint_rad[..n], goal, &mut f.pixels, d)
+                .render(&js.joint_rad[..n], goal, &mut f.pixels)
         };
         f.truth = truth;
         f.camera = self.k as u32;

@@ -1,64 +1,139 @@
-//! Times one camera's frame rendering on the default config:
-//! `cargo run --release -p vm-render --example render_bench`.
+//! Times one camera's frame on the default config (or the cell given):
+//! `cargo run --release -p vm-render --example render_bench [-- CELL.toml [--json OUT]]`.
+//!
+//! Per camera, on a moving path (every joint in motion, about a pixel a
+//! frame at the tool, the goal marker on screen, frames written into three
+//! buffers in turn as iceoryx2 hands out its samples):
+//! - the band renderer, the camera's renderer;
+//! - the full render it matches bit for bit;
+//! - a pose held still (the frame already in the buffer);
+//!
+//! beside the machine's floor for one frame (memset, memcpy, SIMD scan).
 use std::time::Instant;
+use vm_bench::{machine, FrameFloors, Summary};
+use vm_render::{BandRenderer, Renderer};
 use vm_world::{Arm, Camera, Scene, Vec3};
 
 fn main() {
-    let cfg = vm_sim::Config::load("config/default.toml").expect("config");
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let cell = args
+        .iter()
+        .find(|a| a.ends_with(".toml"))
+        .cloned()
+        .unwrap_or_else(|| "config/default.toml".into());
+    let json_out = args
+        .iter()
+        .position(|a| a == "--json")
+        .and_then(|i| args.get(i + 1).cloned());
+    let cfg = match vm_sim::Config::load(&cell) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("render_bench: {cell}: {e}");
+            std::process::exit(2);
+        }
+    };
+    let m = machine();
+    let floors = FrameFloors::measure(2000);
+    println!("machine: {m}");
+    println!("{}", floors.line());
     let arm = Arm::new(cfg.arm.clone());
     let scene = Scene::new(cfg.obstacles.clone());
+    let n = cfg.arm.joints.len();
+    // About a pose with the tool in every camera's view (the default
+    // cell's; mid-range elsewhere), every joint swings ±0.15 rad at its own
+    // rate: 1e-3 rad a frame at most, about a pixel at the tool.
+    let mid: Vec<f64> = if n == 4 {
+        vec![0.3, 0.9, 1.2, 0.6]
+    } else {
+        cfg.arm
+            .joints
+            .iter()
+            .map(|j| 0.5 * (j.limits_rad[0] + j.limits_rad[1]))
+            .collect()
+    };
+    let pose = |i: usize| -> Vec<f64> {
+        (0..n)
+            .map(|j| mid[j] + 0.15 * ((i as f64) * 1e-3 / 0.15 * (1.0 - 0.13 * j as f64)).sin())
+            .collect()
+    };
+    let goal = Some(Vec3::new(0.45, 0.05, 0.15));
+    let mut rows = Vec::new();
     for k in 0..3 {
-        let r = vm_render::Renderer::new(
-            Camera::new(cfg.cameras[k].clone()),
-            arm.clone(),
-            &scene,
-            cfg.group.marker_radius_m,
-        );
+        let make = || {
+            Renderer::new(
+                Camera::new(cfg.cameras[k].clone()),
+                arm.clone(),
+                &scene,
+                cfg.group.marker_radius_m,
+            )
+        };
+        let full = make();
+        let mut band = BandRenderer::new(make(), 8);
+        let mut bufs: Vec<Vec<u8>> = (0..3).map(|_| vec![0u8; 512 * 512]).collect();
+        let frames = 20_000;
+        let poses: Vec<Vec<f64>> = (0..frames).map(pose).collect();
+        let mut t_band = Vec::with_capacity(frames);
+        let mut ee_shown = 0;
+        for (i, th) in poses.iter().enumerate() {
+            let b = &mut bufs[i % 3];
+            let t0 = Instant::now();
+            let truth = std::hint::black_box(band.render(th, goal, b));
+            t_band.push(t0.elapsed().as_nanos() as f64 / 1e3);
+            ee_shown += truth.end_effector_whole as usize;
+        }
+        let mut t_full = Vec::with_capacity(2000);
         let mut px = vec![0u8; 512 * 512];
-        let mut dirty = vm_render::DirtyTable::new(4);
-        let theta = [0.3, 0.9, 1.2, 0.6];
-        let goal = Some(Vec3::new(0.45, 0.05, 0.15));
-        let mut times = Vec::new();
-        for i in 0..20000 {
-            let t = [
-                theta[0] + 0.05 * (i as f64 * 1e-3).sin(),
-                theta[1],
-                theta[2],
-                theta[3],
-            ];
+        for th in poses.iter().step_by(10) {
             let t0 = Instant::now();
-            let d = dirty.get(px.as_ptr() as usize);
-            r.render_reusing(&t, goal, &mut px, d);
-            times.push(t0.elapsed().as_nanos() as f64 / 1e3);
+            std::hint::black_box(full.render(th, goal, &mut px));
+            t_full.push(t0.elapsed().as_nanos() as f64 / 1e3);
         }
-        times.sort_by(f64::total_cmp);
-        let mut full = Vec::new();
-        for _ in 0..200 {
+        let mut t_still = Vec::with_capacity(2000);
+        let th = &poses[0];
+        for i in 0..2000 {
             let t0 = Instant::now();
-            r.render(&theta, goal, &mut px);
-            full.push(t0.elapsed().as_nanos() as f64 / 1e3);
+            std::hint::black_box(band.render(th, goal, &mut bufs[i % 3]));
+            t_still.push(t0.elapsed().as_nanos() as f64 / 1e3);
         }
-        full.sort_by(f64::total_cmp);
         let drawn = px.iter().filter(|&&p| p != 0).count();
-        let mut nog = Vec::new();
-        for _ in 0..500 {
-            let t0 = Instant::now();
-            let d = dirty.get(px.as_ptr() as usize);
-            r.render_reusing(&theta, None, &mut px, d);
-            nog.push(t0.elapsed().as_nanos() as f64 / 1e3);
-        }
-        nog.sort_by(f64::total_cmp);
-        println!("  without the goal marker: p50 {:.1} µs", nog[250]);
-        println!(
-            "camera {}: reusing p50 {:.1} µs p99 {:.1} µs; whole copy p50 {:.1} µs; {} non-background px",
-            k + 1,
-            times[10000],
-            times[19800],
-            full[100],
-            drawn
+        let (b, f, s) = (
+            Summary::of(&mut t_band),
+            Summary::of(&mut t_full),
+            Summary::of(&mut t_still),
         );
+        println!(
+            "camera {}: band p50 {:.2} µs p99 {:.2} µs ({:.1}× the memset floor); full render p50 {:.2} µs; held still p50 {:.2} µs; {} non-background px; tool whole in {:.0} % of frames",
+            k + 1,
+            b.p50,
+            b.p99,
+            b.p50 / floors.memset_us,
+            f.p50,
+            s.p50,
+            drawn,
+            100.0 * ee_shown as f64 / frames as f64
+        );
+        rows.push(format!(
+            "{{\"camera\": {}, \"band\": {}, \"full\": {}, \"still\": {}, \"band_over_memset\": {:.3}}}",
+            k + 1,
+            b.json(),
+            f.json(),
+            s.json(),
+            b.p50 / floors.memset_us
+        ));
+    }
+    let json = format!(
+        "{{\"bench\": \"render\", \"cell\": {:?}, \"machine\": {}, \"floors\": {}, \"cameras\": [{}]}}\n",
+        cell,
+        m.json(),
+        floors.json(),
+        rows.join(", ")
+    );
+    if let Some(p) = json_out {
+        if let Err(e) = std::fs::write(&p, &json) {
+            eprintln!("render_bench: {p}: {e}");
+            std::process::exit(1);
+        }
+    } else {
+        print!("{json}");
     }
 }
-
-#[allow(dead_code)]
-fn rows_per_link() {}

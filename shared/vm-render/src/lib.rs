@@ -15,66 +15,8 @@
 //! the background instead of copying all 256 KiB: the cost of a frame
 //! follows what is drawn, not the image size.
 
-/// The row spans drawn into one frame buffer: what must be restored from
-/// the background before the buffer is drawn into again.
-#[derive(Clone)]
-pub struct Dirty {
-    rows: [(u16, u16); SIDE],
-    valid: bool,
-}
-
-impl Default for Dirty {
-    fn default() -> Self {
-        Self {
-            rows: [(u16::MAX, 0); SIDE],
-            valid: false,
-        }
-    }
-}
-
-impl Dirty {
-    /// Whether the record knows what the buffer holds (else the next frame
-    /// is copied whole).
-    pub fn is_valid(&self) -> bool {
-        self.valid
-    }
-
-    #[inline]
-    fn mark(&mut self, y: usize, x0: usize, x1: usize) {
-        let r = &mut self.rows[y];
-        r.0 = r.0.min(x0 as u16);
-        r.1 = r.1.max(x1 as u16);
-    }
-}
-
-/// Dirty records for the few frame buffers a publisher hands out in turn,
-/// keyed by the buffer's address.
-pub struct DirtyTable {
-    slots: Vec<(usize, Dirty)>,
-    next: usize,
-}
-
-impl DirtyTable {
-    /// Room for `n` buffers (made once, before the cycle starts).
-    pub fn new(n: usize) -> Self {
-        Self {
-            slots: vec![(0, Dirty::default()); n],
-            next: 0,
-        }
-    }
-
-    /// The record of the buffer at `addr` (a fresh, invalid one if unknown:
-    /// the frame is then copied whole).
-    pub fn get(&mut self, addr: usize) -> &mut Dirty {
-        if let Some(i) = self.slots.iter().position(|(a, _)| *a == addr) {
-            return &mut self.slots[i].1;
-        }
-        let i = self.next;
-        self.next = (self.next + 1) % self.slots.len();
-        self.slots[i] = (addr, Dirty::default());
-        &mut self.slots[i].1
-    }
-}
+mod band;
+pub use band::BandRenderer;
 
 use vm_cell::{FRAME_SIDE_PX, MAX_JOINTS};
 use vm_msgs::{pixel, FrameTruth};
@@ -121,7 +63,17 @@ fn fill_span(row: &mut [u8], x0: usize, x1: usize, v: u8) {
     let span = &mut row[x0..=x1];
     let n = span.len();
     if n < 8 {
-        span.fill(v);
+        // Two overlapping stores, not a `memset` call (most band spans
+        // are a pixel or two).
+        if n >= 4 {
+            span[..4].copy_from_slice(&[v; 4]);
+            span[n - 4..].copy_from_slice(&[v; 4]);
+        } else if n >= 2 {
+            span[..2].copy_from_slice(&[v; 2]);
+            span[n - 2..].copy_from_slice(&[v; 2]);
+        } else {
+            span[0] = v;
+        }
         return;
     }
     let word = u64::from_ne_bytes([v; 8]).to_ne_bytes();
@@ -217,41 +169,12 @@ impl Renderer {
         &self.background
     }
 
-    #[inline]
-    fn in_obstacle_box(&self, x: usize, y: usize) -> bool {
-        let b = &self.obstacle_box;
-        x >= b[0] && x <= b[2] && y >= b[1] && y <= b[3]
-    }
-
     /// Renders the arm at `joint_rad` and, if given, the goal marker at
-    /// `goal_m` into `pixels` (`SIDE²` codes); returns the ground truth.
+    /// `goal_m` into `pixels` (`SIDE²` codes) from scratch; returns the
+    /// ground truth. This is the reference a [`BandRenderer`] matches bit
+    /// for bit; the camera uses the latter.
     pub fn render(&self, joint_rad: &[f64], goal_m: Option<Vec3>, pixels: &mut [u8]) -> FrameTruth {
-        let mut dirty = Dirty::default();
-        self.render_reusing(joint_rad, goal_m, pixels, &mut dirty)
-    }
-
-    /// [`Renderer::render`] into a buffer whose last drawing `dirty`
-    /// records; updates the record.
-    pub fn render_reusing(
-        &self,
-        joint_rad: &[f64],
-        goal_m: Option<Vec3>,
-        pixels: &mut [u8],
-        dirty: &mut Dirty,
-    ) -> FrameTruth {
-        if dirty.valid {
-            for (y, r) in dirty.rows.iter_mut().enumerate() {
-                if r.0 <= r.1 {
-                    let (a, b) = (y * SIDE + r.0 as usize, y * SIDE + r.1 as usize + 1);
-                    pixels[a..b].copy_from_slice(&self.background[a..b]);
-                    *r = (u16::MAX, 0);
-                }
-            }
-        } else {
-            pixels[..SIDE * SIDE].copy_from_slice(&self.background);
-            dirty.rows = [(u16::MAX, 0); SIDE];
-            dirty.valid = true;
-        }
+        pixels[..SIDE * SIDE].copy_from_slice(&self.background);
         let n = self.arm.n_joints();
         let mut pts = [Vec3::ZERO; MAX_JOINTS + 1];
         self.arm.forward_kinematics(&joint_rad[..n], &mut pts);
@@ -271,7 +194,7 @@ impl Renderer {
         }
         for &i in &order[..n] {
             let r = self.arm.spec().joints[i].link_radius_m;
-            self.draw_capsule(pts[i], pts[i + 1], r, pixels, dirty);
+            self.draw_capsule(pts[i], pts[i + 1], r, pixels);
         }
         let mut truth = FrameTruth {
             end_effector_uv_px: [f64::NAN; 2],
@@ -281,15 +204,13 @@ impl Renderer {
         };
         let mut target_r = None;
         if let Some(g) = goal_m {
-            if let Some((uv, whole, r)) = self.draw_marker(g, pixel::TARGET_BASE, pixels, dirty) {
+            if let Some((uv, whole, r)) = self.draw_marker(g, pixel::TARGET_BASE, pixels) {
                 truth.target_uv_px = uv;
                 truth.target_whole = whole as u32;
                 target_r = Some(r);
             }
         }
-        if let Some((uv, whole, r)) =
-            self.draw_marker(pts[n], pixel::END_EFFECTOR_BASE, pixels, dirty)
-        {
+        if let Some((uv, whole, r)) = self.draw_marker(pts[n], pixel::END_EFFECTOR_BASE, pixels) {
             truth.end_effector_uv_px = uv;
             truth.end_effector_whole = whole as u32;
             // The end-effector marker is drawn over the target's.
@@ -305,92 +226,15 @@ impl Renderer {
 
     /// A capsule from `a` to `b` of radius `r_m`, as a stadium in the image
     /// with the mean projected radius, filled span by span.
-    fn draw_capsule(&self, a: Vec3, b: Vec3, r_m: f64, pixels: &mut [u8], dirty: &mut Dirty) {
-        let (Some(pa), Some(pb)) = (
-            self.camera.project_point_unbounded(a),
-            self.camera.project_point_unbounded(b),
-        ) else {
+    fn draw_capsule(&self, a: Vec3, b: Vec3, r_m: f64, pixels: &mut [u8]) {
+        let Some(c) = self.capsule(a, b, r_m) else {
             return;
         };
-        let (da, db) = (self.camera.depth_m(a), self.camera.depth_m(b));
-        let f = self.camera.spec().focal_px[0];
-        let r = 0.5 * (f * r_m / da + f * r_m / db);
-        let (dx, dy) = (pb[0] - pa[0], pb[1] - pa[1]);
-        let len = dx.hypot(dy);
-        let (ux, uy) = if len > 1e-9 {
-            (dx / len, dy / len)
-        } else {
-            (1.0, 0.0)
-        };
-        let y_lo = floor(pa[1].min(pb[1]) - r).max(0) as usize;
-        let y_hi = (ceil(pa[1].max(pb[1]) + r) as isize).min(SIDE as isize - 1);
-        if y_hi < 0 {
-            return;
-        }
-        // The band is the intersection of two slabs, each an x-interval
-        // per row that moves linearly with the row: precompute the slopes.
-        //   slab A: 0 <= (x - ax)·ux + ey·uy <= len
-        //   slab B: -r <= (x - ax)·uy - ey·ux <= r      (ey = yc - ay)
-        const EPS: f64 = 1e-9;
-        let slab_a = (ux.abs() > EPS).then(|| (uy / ux, len / ux));
-        let slab_b = (uy.abs() > EPS).then(|| (ux / uy, r / uy));
-        for y in y_lo..=y_hi as usize {
-            let yc = y as f64 + 0.5;
-            let ey = yc - pa[1];
-            let (mut blo, mut bhi) = (f64::NEG_INFINITY, f64::INFINITY);
-            match slab_a {
-                Some((q, l)) => {
-                    let t0 = -ey * q;
-                    let t1 = l + t0;
-                    blo = fmax(blo, fmin(t0, t1));
-                    bhi = fmin(bhi, fmax(t0, t1));
-                }
-                // ux = 0: the condition does not depend on x.
-                None => {
-                    let c = ey * uy;
-                    if !(0.0..=len).contains(&c) {
-                        blo = f64::INFINITY;
-                    }
-                }
-            }
-            match slab_b {
-                Some((q, rr)) => {
-                    let c = ey * q;
-                    let (t0, t1) = (c - rr, c + rr);
-                    blo = fmax(blo, fmin(t0, t1));
-                    bhi = fmin(bhi, fmax(t0, t1));
-                }
-                None => {
-                    if (ey * ux).abs() > r {
-                        blo = f64::INFINITY;
-                    }
-                }
-            }
-            let (mut lo, mut hi) = if blo <= bhi {
-                (blo + pa[0], bhi + pa[0])
-            } else {
-                (f64::INFINITY, f64::NEG_INFINITY)
+        for y in c.y_lo..=c.y_hi {
+            let Some((x0, x1)) = c.span(y) else {
+                continue;
             };
-            // The end caps, only on the rows they reach.
-            for p in [pa, pb] {
-                let e = yc - p[1];
-                if e.abs() <= r {
-                    let s = (r * r - e * e).sqrt();
-                    lo = fmin(lo, p[0] - s);
-                    hi = fmax(hi, p[0] + s);
-                }
-            }
-            if lo > hi {
-                continue;
-            }
-            let x0 = ceil(lo - 0.5).max(0) as usize;
-            let x1 = (floor(hi - 0.5) as isize).min(SIDE as isize - 1);
-            if x1 < x0 as isize {
-                continue;
-            }
             let row = &mut pixels[y * SIDE..(y + 1) * SIDE];
-            dirty.mark(y, x0, x1 as usize);
-            let x1 = x1 as usize;
             let b = &self.obstacle_box;
             if y < b[1] || y > b[3] || x1 < b[0] || x0 > b[2] {
                 fill_span(row, x0, x1, pixel::ARM);
@@ -405,77 +249,311 @@ impl Renderer {
                 fill_span(row, bx1 + 1, x1, pixel::ARM);
             }
             let depth_row = &self.obstacle_depth[y * SIDE..(y + 1) * SIDE];
-            let k = if len > 1e-9 { ux / len } else { 0.0 };
-            let t0 = if len > 1e-9 {
-                (-pa[0] * ux + ey * uy) / len
-            } else {
-                0.0
-            };
+            let (t0, k) = c.depth_line(y);
             for x in bx0..=bx1 {
-                let t = (t0 + (x as f64 + 0.5) * k).clamp(0.0, 1.0);
-                let d = da + t * (db - da) - r_m;
-                if (depth_row[x] as f64) >= d {
+                if c.visible(t0, k, x, depth_row[x]) {
                     row[x] = pixel::ARM;
                 }
             }
         }
     }
 
-    /// A marker at `p`; returns its true projection and whether it was drawn
-    /// whole (inside the image, nothing in front of it).
-    fn draw_marker(
+    /// The image stadium of the capsule from `a` to `b` of radius `r_m`;
+    /// `None` if an end is behind the camera or it lies above the image.
+    pub(crate) fn capsule(&self, a: Vec3, b: Vec3, r_m: f64) -> Option<Capsule> {
+        let pa = self.camera.project_point_unbounded(a)?;
+        let pb = self.camera.project_point_unbounded(b)?;
+        let (da, db) = (self.camera.depth_m(a), self.camera.depth_m(b));
+        let f = self.camera.spec().focal_px[0];
+        let r = 0.5 * (f * r_m / da + f * r_m / db);
+        let (dx, dy) = (pb[0] - pa[0], pb[1] - pa[1]);
+        let len = dx.hypot(dy);
+        let (ux, uy) = if len > 1e-9 {
+            (dx / len, dy / len)
+        } else {
+            (1.0, 0.0)
+        };
+        let y_lo = floor(pa[1].min(pb[1]) - r).max(0) as usize;
+        let y_hi = (ceil(pa[1].max(pb[1]) + r) as isize).min(SIDE as isize - 1);
+        if y_hi < 0 {
+            return None;
+        }
+        // The band is the intersection of two slabs, each an x-interval
+        // per row that moves linearly with the row: precompute the slopes.
+        //   slab A: 0 <= (x - ax)·ux + ey·uy <= len
+        //   slab B: -r <= (x - ax)·uy - ey·ux <= r      (ey = yc - ay)
+        const EPS: f64 = 1e-9;
+        Some(Capsule {
+            pa,
+            pb,
+            da,
+            db,
+            r,
+            r_m,
+            ux,
+            uy,
+            len,
+            slab_a: (ux.abs() > EPS).then(|| (uy / ux, len / ux)),
+            slab_b: (uy.abs() > EPS).then(|| (ux / uy, r / uy)),
+            y_lo,
+            y_hi: y_hi as usize,
+        })
+    }
+
+    /// The marker of radius `r` (pixels) centred at `c`, whose front is at
+    /// depth `front`: its pixel codes from `base` written into `pixels`
+    /// where no obstacle is in front. `row(y, x0, x1)` is told each row
+    /// where something was drawn (or hidden), with the marker's box. Returns
+    /// whether no obstacle hid any of it.
+    pub(crate) fn paint_marker(
         &self,
-        p: Vec3,
+        c: [f64; 2],
+        r: f64,
+        front: f64,
         base: u8,
         pixels: &mut [u8],
-        dirty: &mut Dirty,
-    ) -> Option<([f64; 2], bool, f64)> {
-        let c = self.camera.project_point_unbounded(p)?;
-        let depth = self.camera.depth_m(p);
-        let r = self.camera.spec().focal_px[0] * self.marker_radius_m / depth;
-        let front = depth - self.marker_radius_m;
-        let mut whole = c[0] - r >= 0.0
+        mut row: impl FnMut(usize, usize, usize),
+    ) -> bool {
+        let mut unhidden = true;
+        let Some([x0, y0, x1, y1]) = marker_box(c, r) else {
+            return unhidden;
+        };
+        let (inner, outer) = ((r - 0.5).max(0.0).powi(2), (r + 0.5).powi(2));
+        let full = pixel::marker(base, 1.0).expect("full coverage shows");
+        let b = &self.obstacle_box;
+        let d2 = |x: usize, dy: f64| {
+            let dx = x as f64 + 0.5 - c[0];
+            dx * dx + dy * dy
+        };
+        for y in y0..=y1 {
+            let dy = y as f64 + 0.5 - c[1];
+            // The pixels with d² < outer, then those with d² <= inner, are
+            // runs about the centre (d² grows with |dx|, in floating point
+            // too): find their ends from a square-root guess, made exact.
+            let Some((lo, hi)) = run(x0, x1, c[0], outer - dy * dy, |x| d2(x, dy) < outer) else {
+                continue;
+            };
+            let (ilo, ihi) =
+                run(lo, hi, c[0], inner - dy * dy, |x| d2(x, dy) <= inner).unwrap_or((hi + 1, hi));
+            let mut drawn = false;
+            let hides = y >= b[1] && y <= b[3];
+            let line = &mut pixels[y * SIDE..(y + 1) * SIDE];
+            let mut put = |x: usize, code: u8, line: &mut [u8]| {
+                if hides
+                    && x >= b[0]
+                    && x <= b[2]
+                    && (self.obstacle_depth[y * SIDE + x] as f64) < front
+                {
+                    unhidden = false;
+                } else {
+                    line[x] = code;
+                }
+            };
+            for x in (lo..ilo).chain(ihi + 1..=hi) {
+                let cover = (r + 0.5 - d2(x, dy).sqrt()).clamp(0.0, 1.0) as f32;
+                if let Some(code) = pixel::marker(base, cover) {
+                    drawn = true;
+                    put(x, code, line);
+                }
+            }
+            if ilo <= ihi {
+                drawn = true;
+                if hides && ihi >= b[0] && ilo <= b[2] {
+                    for x in ilo..=ihi {
+                        put(x, full, line);
+                    }
+                } else {
+                    fill_span(line, ilo, ihi, full);
+                }
+            }
+            if drawn {
+                row(y, x0, x1);
+            }
+        }
+        unhidden
+    }
+
+    /// A marker at `p`; returns its true projection, whether it was drawn
+    /// whole (inside the image, nothing in front of it) and its radius.
+    fn draw_marker(&self, p: Vec3, base: u8, pixels: &mut [u8]) -> Option<([f64; 2], bool, f64)> {
+        let (c, r, front) = self.marker_at(p)?;
+        let inside = c[0] - r >= 0.0
             && c[1] - r >= 0.0
             && c[0] + r <= SIDE as f64
             && c[1] + r <= SIDE as f64;
-        let x0 = floor(c[0] - r - 1.0).max(0) as usize;
-        let y0 = floor(c[1] - r - 1.0).max(0) as usize;
-        let x1 = (ceil(c[0] + r + 1.0) as isize).min(SIDE as isize - 1);
-        let y1 = (ceil(c[1] + r + 1.0) as isize).min(SIDE as isize - 1);
-        if x1 < 0 || y1 < 0 {
-            return Some((c, false, r));
+        let unhidden = self.paint_marker(c, r, front, base, pixels, |_, _, _| {});
+        Some((c, inside && unhidden, r))
+    }
+
+    /// The projected centre, radius (pixels) and front depth of a marker at
+    /// `p`; `None` behind the camera.
+    pub(crate) fn marker_at(&self, p: Vec3) -> Option<([f64; 2], f64, f64)> {
+        let c = self.camera.project_point_unbounded(p)?;
+        let depth = self.camera.depth_m(p);
+        let r = self.camera.spec().focal_px[0] * self.marker_radius_m / depth;
+        Some((c, r, depth - self.marker_radius_m))
+    }
+}
+
+/// The pixel box `[x0, y0, x1, y1]` (inclusive) a marker of radius `r` at
+/// `c` may touch; `None` when it lies wholly above or left of the image.
+pub(crate) fn marker_box(c: [f64; 2], r: f64) -> Option<[usize; 4]> {
+    let x0 = floor(c[0] - r - 1.0).max(0) as usize;
+    let y0 = floor(c[1] - r - 1.0).max(0) as usize;
+    let x1 = (ceil(c[0] + r + 1.0) as isize).min(SIDE as isize - 1);
+    let y1 = (ceil(c[1] + r + 1.0) as isize).min(SIDE as isize - 1);
+    if x1 < 0 || y1 < 0 {
+        return None;
+    }
+    Some([x0, y0, x1 as usize, y1 as usize])
+}
+
+/// The run of `x` in `x0..=x1` where `inside(x)` holds, for a predicate
+/// that holds on one run about `cx` if anywhere (it is a bound on the
+/// distance from `cx`): `w2` is the run's squared half-width, a guess that
+/// the predicate then corrects by a pixel or two.
+#[inline]
+fn run(
+    x0: usize,
+    x1: usize,
+    cx: f64,
+    w2: f64,
+    inside: impl Fn(usize) -> bool,
+) -> Option<(usize, usize)> {
+    if x0 > x1 {
+        return None;
+    }
+    let clamp = |v: f64| (floor(v).max(x0 as i64) as usize).min(x1);
+    // The pixel nearest the centre: if it is out, all are.
+    let m = clamp(cx);
+    if !inside(m) {
+        return None;
+    }
+    let w = if w2 > 0.0 { w2.sqrt() } else { 0.0 };
+    let mut lo = clamp(cx - w).min(m);
+    if inside(lo) {
+        while lo > x0 && inside(lo - 1) {
+            lo -= 1;
         }
-        let (inner, outer) = ((r - 0.5).max(0.0).powi(2), (r + 0.5).powi(2));
-        let full = pixel::marker(base, 1.0).expect("full coverage shows");
-        for y in y0..=y1 as usize {
-            let dy = y as f64 + 0.5 - c[1];
-            let mut drawn = false;
-            for x in x0..=x1 as usize {
-                let dx = x as f64 + 0.5 - c[0];
-                let d2 = dx * dx + dy * dy;
-                let code = if d2 <= inner {
-                    full
-                } else if d2 >= outer {
-                    continue;
-                } else {
-                    let cover = (r + 0.5 - d2.sqrt()).clamp(0.0, 1.0) as f32;
-                    match pixel::marker(base, cover) {
-                        Some(code) => code,
-                        None => continue,
-                    }
-                };
-                drawn = true;
-                let i = y * SIDE + x;
-                if self.in_obstacle_box(x, y) && (self.obstacle_depth[i] as f64) < front {
-                    whole = false;
-                    continue;
+    } else {
+        while !inside(lo) {
+            lo += 1;
+        }
+    }
+    let mut hi = clamp(cx + w).max(m);
+    if inside(hi) {
+        while hi < x1 && inside(hi + 1) {
+            hi += 1;
+        }
+    } else {
+        while !inside(hi) {
+            hi -= 1;
+        }
+    }
+    Some((lo, hi))
+}
+
+/// One link's stadium in the image, as [`Renderer::capsule`] finds it.
+#[derive(Clone, Copy)]
+pub(crate) struct Capsule {
+    pub pa: [f64; 2],
+    pub pb: [f64; 2],
+    pub da: f64,
+    pub db: f64,
+    pub r: f64,
+    pub r_m: f64,
+    pub ux: f64,
+    pub uy: f64,
+    pub len: f64,
+    slab_a: Option<(f64, f64)>,
+    slab_b: Option<(f64, f64)>,
+    /// The rows it may cover, `y_lo..=y_hi`.
+    pub y_lo: usize,
+    pub y_hi: usize,
+}
+
+impl Capsule {
+    /// The pixels `x0..=x1` of row `y` it covers (clipped to the image).
+    #[inline]
+    pub fn span(&self, y: usize) -> Option<(usize, usize)> {
+        let (pa, pb, r) = (self.pa, self.pb, self.r);
+        let yc = y as f64 + 0.5;
+        let ey = yc - pa[1];
+        let (mut blo, mut bhi) = (f64::NEG_INFINITY, f64::INFINITY);
+        match self.slab_a {
+            Some((q, l)) => {
+                let t0 = -ey * q;
+                let t1 = l + t0;
+                blo = fmax(blo, fmin(t0, t1));
+                bhi = fmin(bhi, fmax(t0, t1));
+            }
+            // ux = 0: the condition does not depend on x.
+            None => {
+                let c = ey * self.uy;
+                if !(0.0..=self.len).contains(&c) {
+                    blo = f64::INFINITY;
                 }
-                pixels[i] = code;
-            }
-            if drawn {
-                dirty.mark(y, x0, x1 as usize);
             }
         }
-        Some((c, whole, r))
+        match self.slab_b {
+            Some((q, rr)) => {
+                let c = ey * q;
+                let (t0, t1) = (c - rr, c + rr);
+                blo = fmax(blo, fmin(t0, t1));
+                bhi = fmin(bhi, fmax(t0, t1));
+            }
+            None => {
+                if (ey * self.ux).abs() > r {
+                    blo = f64::INFINITY;
+                }
+            }
+        }
+        let (mut lo, mut hi) = if blo <= bhi {
+            (blo + pa[0], bhi + pa[0])
+        } else {
+            (f64::INFINITY, f64::NEG_INFINITY)
+        };
+        // The end caps, only on the rows they reach.
+        for p in [pa, pb] {
+            let e = yc - p[1];
+            if e.abs() <= r {
+                let s = (r * r - e * e).sqrt();
+                lo = fmin(lo, p[0] - s);
+                hi = fmax(hi, p[0] + s);
+            }
+        }
+        if lo > hi {
+            return None;
+        }
+        let x0 = ceil(lo - 0.5).max(0) as usize;
+        let x1 = (floor(hi - 0.5) as isize).min(SIDE as isize - 1);
+        if x1 < x0 as isize {
+            return None;
+        }
+        Some((x0, x1 as usize))
+    }
+
+    /// The line along row `y` whose value at pixel `x` is `t0 + (x + ½)·k`,
+    /// the clamped position along the link that [`Capsule::visible`] uses.
+    #[inline]
+    pub fn depth_line(&self, y: usize) -> (f64, f64) {
+        let ey = y as f64 + 0.5 - self.pa[1];
+        if self.len > 1e-9 {
+            (
+                (-self.pa[0] * self.ux + ey * self.uy) / self.len,
+                self.ux / self.len,
+            )
+        } else {
+            (0.0, 0.0)
+        }
+    }
+
+    /// Whether the link is in front of an obstacle at depth `obstacle` at
+    /// pixel `x` of the row `depth_line` was made for.
+    #[inline]
+    pub fn visible(&self, t0: f64, k: f64, x: usize, obstacle: f32) -> bool {
+        let t = (t0 + (x as f64 + 0.5) * k).clamp(0.0, 1.0);
+        let d = self.da + t * (self.db - self.da) - self.r_m;
+        (obstacle as f64) >= d
     }
 }

@@ -1,0 +1,646 @@
+//! Band rendering: a frame drawn into a buffer that still holds an earlier
+//! frame, touching only what differs.
+//!
+//! A frame is three layers: the static one (the obstacles and the goal
+//! marker, which move only when the goal does), the arm's silhouette over
+//! it, and the end-effector marker on top. Per buffer a [`Record`] keeps,
+//! row by row, the silhouette's extent and the end-effector marker's box
+//! drawn there last. The next frame in that buffer then writes, row by row:
+//!
+//! - where the silhouette is one run in both frames and nothing else is in
+//!   the row, only the band between the old run's ends and the new one's
+//!   (between two cycles the arm moves a pixel or so);
+//! - elsewhere (a row with a marker, an obstacle or the goal, or a
+//!   silhouette in pieces), the row's old drawing restored from the static
+//!   layer and the new one drawn, with the depth tests of
+//!   [`Renderer::render`].
+//!
+//! A link whose image is unchanged keeps its spans from the last frame, and
+//! a buffer that already holds the frame asked for is not touched at all.
+//! The result is bit for bit [`Renderer::render`]'s (tested on long random
+//! paths, with jumps, goal changes and buffers in any order).
+
+use crate::{fill_span, marker_box, Capsule, Renderer, SIDE};
+use vm_cell::MAX_JOINTS;
+use vm_msgs::{pixel, FrameTruth};
+use vm_world::Vec3;
+
+/// An empty run.
+const NONE: (u16, u16) = (u16::MAX, 0);
+
+/// What one row of a buffer holds beyond the static layer.
+#[derive(Clone, Copy)]
+struct Row {
+    /// Each link's run (empty where it has none): the silhouette is
+    /// their union.
+    links: [(u16, u16); MAX_JOINTS],
+    /// The end-effector marker's box columns, if it drew in this row.
+    ee: (u16, u16),
+}
+
+const EMPTY_ROW: Row = Row {
+    links: [NONE; MAX_JOINTS],
+    ee: NONE,
+};
+
+/// Which frame a buffer holds: the generation of each link's spans, the
+/// end-effector marker's centre and depth, and the static layer's version.
+#[derive(Clone, Copy, PartialEq)]
+struct FrameKey {
+    links: [u32; MAX_JOINTS],
+    ee: [u64; 3],
+    layer: u64,
+}
+
+/// What one frame buffer holds.
+struct Record {
+    addr: usize,
+    valid: bool,
+    key: FrameKey,
+    truth: FrameTruth,
+    /// Rows `y0..y1` may hold more than the static layer.
+    rows_used: (usize, usize),
+    /// The goal marker's box in the static layer the buffer was drawn on.
+    goal_box: Option<[usize; 4]>,
+    rows: Vec<Row>,
+}
+
+/// One link's spans in the current frame.
+struct Link {
+    /// The link's end points, bit for bit: unchanged means the same
+    /// spans.
+    key: [u64; 6],
+    generation: u32,
+    capsule: Option<Capsule>,
+    /// The rows `.0...1` where [`BandRenderer::spans`] holds its runs.
+    rows: (usize, usize),
+}
+
+/// The goal marker as the static layer holds it.
+#[derive(Clone, Copy)]
+struct Goal {
+    key: Option<[u64; 3]>,
+    uv: [f64; 2],
+    whole: bool,
+    r: f64,
+    drawn: bool,
+    /// Its box, if it touches the image.
+    bbox: Option<[usize; 4]>,
+}
+
+/// A [`Renderer`] that draws into reused buffers by the band that changed.
+pub struct BandRenderer {
+    full: Renderer,
+    /// The obstacles and the goal marker.
+    layer: Vec<u8>,
+    layer_version: u64,
+    goal: Goal,
+    /// Per row, the columns `.0..=.1` where the static layer is not
+    /// background (the obstacles' box, the goal marker's box): there a
+    /// link is drawn pixel by pixel.
+    special: Vec<(u16, u16)>,
+    /// Per row, the nearest and farthest obstacle depth seen in it
+    /// (`(inf, -inf)` where none is).
+    obstacle_rows: Vec<(f32, f32)>,
+    links: Vec<Link>,
+    /// `spans[y * MAX_JOINTS + i]`: link `i`'s run on row `y` (one row's
+    /// runs side by side).
+    spans: Vec<(u16, u16)>,
+    records: Vec<Record>,
+    next: usize,
+    /// Buffers drawn into whole (first seen, or forgotten).
+    pub fresh_buffers: u64,
+}
+
+impl BandRenderer {
+    /// A band renderer over `full`, remembering up to `buffers` frame
+    /// buffers (a publisher's pool; more are drawn whole when first seen).
+    pub fn new(full: Renderer, buffers: usize) -> Self {
+        let layer = full.background.clone();
+        let obstacle_rows = full
+            .obstacle_depth
+            .chunks_exact(SIDE)
+            .map(|row| {
+                row.iter()
+                    .filter(|d| d.is_finite())
+                    .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &d| {
+                        (lo.min(d), hi.max(d))
+                    })
+            })
+            .collect();
+        let mut s = Self {
+            obstacle_rows,
+            full,
+            layer,
+            layer_version: 0,
+            goal: Goal {
+                key: None,
+                uv: [f64::NAN; 2],
+                whole: false,
+                r: 0.0,
+                drawn: false,
+                bbox: None,
+            },
+            special: vec![NONE; SIDE],
+            links: (0..MAX_JOINTS)
+                .map(|_| Link {
+                    key: [u64::MAX; 6],
+                    generation: 0,
+                    capsule: None,
+                    rows: (0, 0),
+                })
+                .collect(),
+            spans: vec![NONE; SIDE * MAX_JOINTS],
+            records: (0..buffers.max(1))
+                .map(|_| Record {
+                    addr: 0,
+                    valid: false,
+                    key: FrameKey {
+                        links: [0; MAX_JOINTS],
+                        ee: [0; 3],
+                        layer: 0,
+                    },
+                    truth: NO_TRUTH,
+                    rows_used: (0, 0),
+                    goal_box: None,
+                    rows: vec![EMPTY_ROW; SIDE],
+                })
+                .collect(),
+            next: 0,
+            fresh_buffers: 0,
+        };
+        s.update_special();
+        s
+    }
+
+    /// The renderer it draws as.
+    pub fn renderer(&self) -> &Renderer {
+        &self.full
+    }
+
+    /// Renders as [`Renderer::render`] does into `pixels`, a buffer that
+    /// holds whatever this renderer last drew into it (or anything, the
+    /// first time it is seen).
+    pub fn render(
+        &mut self,
+        joint_rad: &[f64],
+        goal_m: Option<Vec3>,
+        pixels: &mut [u8],
+    ) -> FrameTruth {
+        let pixels = &mut pixels[..SIDE * SIDE];
+        self.set_goal(goal_m);
+        let full = &self.full;
+        let n = full.arm.n_joints();
+        let mut pts = [Vec3::ZERO; MAX_JOINTS + 1];
+        full.arm.forward_kinematics(&joint_rad[..n], &mut pts);
+        let mut key = FrameKey {
+            links: [0; MAX_JOINTS],
+            ee: [u64::MAX; 3],
+            layer: self.layer_version,
+        };
+        // The links' spans, recomputed only for those whose image moved.
+        let mut arm_rows = (SIDE, 0usize);
+        for i in 0..n {
+            let r = full.arm.spec().joints[i].link_radius_m;
+            let (a, b) = (pts[i], pts[i + 1]);
+            let k = [a.x, a.y, a.z, b.x, b.y, b.z].map(f64::to_bits);
+            let link = &mut self.links[i];
+            if link.key != k {
+                link.key = k;
+                link.generation = link.generation.wrapping_add(1);
+                for y in link.rows.0..link.rows.1 {
+                    self.spans[y * MAX_JOINTS + i] = NONE;
+                }
+                link.capsule = full.capsule(a, b, r);
+                link.rows = (0, 0);
+                if let Some(c) = &link.capsule {
+                    if c.y_lo <= c.y_hi {
+                        link.rows = (c.y_lo, c.y_hi + 1);
+                    }
+                    for y in link.rows.0..link.rows.1 {
+                        self.spans[y * MAX_JOINTS + i] = match c.span(y) {
+                            Some((x0, x1)) => (x0 as u16, x1 as u16),
+                            None => NONE,
+                        };
+                    }
+                }
+            }
+            key.links[i] = link.generation;
+            if link.rows.0 < link.rows.1 {
+                arm_rows = (arm_rows.0.min(link.rows.0), arm_rows.1.max(link.rows.1));
+            }
+        }
+        let ee = full.marker_at(pts[n]);
+        let ee_box = ee
+            .and_then(|(c, r, _)| marker_box(c, r))
+            .filter(|b| b[0] <= b[2] && b[1] <= b[3]);
+        if let Some((c, _, front)) = ee {
+            key.ee = [c[0].to_bits(), c[1].to_bits(), front.to_bits()];
+        }
+
+        // The buffer's record.
+        let addr = pixels.as_ptr() as usize;
+        let ri = match self.records.iter().position(|r| r.valid && r.addr == addr) {
+            Some(i) => i,
+            None => {
+                let i = self.next;
+                self.next = (self.next + 1) % self.records.len();
+                let rec = &mut self.records[i];
+                rec.addr = addr;
+                rec.valid = false;
+                i
+            }
+        };
+        let rec = &mut self.records[ri];
+        if rec.valid && rec.key == key {
+            return rec.truth;
+        }
+        if !rec.valid {
+            pixels.copy_from_slice(&self.layer);
+            self.fresh_buffers += 1;
+            rec.rows.fill(EMPTY_ROW);
+            rec.rows_used = (0, 0);
+            rec.goal_box = self.goal.bbox;
+            rec.key.layer = self.layer_version;
+            rec.valid = true;
+        }
+        // Rows whose static layer changed since the buffer was drawn: the
+        // old goal's box and the new one's are restored whole.
+        let relayer = rec.key.layer != self.layer_version;
+        let boxes = if relayer {
+            [rec.goal_box, self.goal.bbox]
+        } else {
+            [None, None]
+        };
+        let mut y0 = rec.rows_used.0.min(arm_rows.0);
+        let mut y1 = rec.rows_used.1.max(arm_rows.1);
+        for b in boxes.iter().flatten().chain(ee_box.iter()) {
+            y0 = y0.min(b[1]);
+            y1 = y1.max(b[3] + 1);
+        }
+        // Each box as the rows it spans and its columns, an empty run where
+        // there is none.
+        let rows_cols = |b: &Option<[usize; 4]>| match b {
+            Some(b) => (b[1], b[3], (b[0] as u16, b[2] as u16)),
+            None => (1, 0, NONE),
+        };
+        let (ee_b, old_b, new_b) = (
+            rows_cols(&ee_box),
+            rows_cols(&boxes[0]),
+            rows_cols(&boxes[1]),
+        );
+        let cols = |b: &(usize, usize, (u16, u16)), y: usize| {
+            if y >= b.0 && y <= b.1 {
+                b.2
+            } else {
+                NONE
+            }
+        };
+        let mut used = (SIDE, 0usize);
+        for y in y0..y1 {
+            let row_spans = &self.spans[y * MAX_JOINTS..(y + 1) * MAX_JOINTS];
+            let new_ee = cols(&ee_b, y);
+            let old = &mut rec.rows[y];
+            let extra = [cols(&old_b, y), cols(&new_b, y)];
+            let quiet = new_ee.0 > new_ee.1
+                && old.ee.0 > old.ee.1
+                && extra[0].0 > extra[0].1
+                && extra[1].0 > extra[1].1;
+            // Most rows of a slow motion: every link's run as it was (where
+            // no depth test could turn out otherwise).
+            let special = self.special[y];
+            if quiet
+                && old.links[..n] == row_spans[..n]
+                && (special.0 > special.1
+                    || row_spans[..n]
+                        .iter()
+                        .all(|r| r.0 > r.1 || r.1 < special.0 || r.0 > special.1))
+            {
+                if row_spans[..n].iter().any(|r| r.0 <= r.1) {
+                    used = (used.0.min(y), used.1.max(y + 1));
+                }
+                continue;
+            }
+            // The silhouettes as sorted runs apart, old and new.
+            let (mut a, mut b) = ([NONE; MAX_JOINTS], [NONE; MAX_JOINTS]);
+            let (mut na, mut nb) = (0, 0);
+            for (&o, &r) in old.links[..n].iter().zip(&row_spans[..n]) {
+                a[na] = o;
+                na += (o.0 <= o.1) as usize;
+                b[nb] = r;
+                nb += (r.0 <= r.1) as usize;
+            }
+            let (na, nb) = (union(&mut a[..na]), union(&mut b[..nb]));
+            let (a, b) = (&a[..na], &b[..nb]);
+            let extent = |r: &[(u16, u16)]| match r {
+                [] => NONE,
+                [first, .., last] => (first.0, last.1),
+                [one] => *one,
+            };
+            let (old_arm, new_arm) = (extent(a), extent(b));
+            let hull = (old_arm.0.min(new_arm.0), old_arm.1.max(new_arm.1));
+            let line = &mut pixels[y * SIDE..(y + 1) * SIDE];
+            let simple = quiet
+                && (hull.0 > hull.1
+                    || special.0 > special.1
+                    || hull.1 < special.0
+                    || hull.0 > special.1);
+            if simple {
+                // Only the pixels in one silhouette and not the other.
+                for &r in a {
+                    outside(r, b, |x0, x1| fill_span(line, x0, x1, pixel::BACKGROUND));
+                }
+                for &r in b {
+                    outside(r, a, |x0, x1| fill_span(line, x0, x1, pixel::ARM));
+                }
+            } else {
+                let layer = &self.layer[y * SIDE..(y + 1) * SIDE];
+                for run in [old_arm, old.ee, extra[0], extra[1]] {
+                    if run.0 <= run.1 {
+                        copy_span(line, layer, run.0 as usize, run.1 as usize);
+                    }
+                }
+                let row = RowCtx {
+                    full: &self.full,
+                    obstacle: self.obstacle_rows[y],
+                    y,
+                    special,
+                    layer,
+                };
+                for (link, &run) in self.links[..n].iter().zip(row_spans) {
+                    row.draw_link(link, run, line);
+                }
+            }
+            if !b.is_empty() || new_ee.0 <= new_ee.1 {
+                used = (used.0.min(y), used.1.max(y + 1));
+            }
+            old.links[..n].copy_from_slice(&row_spans[..n]);
+            old.ee = new_ee;
+        }
+        rec.rows_used = if used.0 < used.1 { used } else { (0, 0) };
+
+        // The end-effector marker on top, and the truth.
+        let mut truth = NO_TRUTH;
+        let g = self.goal;
+        if g.drawn {
+            truth.target_uv_px = g.uv;
+            truth.target_whole = g.whole as u32;
+        }
+        if let Some((c, r, front)) = ee {
+            let inside = c[0] - r >= 0.0
+                && c[1] - r >= 0.0
+                && c[0] + r <= SIDE as f64
+                && c[1] + r <= SIDE as f64;
+            let unhidden =
+                self.full
+                    .paint_marker(c, r, front, pixel::END_EFFECTOR_BASE, pixels, |_, _, _| {});
+            truth.end_effector_uv_px = c;
+            truth.end_effector_whole = (inside && unhidden) as u32;
+            if g.drawn {
+                let t = g.uv;
+                if (c[0] - t[0]).hypot(c[1] - t[1]) < r + g.r + 1.0 {
+                    truth.target_whole = 0;
+                }
+            }
+        }
+        rec.key = key;
+        rec.truth = truth;
+        rec.goal_box = self.goal.bbox;
+        truth
+    }
+
+    /// Redraws the static layer if the goal moved (or came or went).
+    fn set_goal(&mut self, goal_m: Option<Vec3>) {
+        let key = goal_m.map(|g| [g.x, g.y, g.z].map(f64::to_bits));
+        if key == self.goal.key {
+            return;
+        }
+        let old = self.goal.bbox;
+        if let Some(b) = old {
+            for y in b[1]..=b[3] {
+                let (a, e) = (y * SIDE + b[0], y * SIDE + b[2] + 1);
+                self.layer[a..e].copy_from_slice(&self.full.background[a..e]);
+            }
+        }
+        self.goal = Goal {
+            key,
+            uv: [f64::NAN; 2],
+            whole: false,
+            r: 0.0,
+            drawn: false,
+            bbox: None,
+        };
+        if let Some(g) = goal_m {
+            if let Some((c, r, front)) = self.full.marker_at(g) {
+                let inside = c[0] - r >= 0.0
+                    && c[1] - r >= 0.0
+                    && c[0] + r <= SIDE as f64
+                    && c[1] + r <= SIDE as f64;
+                let unhidden = self.full.paint_marker(
+                    c,
+                    r,
+                    front,
+                    pixel::TARGET_BASE,
+                    &mut self.layer,
+                    |_, _, _| {},
+                );
+                self.goal = Goal {
+                    key,
+                    uv: c,
+                    whole: inside && unhidden,
+                    r,
+                    drawn: true,
+                    bbox: marker_box(c, r).filter(|b| b[0] <= b[2] && b[1] <= b[3]),
+                };
+            }
+        }
+        self.layer_version += 1;
+        self.update_special();
+    }
+
+    /// The special columns of every row (the obstacles' box and the goal's).
+    fn update_special(&mut self) {
+        let ob = self.full.obstacle_box;
+        let gb = self.goal.bbox;
+        for (y, s) in self.special.iter_mut().enumerate() {
+            let mut v = NONE;
+            if ob[0] <= ob[2] && y >= ob[1] && y <= ob[3] {
+                v = (ob[0] as u16, ob[2] as u16);
+            }
+            if let Some(b) = gb {
+                if y >= b[1] && y <= b[3] {
+                    v = (v.0.min(b[0] as u16), v.1.max(b[2] as u16));
+                }
+            }
+            *s = v;
+        }
+    }
+}
+
+const NO_TRUTH: FrameTruth = FrameTruth {
+    end_effector_uv_px: [f64::NAN; 2],
+    target_uv_px: [f64::NAN; 2],
+    end_effector_whole: 0,
+    target_whole: 0,
+};
+
+/// Sorts `runs` and merges those that overlap or touch, in place; returns
+/// how many are left.
+#[inline]
+fn union(runs: &mut [(u16, u16)]) -> usize {
+    if runs.len() < 2 {
+        return runs.len();
+    }
+    for i in 1..runs.len() {
+        let mut j = i;
+        while j > 0 && runs[j - 1].0 > runs[j].0 {
+            runs.swap(j - 1, j);
+            j -= 1;
+        }
+    }
+    let mut k = 0;
+    for i in 1..runs.len() {
+        if runs[i].0 <= runs[k].1.saturating_add(1) {
+            runs[k].1 = runs[k].1.max(runs[i].1);
+        } else {
+            k += 1;
+            runs[k] = runs[i];
+        }
+    }
+    k + 1
+}
+
+/// Calls `fill(x0, x1)` for each piece of `run` that none of `others`
+/// (sorted, apart) covers.
+#[inline]
+fn outside(run: (u16, u16), others: &[(u16, u16)], mut fill: impl FnMut(usize, usize)) {
+    let (mut x, end) = (run.0 as usize, run.1 as usize);
+    for &(o0, o1) in others {
+        let (o0, o1) = (o0 as usize, o1 as usize);
+        if o1 < x {
+            continue;
+        }
+        if o0 > end {
+            break;
+        }
+        if o0 > x {
+            fill(x, o0 - 1);
+        }
+        x = o1 + 1;
+        if x > end {
+            return;
+        }
+    }
+    fill(x, end);
+}
+
+/// What drawing a link on one row needs.
+#[derive(Clone, Copy)]
+struct RowCtx<'a> {
+    full: &'a Renderer,
+    /// The row's nearest and farthest obstacle depth.
+    obstacle: (f32, f32),
+    y: usize,
+    special: (u16, u16),
+    /// The row of the static layer.
+    layer: &'a [u8],
+}
+
+impl RowCtx<'_> {
+    #[inline]
+    fn draw_link(&self, link: &Link, run: (u16, u16), line: &mut [u8]) {
+        draw_link(self, link, run, line)
+    }
+}
+
+/// Draws one link's run on row `y` over the static layer: filled outside
+/// the row's special columns, pixel by pixel (the goal marker stays in
+/// front, an obstacle hides the link where it is nearer) inside them.
+#[inline]
+fn draw_link(row: &RowCtx, link: &Link, run: (u16, u16), line: &mut [u8]) {
+    let RowCtx {
+        full,
+        obstacle: (omin, omax),
+        y,
+        special,
+        layer,
+    } = *row;
+    let Some(c) = &link.capsule else { return };
+    if run.0 > run.1 {
+        return;
+    }
+    let (x0, x1) = (run.0 as usize, run.1 as usize);
+    let (s0, s1) = (special.0 as usize, special.1 as usize);
+    if special.0 > special.1 || x1 < s0 || x0 > s1 {
+        fill_span(line, x0, x1, pixel::ARM);
+        return;
+    }
+    let (p0, p1) = (x0.max(s0), x1.min(s1));
+    if x0 < p0 {
+        fill_span(line, x0, p0 - 1, pixel::ARM);
+    }
+    if p1 < x1 {
+        fill_span(line, p1 + 1, x1, pixel::ARM);
+    }
+    // The link's depth along the run lies between its ends' depths: where
+    // every obstacle pixel of the row is farther than the link's far end,
+    // or nearer than its near end, the depth test's outcome is known and
+    // the run is a byte select (bit for bit the per-pixel test: the margin
+    // is far above the rounding of the interpolated depth).
+    const MARGIN_M: f64 = 1e-9;
+    let (near, far) = (c.da.min(c.db) - c.r_m, c.da.max(c.db) - c.r_m);
+    let (line, layer) = (&mut line[p0..=p1], &layer[p0..=p1]);
+    if omin as f64 >= far + MARGIN_M {
+        // In front of every obstacle: the arm wherever the goal is not.
+        for (px, &l) in line.iter_mut().zip(layer) {
+            *px = if l < pixel::TARGET_BASE {
+                pixel::ARM
+            } else {
+                *px
+            };
+        }
+        return;
+    }
+    if (omax as f64) < near - MARGIN_M {
+        // Behind every obstacle: the arm only on the background.
+        for (px, &l) in line.iter_mut().zip(layer) {
+            *px = if l == pixel::BACKGROUND {
+                pixel::ARM
+            } else {
+                *px
+            };
+        }
+        return;
+    }
+    let depth_row = &full.obstacle_depth[y * SIDE + p0..=y * SIDE + p1];
+    let (t0, k) = c.depth_line(y);
+    for (i, (px, &l)) in line.iter_mut().zip(layer).enumerate() {
+        if l < pixel::TARGET_BASE && c.visible(t0, k, p0 + i, depth_row[i]) {
+            *px = pixel::ARM;
+        }
+    }
+}
+
+/// Copies `src[x0..=x1]` into `dst`, eight bytes per move.
+#[inline]
+fn copy_span(dst: &mut [u8], src: &[u8], x0: usize, x1: usize) {
+    let (d, s) = (&mut dst[x0..=x1], &src[x0..=x1]);
+    let n = d.len();
+    if n < 8 {
+        if n >= 4 {
+            d[..4].copy_from_slice(&s[..4]);
+            d[n - 4..].copy_from_slice(&s[n - 4..]);
+        } else {
+            for (a, b) in d.iter_mut().zip(s) {
+                *a = *b;
+            }
+        }
+        return;
+    }
+    let mut i = 0;
+    while i + 8 <= n {
+        d[i..i + 8].copy_from_slice(&s[i..i + 8]);
+        i += 8;
+    }
+    d[n - 8..].copy_from_slice(&s[n - 8..]);
+}
