@@ -1,10 +1,22 @@
-//! Times the tracker's step on rendered frames and measures its centroid
-//! error: `cargo run --release -p tracker --example track_bench`.
+//! Times the tracker's step on rendered frames of a moving arm and measures
+//! its centroid error, beside the machine's floor for one frame:
+//! `cargo run --release -p tracker --example track_bench [-- --json OUT]`.
 use std::time::Instant;
+use vm_bench::{machine, FrameFloors, Summary};
 use vm_world::{Arm, Camera, Scene, Vec3};
 
 fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let json_out = args
+        .iter()
+        .position(|a| a == "--json")
+        .and_then(|i| args.get(i + 1).cloned());
     let cfg = vm_sim::Config::load("config/default.toml").expect("config");
+    let m = machine();
+    let floors = FrameFloors::measure(2000);
+    println!("machine: {m}");
+    println!("{}", floors.line());
+    let mut rows = Vec::new();
     let arm = Arm::new(cfg.arm.clone());
     let scene = Scene::new(cfg.obstacles.clone());
     let params = tracker::TrackParams {
@@ -33,17 +45,42 @@ fn main() {
                 errs.push((uv[0] - e[0]).hypot(uv[1] - e[1]));
             }
         }
-        times.sort_by(f64::total_cmp);
+        let t = Summary::of(&mut times);
         let mean = errs.iter().sum::<f64>() / errs.len().max(1) as f64;
         let max = errs.iter().copied().fold(0.0, f64::max);
         println!(
-            "camera {}: find p50 {:.2} µs p99 {:.2} µs; end-effector error mean {:.4} px max {:.4} px over {}",
+            "camera {}: find p50 {:.2} µs p99 {:.2} µs ({:.2}× the SIMD-scan floor); end-effector error mean {:.4} px max {:.4} px over {}",
             k + 1,
-            times[1000],
-            times[1980],
+            t.p50,
+            t.p99,
+            t.p50 / floors.scan_us,
             mean,
             max,
             errs.len()
         );
+        rows.push(format!(
+            "{{\"camera\": {}, \"find\": {}, \"find_over_scan\": {:.3}, \"error_mean_px\": {:.5}, \"error_max_px\": {:.5}, \"frames_measured\": {}}}",
+            k + 1,
+            t.json(),
+            t.p50 / floors.scan_us,
+            mean,
+            max,
+            errs.len()
+        ));
+    }
+    let json = format!(
+        "{{\"bench\": \"track\", \"machine\": {}, \"floors\": {}, \"cameras\": [{}]}}\n",
+        m.json(),
+        floors.json(),
+        rows.join(", ")
+    );
+    match json_out {
+        Some(p) => {
+            if let Err(e) = std::fs::write(&p, &json) {
+                eprintln!("track_bench: {p}: {e}");
+                std::process::exit(1);
+            }
+        }
+        None => print!("{json}"),
     }
 }

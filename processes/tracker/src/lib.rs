@@ -180,6 +180,45 @@ impl Acc {
         }
     }
 
+    /// [`Acc::add`] and [`Acc::check_cut`] for the fully covered pixels
+    /// `x0..=x1` of row `y`, all of code `code`: the sums in closed form,
+    /// and the neighbours looked at pixel by pixel only if any of them
+    /// hides the marker (as they then are noted, in the same order).
+    #[inline]
+    fn add_full_run(&mut self, pixels: &[u8], y: usize, x0: usize, x1: usize, code: u8) {
+        let (a, b, yy) = (x0 as u64, x1 as u64, y as u64);
+        let n = b - a + 1;
+        // Σx and Σx² over a..=b, from the sums over 0..=k.
+        let s1 = |k: u64| k * (k + 1) / 2;
+        let s2 = |k: u64| k * (k + 1) * (2 * k + 1) / 6;
+        let (sx, sxx) = if a == 0 {
+            (s1(b), s2(b))
+        } else {
+            (s1(b) - s1(a - 1), s2(b) - s2(a - 1))
+        };
+        let c = pixel::COVERAGE_LEVELS as u64;
+        self.w += c * n;
+        self.x += c * sx;
+        self.y += c * yy * n;
+        self.xx += c * sxx;
+        self.yy += c * yy * yy * n;
+        let at_border = x0 == 0 || y == 0 || x1 == SIDE - 1 || y == SIDE - 1;
+        self.border |= at_border;
+        let target = code >= pixel::TARGET_BASE;
+        let clear = !at_border
+            && !any_hides(&pixels[(y - 1) * SIDE + x0..=(y - 1) * SIDE + x1], target)
+            && !any_hides(&pixels[(y + 1) * SIDE + x0..=(y + 1) * SIDE + x1], target)
+            && !any_hides(
+                &[pixels[y * SIDE + x0 - 1], pixels[y * SIDE + x1 + 1]],
+                target,
+            );
+        if !clear {
+            for x in x0..=x1 {
+                self.check_cut(pixels, y * SIDE + x, code);
+            }
+        }
+    }
+
     /// Notes the 4-neighbours of the fully covered pixel at `i` that hide
     /// the marker (an obstacle; for the target, the end-effector marker).
     #[inline]
@@ -398,11 +437,43 @@ fn scan_row(pixels: &[u8], y: usize, x0: usize, x1: usize, acc: &mut [Acc; 2]) {
         let code = row[x];
         if code >= pixel::END_EFFECTOR_BASE {
             let a = &mut acc[kind(code)];
+            if code & 0x3f == 0x3f {
+                // A run of fully covered pixels: summed in closed form.
+                let mut end = x;
+                while end < x1 && row[end + 1] == code {
+                    end += 1;
+                }
+                a.add_full_run(pixels, y, x, end, code);
+                x = end + 1;
+                continue;
+            }
             a.add(x, y, code);
-            a.check_cut(pixels, y * SIDE + x, code);
         }
         x += 1;
     }
+}
+
+/// Whether any byte of `bytes` is a code that hides a marker (an obstacle;
+/// for the target also the end-effector marker), eight at a time.
+#[inline]
+fn any_hides(bytes: &[u8], target: bool) -> bool {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    let has_zero = |v: u64| v.wrapping_sub(ONES) & !v & TOP_BITS != 0;
+    let test = |v: u64| {
+        has_zero(v ^ (ONES * pixel::OBSTACLE as u64))
+            || (target && has_zero((v & (ONES * 0xc0)) ^ (ONES * pixel::END_EFFECTOR_BASE as u64)))
+    };
+    let mut chunks = bytes.chunks_exact(8);
+    for c in &mut chunks {
+        if test(u64::from_ne_bytes(c.try_into().expect("8 bytes"))) {
+            return true;
+        }
+    }
+    let rest = chunks.remainder();
+    let mut w = [0xffu8; 8];
+    w[..rest.len()].copy_from_slice(rest);
+    // 0xff pads: not an obstacle, and its top bits are 11, not 10.
+    test(u64::from_ne_bytes(w))
 }
 
 impl MarkerTracker {
@@ -638,5 +709,124 @@ mod rim_tests {
         }
         // Too few pixels: a tiny disc.
         assert!(disc([100.3, 80.6], 1.2, |_, _| false).fit().is_none());
+    }
+}
+
+#[cfg(test)]
+mod run_tests {
+    use super::*;
+    use vm_world::{Arm, Camera, Scene, Vec3};
+
+    /// [`scan_row`] as it was before runs: every marker pixel on its own.
+    fn scan_row_per_pixel(pixels: &[u8], y: usize, x0: usize, x1: usize, acc: &mut [Acc; 2]) {
+        for x in x0..=x1 {
+            let code = pixels[y * SIDE + x];
+            if code >= pixel::END_EFFECTOR_BASE {
+                let a = &mut acc[kind(code)];
+                a.add(x, y, code);
+                a.check_cut(pixels, y * SIDE + x, code);
+            }
+        }
+    }
+
+    fn same(a: &Acc, b: &Acc) -> bool {
+        (
+            a.w,
+            a.x,
+            a.y,
+            a.xx,
+            a.yy,
+            a.border,
+            a.edges,
+            a.obstacle_edge,
+        ) == (
+            b.w,
+            b.x,
+            b.y,
+            b.xx,
+            b.yy,
+            b.border,
+            b.edges,
+            b.obstacle_edge,
+        ) && a.edge[..a.edges] == b.edge[..b.edges]
+            && a.rim.origin == b.rim.origin
+            && a.rim.n.to_bits() == b.rim.n.to_bits()
+            && a.rim.zz.map(f64::to_bits) == b.rim.zz.map(f64::to_bits)
+            && a.rim.zt.map(f64::to_bits) == b.rim.zt.map(f64::to_bits)
+            && a.rim.tt.to_bits() == b.rim.tt.to_bits()
+    }
+
+    /// Windows of rendered frames (markers whole, cut by obstacles, by each
+    /// other and by the image border) sum to the same bits with runs.
+    #[test]
+    fn runs_of_fully_covered_pixels_sum_as_pixel_by_pixel() {
+        let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/");
+        let mut s: u64 = 7;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut windows, mut cut, mut edged) = (0, 0, 0);
+        for cell in ["default.toml", "cells/two-obstacles.toml"] {
+            let cfg = vm_sim::Config::load(format!("{root}{cell}")).expect("config");
+            let arm = Arm::new(cfg.arm.clone());
+            let scene = Scene::new(cfg.obstacles.clone());
+            let n = cfg.arm.joints.len();
+            let obstacle = scene.obstacles()[0].center_m;
+            for k in 0..3 {
+                let r = vm_render::Renderer::new(
+                    Camera::new(cfg.cameras[k].clone()),
+                    arm.clone(),
+                    &scene,
+                    cfg.group.marker_radius_m,
+                );
+                let mut px = vec![0u8; SIDE * SIDE];
+                for _ in 0..150 {
+                    let th: Vec<f64> = cfg
+                        .arm
+                        .joints
+                        .iter()
+                        .map(|j| j.limits_rad[0] + rnd() * (j.limits_rad[1] - j.limits_rad[0]))
+                        .collect();
+                    let ee = arm.end_effector(&th[..n]);
+                    let goal = match (rnd() * 3.0) as u32 {
+                        0 => ee + Vec3::new(0.012, 0.0, 0.006),
+                        1 => obstacle + Vec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5) * 0.25,
+                        _ => Vec3::new(0.2 + 0.4 * rnd(), -0.3 + 0.6 * rnd(), 0.4 * rnd()),
+                    };
+                    let truth = r.render(&th, Some(goal), &mut px);
+                    for c in [truth.end_effector_uv_px, truth.target_uv_px] {
+                        if !c[0].is_finite() {
+                            continue;
+                        }
+                        let x0 = (c[0] - 30.0).clamp(0.0, SIDE as f64 - 1.0) as usize;
+                        let y0 = (c[1] - 30.0).clamp(0.0, SIDE as f64 - 1.0) as usize;
+                        let x1 = ((c[0] + 30.0).max(0.0) as usize).min(SIDE - 1);
+                        let y1 = ((c[1] + 30.0).max(0.0) as usize).min(SIDE - 1);
+                        let (mut a, mut b) = ([Acc::default(); 2], [Acc::default(); 2]);
+                        for y in y0..=y1 {
+                            scan_row(&px, y, x0, x1, &mut a);
+                            scan_row_per_pixel(&px, y, x0, x1, &mut b);
+                        }
+                        for m in 0..2 {
+                            assert!(
+                                same(&a[m], &b[m]),
+                                "{cell} camera {}: marker {m} sums differ",
+                                k + 1
+                            );
+                            cut += (a[m].border) as usize;
+                            edged += (a[m].edges > 0) as usize;
+                        }
+                        windows += 1;
+                    }
+                }
+            }
+        }
+        assert!(
+            windows > 500 && cut > 5 && edged > 20,
+            "{windows} windows, {cut} at the border, {edged} with hidden edges"
+        );
     }
 }
