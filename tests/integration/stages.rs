@@ -614,3 +614,60 @@ fn a_target_the_end_effector_partly_covers_is_found_whole_at_its_centre() {
         "mean {mean:.3} px, max {max:.3} px"
     );
 }
+
+/// The servo's clearance (exact for the nearest link only) gives the same
+/// smallest clearance, bit for bit, and the same collisions as the exact
+/// one on random poses of cells with one and two obstacles, and never a
+/// link value above its exact clearance.
+#[test]
+fn bounded_link_clearances_keep_the_minimum_exact() {
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(11);
+    let (mut colliding, mut skipped) = (0, 0);
+    for cell in [
+        "default.toml",
+        "cells/two-obstacles.toml",
+        "cells/five-joint.toml",
+    ] {
+        let cfg = vm_sim::Config::load(format!("{}/../config/{cell}", env!("CARGO_MANIFEST_DIR")))
+            .unwrap();
+        let sim = vm_world::SimCell::new(
+            Arm::new(cfg.arm.clone()),
+            cfg.cameras.clone().map(Camera::new),
+            Scene::new(cfg.obstacles.clone()),
+        );
+        let n = cfg.arm.joints.len();
+        for _ in 0..3000 {
+            let th: Vec<f64> = cfg
+                .arm
+                .joints
+                .iter()
+                .map(|j| rng.random_range(j.limits_rad[0]..=j.limits_rad[1]))
+                .collect();
+            let (mut exact, mut bounded) = ([f64::INFINITY; 8], [f64::INFINITY; 8]);
+            sim.link_clearances(&th, &mut exact);
+            sim.link_clearances_bounded(&th, &mut bounded);
+            let min = |c: &[f64]| c.iter().copied().fold(f64::INFINITY, f64::min);
+            assert_eq!(
+                min(&exact[..n]).to_bits(),
+                min(&bounded[..n]).to_bits(),
+                "{cell} {th:?}"
+            );
+            let hit = |c: &[f64]| c.iter().any(|&c| c <= 0.0);
+            assert_eq!(hit(&exact[..n]), hit(&bounded[..n]), "{cell} {th:?}");
+            for i in 0..n {
+                assert!(
+                    bounded[i] <= exact[i],
+                    "{cell} link {i}: {} above {}",
+                    bounded[i],
+                    exact[i]
+                );
+                skipped += usize::from(bounded[i] != exact[i]);
+            }
+            colliding += usize::from(hit(&exact[..n]));
+        }
+    }
+    assert!(
+        colliding >= 10 && skipped > 5000,
+        "{colliding} colliding poses, {skipped} link queries skipped"
+    );
+}

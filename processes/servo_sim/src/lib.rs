@@ -1,6 +1,7 @@
 //! The servo simulator's tick, without IPC: apply this tick's command (or
 //! hold), integrate the joints, compute the ground truth the cell reports
-//! (clearance per link, collision) and fill in the `JointState`.
+//! (clearance per link, exact for the nearest and bounded for the rest;
+//! collision) and fill in the `JointState`.
 
 use vm_cell::MAX_JOINTS;
 use vm_config::GroupConfig;
@@ -116,7 +117,7 @@ impl Hardware {
         let tick = self.servo.tick(input, self.dt_s);
         let mut clearance = [f64::INFINITY; MAX_JOINTS];
         self.cell
-            .link_clearances(&tick.joint_rad[..self.n], &mut clearance);
+            .link_clearances_bounded(&tick.joint_rad[..self.n], &mut clearance);
         let collision = clearance[..self.n].iter().any(|&c| c <= 0.0);
         JointState {
             header: Header::new(vm_msgs::RunId::STANDALONE, Sender::Servo, seq, 0),

@@ -385,7 +385,10 @@ pub struct JointState {
     pub joint_rad: [f64; MAX_JOINTS],
     /// Joint velocities, rad/s.
     pub joint_velocity_radps: [f64; MAX_JOINTS],
-    /// Per-link signed clearance to the obstacles, m (negative: penetration).
+    /// Per-link signed clearance to the obstacles, m (negative:
+    /// penetration). Exact for the nearest link, so their minimum is exact;
+    /// a link farther than that may carry a cheaper lower bound, still
+    /// above the minimum.
     pub clearance_m: [f64; MAX_JOINTS],
     /// The goal marker's position, world m (for the cameras to render).
     pub goal_m: [f64; 3],

@@ -89,6 +89,61 @@ impl SimCell {
         pts
     }
 
+    /// [`Self::link_clearances`] exact only where it matters for the
+    /// smallest: the nearest link's clearance is exact (so the minimum
+    /// is), and a link whose cheap lower bound already exceeds it gets that
+    /// bound instead of parry's query, as does an obstacle of a link that
+    /// is far from it. What a servo tick needs (the minimum, and whether
+    /// any link collides) at the cost of about one parry query.
+    pub fn link_clearances_bounded(
+        &self,
+        theta_rad: &[f64],
+        clearance_m: &mut [f64; MAX_JOINTS],
+    ) -> [Vec3; MAX_JOINTS + 1] {
+        let mut pts = [Vec3::ZERO; MAX_JOINTS + 1];
+        self.arm.forward_kinematics(theta_rad, &mut pts);
+        let joints = &self.arm.spec().joints;
+        let n = joints.len();
+        let obstacles = self.scene.len();
+        // Each link's bound: the least of its obstacles' bounds.
+        let mut bound = [f64::INFINITY; MAX_JOINTS];
+        for (i, j) in joints.iter().enumerate() {
+            for k in 0..obstacles {
+                let b = self
+                    .scene
+                    .capsule_obstacle_bound_m(k, pts[i], pts[i + 1], j.link_radius_m);
+                bound[i] = bound[i].min(b);
+            }
+        }
+        // Links nearest first; stop once a bound exceeds the least exact
+        // clearance found.
+        let mut order = [0usize; MAX_JOINTS];
+        for (i, o) in order[..n].iter_mut().enumerate() {
+            *o = i;
+        }
+        order[..n].sort_unstable_by(|&x, &y| bound[x].total_cmp(&bound[y]));
+        let mut best = f64::INFINITY;
+        clearance_m[..n].copy_from_slice(&bound[..n]);
+        for &i in &order[..n] {
+            if bound[i] >= best {
+                break;
+            }
+            let (a, b, r) = (pts[i], pts[i + 1], joints[i].link_radius_m);
+            let mut c = f64::INFINITY;
+            for k in 0..obstacles {
+                let lb = self.scene.capsule_obstacle_bound_m(k, a, b, r);
+                c = c.min(if lb >= best.min(c) {
+                    lb
+                } else {
+                    self.scene.capsule_obstacle_clearance_m(k, a, b, r)
+                });
+            }
+            clearance_m[i] = c;
+            best = best.min(c);
+        }
+        pts
+    }
+
     /// Smallest link clearance of a pose, metres (0 = collision).
     pub fn min_clearance_m(&self, theta_rad: &[f64]) -> f64 {
         let mut c = [f64::INFINITY; MAX_JOINTS];

@@ -100,21 +100,60 @@ impl Scene {
     /// depth when overlapping (so a pose inside an obstacle still has a
     /// direction out of it), infinity when the scene is empty.
     pub fn capsule_clearance_m(&self, a: Vec3, b: Vec3, radius_m: Real) -> Real {
+        (0..self.shapes.len())
+            .map(|k| self.capsule_obstacle_clearance_m(k, a, b, radius_m))
+            .fold(Real::INFINITY, Real::min)
+    }
+
+    /// [`Self::capsule_clearance_m`] against obstacle `k` alone.
+    pub fn capsule_obstacle_clearance_m(&self, k: usize, a: Vec3, b: Vec3, radius_m: Real) -> Real {
+        let (pose, cuboid) = &self.shapes[k];
         let capsule = Capsule::new(a, b, radius_m);
         let id = Pose::identity();
-        self.shapes
-            .iter()
-            .map(|(pose, cuboid)| {
-                let d = query::distance(&id, &capsule, pose, cuboid)
-                    .map(|d| d.distance)
-                    .unwrap_or(0.0);
-                if d > 0.0 {
-                    return d;
-                }
-                // Penetrating (or touching): the contact query's depth.
-                penetration_dist(&id.inv_mul(pose), &capsule, cuboid).map_or(0.0, |d| d.min(0.0))
-            })
-            .fold(Real::INFINITY, Real::min)
+        let d = query::distance(&id, &capsule, pose, cuboid)
+            .map(|d| d.distance)
+            .unwrap_or(0.0);
+        if d > 0.0 {
+            return d;
+        }
+        // Penetrating (or touching): the contact query's depth.
+        penetration_dist(&id.inv_mul(pose), &capsule, cuboid).map_or(0.0, |d| d.min(0.0))
+    }
+
+    /// The number of obstacles.
+    pub fn len(&self) -> usize {
+        self.shapes.len()
+    }
+
+    /// Whether the cell has no obstacle.
+    pub fn is_empty(&self) -> bool {
+        self.shapes.is_empty()
+    }
+
+    /// A lower bound on [`Self::capsule_obstacle_clearance_m`], from a few
+    /// dozen flops: the gap between the segment's bounding box in the
+    /// obstacle's frame and the obstacle, less the radius (the segment is
+    /// outside the box, so a capsule overlapping it goes in by at most its
+    /// radius). Minus infinity where the boxes overlap: the segment may be
+    /// inside.
+    #[inline]
+    pub fn capsule_obstacle_bound_m(&self, k: usize, a: Vec3, b: Vec3, radius_m: Real) -> Real {
+        let (pose, cuboid) = &self.shapes[k];
+        let (la, lb) = (
+            pose.inverse_transform_point(a),
+            pose.inverse_transform_point(b),
+        );
+        let (lo, hi) = (la.min(lb), la.max(lb));
+        let h = cuboid.half_extents;
+        // Per axis, the gap between [lo, hi] and [-h, h].
+        let gap = (lo - h).max(-h - hi);
+        if gap.max_element() <= 0.0 {
+            return Real::NEG_INFINITY;
+        }
+        let d = gap.max(Vec3::ZERO).length() - radius_m;
+        // The bound is compared with exact distances that GJK finds to
+        // about a nanometre: leave room for that.
+        d - 1e-6
     }
 
     /// Runs the penetrating branch of [`Self::capsule_clearance_m`] on
@@ -203,6 +242,38 @@ mod tests {
             half_extents_m: Vec3::splat(0.5),
             yaw_rad: 0.0,
         }])
+    }
+
+    /// The cheap bound never exceeds parry's clearance, apart or inside.
+    #[test]
+    fn the_bound_is_below_the_clearance() {
+        use rand::{Rng, SeedableRng};
+        let s = Scene::new(vec![ObstacleSpec {
+            center_m: Vec3::new(0.4, 0.0, 0.1),
+            half_extents_m: Vec3::new(0.05, 0.08, 0.2),
+            yaw_rad: 0.3,
+        }]);
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(9);
+        let (mut inside, mut tight) = (0, 0);
+        for _ in 0..20000 {
+            let mut p = || {
+                Vec3::new(
+                    rng.random_range(0.1..0.7),
+                    rng.random_range(-0.3..0.3),
+                    rng.random_range(-0.2..0.4),
+                )
+            };
+            let (a, b, r) = (p(), p(), rng.random_range(0.0..0.05));
+            let exact = s.capsule_obstacle_clearance_m(0, a, b, r);
+            let bound = s.capsule_obstacle_bound_m(0, a, b, r);
+            assert!(bound <= exact, "{a} {b} {r}: bound {bound} above {exact}");
+            inside += usize::from(exact < 0.0);
+            tight += usize::from(bound.is_finite() && exact - bound < 0.01);
+        }
+        assert!(
+            inside > 1000 && tight > 1000,
+            "{inside} inside, {tight} within 1 cm"
+        );
     }
 
     #[test]
