@@ -40,9 +40,42 @@ impl Stats {
     }
 }
 
+/// The machine a benchmark ran on, and its floors for one frame: printed
+/// in every benchmark's JSON, since machines of one kind differ 2–5×.
+#[derive(Clone, Debug, Serialize)]
+pub struct MachineInfo {
+    /// CPU model, from `/proc/cpuinfo`.
+    pub cpu_model: String,
+    /// Cores this process may use.
+    pub cores: usize,
+    /// memset of one 512×512 frame, µs (p50).
+    pub memset_frame_us: f64,
+    /// memcpy of one frame, µs (p50).
+    pub memcpy_frame_us: f64,
+    /// An SSE2 scan of one frame for bytes with the top bit set, µs (p50).
+    pub scan_frame_us: f64,
+}
+
+impl MachineInfo {
+    /// This machine, its floors measured now (about 30 ms).
+    pub fn measure() -> Self {
+        let m = vm_bench::machine();
+        let f = vm_bench::FrameFloors::measure(2000);
+        Self {
+            cpu_model: m.cpu_model,
+            cores: m.cores,
+            memset_frame_us: f.memset_us,
+            memcpy_frame_us: f.memcpy_us,
+            scan_frame_us: f.scan_us,
+        }
+    }
+}
+
 /// The JSON report.
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchReport {
+    /// Where it ran.
+    pub machine: MachineInfo,
     /// Learning targets per training run.
     pub training_targets: usize,
     /// Neurons per map.
@@ -149,6 +182,7 @@ pub fn run(cfg: &Config, train_runs: usize, seed: u64) -> anyhow::Result<BenchRe
     let ls = Stats::of(learning);
     let bs = Stats::of(baseline);
     Ok(BenchReport {
+        machine: MachineInfo::measure(),
         training_targets: n,
         neurons: cfg.som.neurons,
         sampling_s: Stats::of(sampling),

@@ -48,6 +48,8 @@ pub struct Leg {
 pub struct GroupBench {
     /// CPU model and cores of the machine that ran it.
     pub machine: String,
+    /// The machine and its floors for one frame, measured before the legs.
+    pub floors: crate::bench::MachineInfo,
     /// The full group at the configured period.
     pub group: Leg,
     /// The bare chain at the same period.
@@ -158,6 +160,7 @@ pub fn run(
     sweep_us: &[u64],
     sweep_s: f64,
 ) -> anyhow::Result<GroupBench> {
+    let floors = crate::bench::MachineInfo::measure();
     eprintln!("full group at {period_us} µs for {duration_s} s ...");
     let group = run_once(config, maps, host, false, "random", period_us, duration_s)?;
     eprintln!("bare hop chain at {period_us} µs for {duration_s} s ...");
@@ -174,6 +177,7 @@ pub fn run(
     }
     Ok(GroupBench {
         machine: crate::cells::machine(),
+        floors,
         p50_ratio: pct(&group, "p50") / pct(&bare, "p50"),
         p99_ratio: pct(&group, "p99") / pct(&bare, "p99"),
         group,
@@ -194,6 +198,10 @@ pub fn table(b: &GroupBench) -> String {
         b.machine,
         on(&b.group),
         on(&b.bare)
+    );
+    s += &format!(
+        "floor per frame (p50): memset {:.2} µs, memcpy {:.2} µs, SIMD scan {:.2} µs\n",
+        b.floors.memset_frame_us, b.floors.memcpy_frame_us, b.floors.scan_frame_us
     );
     s += &format!(
         "{:<24}{:>12}{:>12}{:>8}\n",

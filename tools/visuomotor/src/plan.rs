@@ -57,6 +57,8 @@ pub struct SolverTiming {
 /// The planner benchmark's report.
 #[derive(Clone, Debug, Serialize)]
 pub struct PlanBench {
+    /// Where it ran.
+    pub machine: crate::bench::MachineInfo,
     /// Relative residual every solver was run to.
     pub relative_tolerance: f64,
     /// Every solver on every grid.
@@ -225,6 +227,7 @@ pub fn bench(
         }
     }
     Ok(PlanBench {
+        machine: crate::bench::MachineInfo::measure(),
         relative_tolerance: tol,
         timings,
         gauss_seidel_over_multigrid: ratios,
