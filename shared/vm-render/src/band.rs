@@ -298,7 +298,12 @@ impl BandRenderer {
         };
         let mut used = (SIDE, 0usize);
         for y in y0..y1 {
-            let row_spans = &self.spans[y * MAX_JOINTS..(y + 1) * MAX_JOINTS];
+            // All MAX_JOINTS of them (those past the arm's stay empty), so
+            // that comparing and copying a row takes no call.
+            let row_spans: &[(u16, u16); MAX_JOINTS] = (&self.spans
+                [y * MAX_JOINTS..(y + 1) * MAX_JOINTS])
+                .try_into()
+                .expect("a row of spans");
             let new_ee = cols(&ee_b, y);
             let old = &mut rec.rows[y];
             let extra = [cols(&old_b, y), cols(&new_b, y)];
@@ -310,7 +315,7 @@ impl BandRenderer {
             // no depth test could turn out otherwise).
             let special = self.special[y];
             if quiet
-                && old.links[..n] == row_spans[..n]
+                && old.links == *row_spans
                 && (special.0 > special.1
                     || row_spans[..n]
                         .iter()
@@ -374,7 +379,7 @@ impl BandRenderer {
             if !b.is_empty() || new_ee.0 <= new_ee.1 {
                 used = (used.0.min(y), used.1.max(y + 1));
             }
-            old.links[..n].copy_from_slice(&row_spans[..n]);
+            old.links = *row_spans;
             old.ee = new_ee;
         }
         rec.rows_used = if used.0 < used.1 { used } else { (0, 0) };
