@@ -567,9 +567,9 @@ impl MarkerTracker {
                 }
             }
         }
-        for m in 0..2 {
-            if !lost[m] {
-                self.lost_for[m] = 0;
+        for (lost_for, lost) in self.lost_for.iter_mut().zip(lost) {
+            if !lost {
+                *lost_for = 0;
             }
         }
         unhide_target(&mut out, &chosen);
@@ -581,8 +581,8 @@ impl MarkerTracker {
         let mut a = [Acc::default(); 2];
         scan_all(pixels, &mut a);
         let mut out = [0, 1].map(|m| a[m].sighting(self.params.partial_ratio));
-        for m in 0..2 {
-            self.last[m] = out[m].any();
+        for (last, s) in self.last.iter_mut().zip(&out) {
+            *last = s.any();
         }
         unhide_target(&mut out, &a);
         out
@@ -703,7 +703,10 @@ mod rim_tests {
         // A whole rim, and a rim with half its pixels hidden at random
         // (an arm's thin link across it): the same centre.
         let whole = disc(c, r, |_, _| false).fit().unwrap().0;
-        let striped = disc(c, r, |x, _| (x as usize) % 2 == 0).fit().unwrap().0;
+        let striped = disc(c, r, |x, _| (x as usize).is_multiple_of(2))
+            .fit()
+            .unwrap()
+            .0;
         for f in [whole, striped] {
             assert!((f[0] - c[0]).hypot(f[1] - c[1]) < 0.01, "{f:?}");
         }
