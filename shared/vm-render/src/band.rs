@@ -28,20 +28,93 @@ use vm_world::Vec3;
 /// An empty run.
 const NONE: (u16, u16) = (u16::MAX, 0);
 
+/// Words of a row's coverage mask: one bit a pixel.
+const WORDS: usize = SIDE / 64;
+
 /// What one row of a buffer holds beyond the static layer.
 #[derive(Clone, Copy)]
 struct Row {
-    /// Each link's run (empty where it has none): the silhouette is
-    /// their union.
-    links: [(u16, u16); MAX_JOINTS],
+    /// The silhouette, one bit a pixel (bit `x % 64` of word `x / 64`).
+    arm: [u64; WORDS],
     /// The end-effector marker's box columns, if it drew in this row.
     ee: (u16, u16),
 }
 
 const EMPTY_ROW: Row = Row {
-    links: [NONE; MAX_JOINTS],
+    arm: [0; WORDS],
     ee: NONE,
 };
+
+/// Sets bits `x0..=x1` of `mask`.
+#[inline]
+fn set_run(mask: &mut [u64; WORDS], x0: usize, x1: usize) {
+    let (w0, w1) = (x0 / 64, x1 / 64);
+    let lo = !0u64 << (x0 % 64);
+    let hi = !0u64 >> (63 - x1 % 64);
+    if w0 == w1 {
+        mask[w0] |= lo & hi;
+        return;
+    }
+    mask[w0] |= lo;
+    for w in &mut mask[w0 + 1..w1] {
+        *w = !0;
+    }
+    mask[w1] |= hi;
+}
+
+/// The first and last set bit of `mask` (empty if none).
+#[inline]
+fn extent(mask: &[u64; WORDS]) -> (u16, u16) {
+    let Some(first) = mask.iter().position(|&w| w != 0) else {
+        return NONE;
+    };
+    let last = WORDS - 1 - mask.iter().rev().position(|&w| w != 0).expect("a set word");
+    (
+        (first * 64 + mask[first].trailing_zeros() as usize) as u16,
+        (last * 64 + 63 - mask[last].leading_zeros() as usize) as u16,
+    )
+}
+
+/// Byte `i` of `SPREAD[b]` is 0xff where bit `i` of `b` is set.
+const SPREAD: [u64; 256] = {
+    let mut t = [0u64; 256];
+    let mut b = 0;
+    while b < 256 {
+        let mut i = 0;
+        while i < 8 {
+            if b & (1 << i) != 0 {
+                t[b] |= 0xff << (8 * i);
+            }
+            i += 1;
+        }
+        b += 1;
+    }
+    t
+};
+
+/// Writes, on a row with nothing but the arm on the background, the
+/// pixels whose bit differs between `old` and `new`: the arm where `new`
+/// has it, the background where not. Eight pixels per store.
+#[inline]
+fn write_changes(line: &mut [u8], old: &[u64; WORDS], new: &[u64; WORDS]) {
+    const ARM8: u64 = 0x0101_0101_0101_0101 * pixel::ARM as u64;
+    const BG8: u64 = 0x0101_0101_0101_0101 * pixel::BACKGROUND as u64;
+    for w in 0..WORDS {
+        let mut d = old[w] ^ new[w];
+        while d != 0 {
+            let b = d.trailing_zeros() as usize / 8;
+            let shift = 8 * b;
+            let changed = SPREAD[((d >> shift) & 0xff) as usize];
+            let arm = SPREAD[((new[w] >> shift) & 0xff) as usize];
+            let x = w * 64 + b * 8;
+            let px: &mut [u8; 8] = (&mut line[x..x + 8]).try_into().expect("8 pixels");
+            let cur = u64::from_le_bytes(*px);
+            let val = (ARM8 & arm) | (BG8 & !arm);
+            *px = ((cur & !changed) | (val & changed)).to_le_bytes();
+            d &= !(0xff << shift);
+        }
+    }
+}
 
 /// Which frame a buffer holds: the generation of each link's spans, the
 /// end-effector marker's centre and depth, and the static layer's version.
@@ -311,53 +384,31 @@ impl BandRenderer {
                 && old.ee.0 > old.ee.1
                 && extra[0].0 > extra[0].1
                 && extra[1].0 > extra[1].1;
-            // Most rows of a slow motion: every link's run as it was (where
-            // no depth test could turn out otherwise).
-            let special = self.special[y];
-            if quiet
-                && old.links == *row_spans
-                && (special.0 > special.1
-                    || row_spans[..n]
-                        .iter()
-                        .all(|r| r.0 > r.1 || r.1 < special.0 || r.0 > special.1))
-            {
-                if row_spans[..n].iter().any(|r| r.0 <= r.1) {
-                    used = (used.0.min(y), used.1.max(y + 1));
+            // The new silhouette as a mask, and its extent and the old one's.
+            let mut mask = [0u64; WORDS];
+            let (mut lo, mut hi) = (u16::MAX, 0u16);
+            for &(x0, x1) in &row_spans[..n] {
+                if x0 <= x1 {
+                    set_run(&mut mask, x0 as usize, x1 as usize);
+                    lo = lo.min(x0);
+                    hi = hi.max(x1);
                 }
-                continue;
             }
-            // The silhouettes as sorted runs apart, old and new.
-            let (mut a, mut b) = ([NONE; MAX_JOINTS], [NONE; MAX_JOINTS]);
-            let (mut na, mut nb) = (0, 0);
-            for (&o, &r) in old.links[..n].iter().zip(&row_spans[..n]) {
-                a[na] = o;
-                na += (o.0 <= o.1) as usize;
-                b[nb] = r;
-                nb += (r.0 <= r.1) as usize;
-            }
-            let (na, nb) = (union(&mut a[..na]), union(&mut b[..nb]));
-            let (a, b) = (&a[..na], &b[..nb]);
-            let extent = |r: &[(u16, u16)]| match r {
-                [] => NONE,
-                [first, .., last] => (first.0, last.1),
-                [one] => *one,
-            };
-            let (old_arm, new_arm) = (extent(a), extent(b));
+            let new_arm = (lo, hi);
+            let old_arm = extent(&old.arm);
+            let special = self.special[y];
             let hull = (old_arm.0.min(new_arm.0), old_arm.1.max(new_arm.1));
             let line = &mut pixels[y * SIDE..(y + 1) * SIDE];
+            // Nothing but the arm on the background in this row, before and
+            // after: only the pixels in one silhouette and not the other
+            // change (none, in most rows of a slow motion).
             let simple = quiet
                 && (hull.0 > hull.1
                     || special.0 > special.1
                     || hull.1 < special.0
                     || hull.0 > special.1);
             if simple {
-                // Only the pixels in one silhouette and not the other.
-                for &r in a {
-                    outside(r, b, |x0, x1| fill_span(line, x0, x1, pixel::BACKGROUND));
-                }
-                for &r in b {
-                    outside(r, a, |x0, x1| fill_span(line, x0, x1, pixel::ARM));
-                }
+                write_changes(line, &old.arm, &mask);
             } else {
                 let layer = &self.layer[y * SIDE..(y + 1) * SIDE];
                 for run in [old_arm, old.ee, extra[0], extra[1]] {
@@ -376,10 +427,10 @@ impl BandRenderer {
                     row.draw_link(link, run, line);
                 }
             }
-            if !b.is_empty() || new_ee.0 <= new_ee.1 {
+            if new_arm.0 <= new_arm.1 || new_ee.0 <= new_ee.1 {
                 used = (used.0.min(y), used.1.max(y + 1));
             }
-            old.links = *row_spans;
+            old.arm = mask;
             old.ee = new_ee;
         }
         rec.rows_used = if used.0 < used.1 { used } else { (0, 0) };
@@ -488,56 +539,6 @@ const NO_TRUTH: FrameTruth = FrameTruth {
     end_effector_whole: 0,
     target_whole: 0,
 };
-
-/// Sorts `runs` and merges those that overlap or touch, in place; returns
-/// how many are left.
-#[inline]
-fn union(runs: &mut [(u16, u16)]) -> usize {
-    if runs.len() < 2 {
-        return runs.len();
-    }
-    for i in 1..runs.len() {
-        let mut j = i;
-        while j > 0 && runs[j - 1].0 > runs[j].0 {
-            runs.swap(j - 1, j);
-            j -= 1;
-        }
-    }
-    let mut k = 0;
-    for i in 1..runs.len() {
-        if runs[i].0 <= runs[k].1.saturating_add(1) {
-            runs[k].1 = runs[k].1.max(runs[i].1);
-        } else {
-            k += 1;
-            runs[k] = runs[i];
-        }
-    }
-    k + 1
-}
-
-/// Calls `fill(x0, x1)` for each piece of `run` that none of `others`
-/// (sorted, apart) covers.
-#[inline]
-fn outside(run: (u16, u16), others: &[(u16, u16)], mut fill: impl FnMut(usize, usize)) {
-    let (mut x, end) = (run.0 as usize, run.1 as usize);
-    for &(o0, o1) in others {
-        let (o0, o1) = (o0 as usize, o1 as usize);
-        if o1 < x {
-            continue;
-        }
-        if o0 > end {
-            break;
-        }
-        if o0 > x {
-            fill(x, o0 - 1);
-        }
-        x = o1 + 1;
-        if x > end {
-            return;
-        }
-    }
-    fill(x, end);
-}
 
 /// What drawing a link on one row needs.
 #[derive(Clone, Copy)]
