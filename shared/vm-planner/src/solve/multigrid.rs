@@ -213,15 +213,18 @@ impl Multigrid {
             {
                 let (lo, hi) = self.levels.split_at_mut(k + 1);
                 let l = &mut lo[k];
-                for i in 0..w * h {
-                    l.r[i] = if l.free[i] {
-                        let (x, y) = (i % w, i / w);
-                        let missing = missing_neighbours(w, h, x, y) as f64;
-                        l.f[i] + neighbour_sum(&l.e, w, h, x, y)
-                            - (4.0 - missing * l.ghost) * l.e[i]
-                    } else {
-                        0.0
-                    };
+                // Row by row (no division per cell to find x and y).
+                for y in 0..h {
+                    for x in 0..w {
+                        let i = y * w + x;
+                        l.r[i] = if l.free[i] {
+                            let missing = missing_neighbours(w, h, x, y) as f64;
+                            l.f[i] + neighbour_sum(&l.e, w, h, x, y)
+                                - (4.0 - missing * l.ghost) * l.e[i]
+                        } else {
+                            0.0
+                        };
+                    }
                 }
                 restrict(&l.r, w, &mut hi[0]);
             }
@@ -279,13 +282,29 @@ fn smooth_rb(u: &mut [f64], free: &[bool], f: Option<&[f64]>, w: usize, h: usize
             let up = &above[row - w..];
             let down = &below[..w];
             let fr = &free[row..row + w];
+            // Every slice here is `w` long and 1 <= x, x + 1 < w: the reads
+            // need no checks, which the compiler does not see for x - 1.
+            debug_assert!(cur.len() == w && up.len() == w && down.len() == w && fr.len() == w);
             match f {
                 None => {
                     let mut x = first;
+                    #[cfg(target_arch = "x86_64")]
+                    if avx2() {
+                        // SAFETY: the CPU has AVX2; the slices are `w` long.
+                        x = unsafe { simd::sor_row(cur, up, down, fr, first) };
+                    }
                     while x + 1 < w {
-                        if fr[x] {
-                            let gs = 0.25 * (cur[x - 1] + cur[x + 1] + up[x] + down[x]);
-                            cur[x] += SMOOTH_OMEGA * (gs - cur[x]);
+                        // SAFETY: 1 <= x - 1 < x + 1 < w, the slices' length.
+                        unsafe {
+                            if *fr.get_unchecked(x) {
+                                let gs = 0.25
+                                    * (*cur.get_unchecked(x - 1)
+                                        + *cur.get_unchecked(x + 1)
+                                        + *up.get_unchecked(x)
+                                        + *down.get_unchecked(x));
+                                let c = cur.get_unchecked_mut(x);
+                                *c += SMOOTH_OMEGA * (gs - *c);
+                            }
                         }
                         x += 2;
                     }
@@ -294,12 +313,159 @@ fn smooth_rb(u: &mut [f64], free: &[bool], f: Option<&[f64]>, w: usize, h: usize
                     let fr2 = &f[row..row + w];
                     let mut x = first;
                     while x + 1 < w {
-                        if fr[x] {
-                            cur[x] = 0.25 * (cur[x - 1] + cur[x + 1] + up[x] + down[x] + fr2[x]);
+                        // SAFETY: as above; `fr2` is `w` long too.
+                        unsafe {
+                            if *fr.get_unchecked(x) {
+                                *cur.get_unchecked_mut(x) = 0.25
+                                    * (*cur.get_unchecked(x - 1)
+                                        + *cur.get_unchecked(x + 1)
+                                        + *up.get_unchecked(x)
+                                        + *down.get_unchecked(x)
+                                        + *fr2.get_unchecked(x));
+                            }
                         }
                         x += 2;
                     }
                 }
+            }
+        }
+    }
+}
+
+/// Whether the CPU has AVX2 (detected once; `is_x86_feature_detected`
+/// caches it).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn avx2() -> bool {
+    std::arch::is_x86_feature_detected!("avx2")
+}
+
+/// The smoothers' interior rows four cells at a time. One colour's cells
+/// are every other one, so each vector holds two that update and two of the
+/// other colour, which keep the value they were loaded with (this sweep
+/// never changes them, and every updating cell reads only them). Each lane
+/// does the scalar loop's operations in its order, without fused
+/// multiply-adds: the results are the scalar loop's, bit for bit (tested).
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use super::SMOOTH_OMEGA;
+    use std::arch::x86_64::*;
+
+    /// The lanes of cells `x..x + 4` that update: lanes 0 and 2, where
+    /// `free` says so.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn update_mask(free: &[bool], x: usize) -> __m256d {
+        // SAFETY (caller): x + 4 <= free.len().
+        let bytes = (free.as_ptr().add(x) as *const u32).read_unaligned();
+        let lanes = _mm256_cvtepu8_epi64(_mm_cvtsi32_si128(bytes as i32));
+        let free = _mm256_cmpgt_epi64(lanes, _mm256_setzero_si256());
+        let colour = _mm256_set_epi64x(0, -1, 0, -1);
+        _mm256_castsi256_pd(_mm256_and_si256(free, colour))
+    }
+
+    /// Over-relaxed Gauss–Seidel on row cells `first, first + 2, …` with
+    /// `f = 0`, as `smooth_rb`'s interior loop; returns the first cell
+    /// left for that loop.
+    ///
+    /// # Safety
+    /// AVX2; every slice `w = cur.len()` long; `first >= 1`.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn sor_row(
+        cur: &mut [f64],
+        up: &[f64],
+        down: &[f64],
+        free: &[bool],
+        first: usize,
+    ) -> usize {
+        let w = cur.len();
+        let (quarter, omega) = (_mm256_set1_pd(0.25), _mm256_set1_pd(SMOOTH_OMEGA));
+        let p = cur.as_mut_ptr();
+        let mut x = first;
+        // A block's reads reach x + 4, which must be < w.
+        if x + 5 > w {
+            return x;
+        }
+        // The next block's row cells are read before this block is stored:
+        // its left neighbours overlap this block's store, and a load that
+        // straddles a store just made stalls (store forwarding fails).
+        let (mut l, mut c, mut r) = (
+            _mm256_loadu_pd(p.add(x - 1)),
+            _mm256_loadu_pd(p.add(x)),
+            _mm256_loadu_pd(p.add(x + 1)),
+        );
+        loop {
+            let more = x + 9 <= w;
+            let next = more.then(|| {
+                (
+                    _mm256_loadu_pd(p.add(x + 3)),
+                    _mm256_loadu_pd(p.add(x + 4)),
+                    _mm256_loadu_pd(p.add(x + 5)),
+                )
+            });
+            let u = _mm256_loadu_pd(up.as_ptr().add(x));
+            let d = _mm256_loadu_pd(down.as_ptr().add(x));
+            let gs = _mm256_mul_pd(
+                quarter,
+                _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(l, r), u), d),
+            );
+            let new = _mm256_add_pd(c, _mm256_mul_pd(omega, _mm256_sub_pd(gs, c)));
+            _mm256_storeu_pd(p.add(x), _mm256_blendv_pd(c, new, update_mask(free, x)));
+            x += 4;
+            match next {
+                Some(n) => (l, c, r) = n,
+                None => return x,
+            }
+        }
+    }
+
+    /// Gauss–Seidel on row cells `first, first + 2, …` with right-hand
+    /// side `f`, as `smooth_rb_ghost`'s interior loop; returns the first
+    /// cell left for that loop.
+    ///
+    /// # Safety
+    /// AVX2; every slice `w = cur.len()` long; `first >= 1`.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn gs_row(
+        cur: &mut [f64],
+        up: &[f64],
+        down: &[f64],
+        free: &[bool],
+        f: &[f64],
+        first: usize,
+    ) -> usize {
+        let w = cur.len();
+        let quarter = _mm256_set1_pd(0.25);
+        let p = cur.as_mut_ptr();
+        let mut x = first;
+        if x + 5 > w {
+            return x;
+        }
+        // As in `sor_row`: the next block read before this one is stored.
+        let (mut l, mut c, mut r) = (
+            _mm256_loadu_pd(p.add(x - 1)),
+            _mm256_loadu_pd(p.add(x)),
+            _mm256_loadu_pd(p.add(x + 1)),
+        );
+        loop {
+            let more = x + 9 <= w;
+            let next = more.then(|| {
+                (
+                    _mm256_loadu_pd(p.add(x + 3)),
+                    _mm256_loadu_pd(p.add(x + 4)),
+                    _mm256_loadu_pd(p.add(x + 5)),
+                )
+            });
+            let u = _mm256_loadu_pd(up.as_ptr().add(x));
+            let d = _mm256_loadu_pd(down.as_ptr().add(x));
+            let ff = _mm256_loadu_pd(f.as_ptr().add(x));
+            let sum = _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(_mm256_add_pd(l, r), u), d), ff);
+            let new = _mm256_mul_pd(quarter, sum);
+            _mm256_storeu_pd(p.add(x), _mm256_blendv_pd(c, new, update_mask(free, x)));
+            x += 4;
+            match next {
+                Some(n) => (l, c, r) = n,
+                None => return x,
             }
         }
     }
@@ -334,7 +500,7 @@ fn smooth_rb_ghost(u: &mut [f64], free: &[bool], f: &[f64], w: usize, h: usize, 
             if start == 0 {
                 edge(u, 0, y);
             }
-            if (w - 1 + y + colour) % 2 == 0 {
+            if (w - 1 + y + colour).is_multiple_of(2) {
                 edge(u, w - 1, y);
             }
             let (above, rest) = u.split_at_mut(row);
@@ -342,9 +508,24 @@ fn smooth_rb_ghost(u: &mut [f64], free: &[bool], f: &[f64], w: usize, h: usize, 
             let (up, down) = (&above[row - w..], &below[..w]);
             let (fr, ff) = (&free[row..row + w], &f[row..row + w]);
             let mut x = if start == 0 { 2 } else { 1 };
+            debug_assert!(cur.len() == w && up.len() == w && down.len() == w);
+            debug_assert!(fr.len() == w && ff.len() == w);
+            #[cfg(target_arch = "x86_64")]
+            if avx2() {
+                // SAFETY: the CPU has AVX2; the slices are `w` long.
+                x = unsafe { simd::gs_row(cur, up, down, fr, ff, x) };
+            }
             while x + 1 < w {
-                if fr[x] {
-                    cur[x] = 0.25 * (cur[x - 1] + cur[x + 1] + up[x] + down[x] + ff[x]);
+                // SAFETY: 1 <= x - 1 < x + 1 < w, every slice's length.
+                unsafe {
+                    if *fr.get_unchecked(x) {
+                        *cur.get_unchecked_mut(x) = 0.25
+                            * (*cur.get_unchecked(x - 1)
+                                + *cur.get_unchecked(x + 1)
+                                + *up.get_unchecked(x)
+                                + *down.get_unchecked(x)
+                                + *ff.get_unchecked(x));
+                    }
                 }
                 x += 2;
             }
@@ -426,17 +607,14 @@ fn prolong_add(
     for cy in 0..ch {
         let src = &e[cy * cw..(cy + 1) * cw];
         let dst = &mut rows[cy * w..(cy + 1) * w];
-        for (x, d) in dst.iter_mut().enumerate() {
-            let cx = x / 2;
-            if cx >= cw {
-                continue;
+        // Fine cells 2cx and 2cx + 1 of coarse cell cx: the neighbour on
+        // the left and on the right (0 beyond the edge), pair by pair.
+        for (cx, pair) in dst.chunks_mut(2).enumerate().take(cw) {
+            let c = 0.75 * src[cx];
+            pair[0] = c + if cx > 0 { 0.25 * src[cx - 1] } else { 0.0 };
+            if let Some(d) = pair.get_mut(1) {
+                *d = c + if cx + 1 < cw { 0.25 * src[cx + 1] } else { 0.0 };
             }
-            let n = if x % 2 == 0 {
-                cx.checked_sub(1)
-            } else {
-                (cx + 1 < cw).then_some(cx + 1)
-            };
-            *d = 0.75 * src[cx] + n.map_or(0.0, |n| 0.25 * src[n]);
         }
     }
     for y in 0..h {
@@ -469,5 +647,94 @@ fn prolong_add(
                 }
             }
         }
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod simd_tests {
+    use super::*;
+
+    /// xorshift64, seeded: values in [0, 1).
+    fn rng(seed: u64) -> impl FnMut() -> f64 {
+        let mut s = seed;
+        move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// The vector rows give the scalar loops' values, bit for bit, for
+    /// every row length and start, with walls anywhere.
+    #[test]
+    fn the_vector_rows_are_the_scalar_rows_bit_for_bit() {
+        if !avx2() {
+            eprintln!("no AVX2 on this CPU: the scalar loops run, nothing to compare");
+            return;
+        }
+        let mut r = rng(3);
+        let mut compared = 0;
+        for w in [3, 4, 5, 6, 7, 8, 9, 10, 13, 64, 65, 511, 512] {
+            for first in [1, 2] {
+                for _ in 0..20 {
+                    let mut row: Vec<f64> = (0..w).map(|_| r()).collect();
+                    let up: Vec<f64> = (0..w).map(|_| r()).collect();
+                    let down: Vec<f64> = (0..w).map(|_| r()).collect();
+                    let f: Vec<f64> = (0..w).map(|_| r() - 0.5).collect();
+                    let free: Vec<bool> = (0..w).map(|_| r() < 0.8).collect();
+                    // Over-relaxed, f = 0.
+                    let mut want = row.clone();
+                    let mut x = first;
+                    while x + 1 < w {
+                        if free[x] {
+                            let gs = 0.25 * (want[x - 1] + want[x + 1] + up[x] + down[x]);
+                            want[x] += SMOOTH_OMEGA * (gs - want[x]);
+                        }
+                        x += 2;
+                    }
+                    let mut got = row.clone();
+                    // SAFETY: AVX2 checked; all slices are `w` long; first >= 1.
+                    let mut x = unsafe { simd::sor_row(&mut got, &up, &down, &free, first) };
+                    assert_eq!((x - first) % 2, 0);
+                    while x + 1 < w {
+                        if free[x] {
+                            let gs = 0.25 * (got[x - 1] + got[x + 1] + up[x] + down[x]);
+                            got[x] += SMOOTH_OMEGA * (gs - got[x]);
+                        }
+                        x += 2;
+                    }
+                    assert_eq!(
+                        got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        want.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        "sor, w {w}, first {first}"
+                    );
+                    // Plain, with a right-hand side.
+                    let mut want = row.clone();
+                    let mut x = first;
+                    while x + 1 < w {
+                        if free[x] {
+                            want[x] = 0.25 * (want[x - 1] + want[x + 1] + up[x] + down[x] + f[x]);
+                        }
+                        x += 2;
+                    }
+                    // SAFETY: as above.
+                    let mut x = unsafe { simd::gs_row(&mut row, &up, &down, &free, &f, first) };
+                    while x + 1 < w {
+                        if free[x] {
+                            row[x] = 0.25 * (row[x - 1] + row[x + 1] + up[x] + down[x] + f[x]);
+                        }
+                        x += 2;
+                    }
+                    assert_eq!(
+                        row.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        want.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        "gs, w {w}, first {first}"
+                    );
+                    compared += 1;
+                }
+            }
+        }
+        assert_eq!(compared, 13 * 2 * 20);
     }
 }
