@@ -3,22 +3,25 @@
 //!
 //! A frame is three layers: the static one (the obstacles and the goal
 //! marker, which move only when the goal does), the arm's silhouette over
-//! it, and the end-effector marker on top. Per buffer a [`Record`] keeps,
-//! row by row, the silhouette's extent and the end-effector marker's box
-//! drawn there last. The next frame in that buffer then writes, row by row:
+//! it, and the end-effector marker on top. Per buffer a record keeps, row
+//! by row, the silhouette drawn there last as a 512-bit mask, its extent,
+//! and the end-effector marker's box. The next frame in that buffer then
+//! writes, row by row:
 //!
-//! - where the silhouette is one run in both frames and nothing else is in
-//!   the row, only the band between the old run's ends and the new one's
-//!   (between two cycles the arm moves a pixel or so);
-//! - elsewhere (a row with a marker, an obstacle or the goal, or a
-//!   silhouette in pieces), the row's old drawing restored from the static
-//!   layer and the new one drawn, with the depth tests of
+//! - where the row holds only the arm on the background, before and after,
+//!   the pixels whose bit differs between the old mask and the new one
+//!   (between two cycles the arm moves a pixel or so; most rows of a slow
+//!   motion do not change at all);
+//! - elsewhere (a row with a marker box, or where the silhouette meets an
+//!   obstacle's or the goal's columns), the row's old drawing restored from
+//!   the static layer and the new one drawn, with the depth tests of
 //!   [`Renderer::render`].
 //!
-//! A link whose image is unchanged keeps its spans from the last frame, and
+//! A link whose ends did not move keeps its spans from the last frame, and
 //! a buffer that already holds the frame asked for is not touched at all.
-//! The result is bit for bit [`Renderer::render`]'s (tested on long random
-//! paths, with jumps, goal changes and buffers in any order).
+//! The result is bit for bit [`Renderer::render`]'s (`tests/band.rs`: long
+//! random paths, with jumps, goal changes, restarts and buffers in any
+//! order).
 
 use crate::{fill_span, marker_box, Capsule, Renderer, SIDE};
 use vm_cell::MAX_JOINTS;

@@ -10,10 +10,9 @@
 //! front of them, and drawn over the links. Rendering allocates nothing.
 //!
 //! A frame buffer that is reused (iceoryx2 hands out the same few samples
-//! in turn) still holds the frame drawn into it last time. With a [`Dirty`]
-//! record of what was drawn there, only those row spans are restored from
-//! the background instead of copying all 256 KiB: the cost of a frame
-//! follows what is drawn, not the image size.
+//! in turn) still holds the frame drawn into it last time. The camera's
+//! [`BandRenderer`] keeps a record of what each buffer holds and writes only
+//! what differs, bit for bit what [`Renderer::render`] draws from scratch.
 
 mod band;
 pub use band::BandRenderer;
