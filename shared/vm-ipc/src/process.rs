@@ -190,3 +190,22 @@ pub fn exact_timers() {
     // SAFETY: plain prctl on the calling thread; 1 ns is the least slack.
     unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) };
 }
+
+/// Keeps the memory the process frees for its next allocations instead of
+/// handing it back to the kernel: no `malloc` block gets a mapping of its
+/// own, and the heap is never trimmed (the usual setting for real-time
+/// programs). A buffer freed and asked for again, such as the planner's
+/// grids from one solve to the next, then comes back without page faults:
+/// a 512² solve faulted in about 750 fresh pages each time, on this VM
+/// about a tenth of its time. What it costs: the process keeps its peak
+/// heap. glibc only; elsewhere it does nothing. Call it first thing in
+/// `main`, before the large allocations.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes glibc's allocation policy; it is called
+    // before any other thread exists.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, -1);
+    }
+}

@@ -145,9 +145,12 @@ pub fn member_run_id(program: &str, standalone: bool) -> Result<RunId, BadInput>
     }
 }
 
-/// Runs a member's `main`: logging, the command line into `A`, then `body`;
+/// Runs a member's `main`: freed memory kept for reuse
+/// ([`vm_ipc::keep_freed_memory`]), logging, the command line into `A`,
+/// then `body`;
 /// exits with `body`'s code (see [`run_main`]).
 pub fn main<A: clap::Parser>(program: &str, body: impl FnOnce(A) -> anyhow::Result<()>) -> ! {
+    vm_ipc::keep_freed_memory();
     init_logging();
     run_main(program, || body(parse_args::<A>()?))
 }

@@ -10,6 +10,9 @@ use cli::{Cli, Cmd};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // As the controller runs its planner: freed grids are reused without
+    // page faults (bench-plan measures what the product does).
+    vm_ipc::keep_freed_memory();
     let cli = Cli::parse();
     commands::ALLOW_OTHER_CELL.store(cli.allow_other_cell, std::sync::atomic::Ordering::Relaxed);
     let result = match cli.cmd {
