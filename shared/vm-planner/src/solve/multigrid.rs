@@ -88,9 +88,10 @@ struct Level {
     h: usize,
     /// 1 where the unknown is free at this level.
     free: Vec<bool>,
-    /// Correction.
+    /// Correction (empty on the finest level).
     e: Vec<f64>,
-    /// Right-hand side (restricted residual, scaled by h²).
+    /// Right-hand side (restricted residual, scaled by h²; empty on the
+    /// finest level).
     f: Vec<f64>,
     /// Ghost coefficient at the image border: a neighbour outside the image
     /// reads as `ghost · e_i`, which puts the border wall where the fine
@@ -102,12 +103,14 @@ struct Level {
 
 impl Multigrid {
     pub(super) fn new(w: usize, h: usize, kind: &[u8]) -> Self {
+        // The finest level's unknown is ψ itself and its right-hand side
+        // is 0: it has no correction or right-hand side of its own.
         let mut levels = vec![Level {
             w,
             h,
             free: kind.iter().map(|&k| k == FREE).collect(),
-            e: vec![0.0; w * h],
-            f: vec![0.0; w * h],
+            e: Vec::new(),
+            f: Vec::new(),
             ghost: 0.0,
             r: vec![0.0; w * h],
         }];
