@@ -629,22 +629,55 @@ fn unhide_target(out: &mut [MarkerSighting; 2], acc: &[Acc; 2]) {
 }
 
 /// Accumulates every marker pixel of a run of whole rows starting at pixel
-/// index `start`, 32 pixels at a time.
+/// index `start`, 64 pixels at a time: SSE2 finds the marker bytes (top bit
+/// set) of each block, and only those are visited, in index order.
 fn scan_block(pixels: &[u8], start: usize, len: usize, acc: &mut [Acc; 2]) {
     let block = &pixels[start..start + len];
-    for (w, chunk) in block.chunks_exact(32).enumerate() {
-        let word = |k: usize| u64::from_ne_bytes(chunk[8 * k..8 * k + 8].try_into().expect("8"));
-        if (word(0) | word(1) | word(2) | word(3)) & TOP_BITS == 0 {
-            continue;
+    let mut chunks = block.chunks_exact(64);
+    for (w, chunk) in (&mut chunks).enumerate() {
+        let mut m = top_bits64(chunk.try_into().expect("64 bytes"));
+        while m != 0 {
+            let b = m.trailing_zeros() as usize;
+            m &= m - 1;
+            let i = start + w * 64 + b;
+            let code = pixels[i];
+            let a = &mut acc[kind(code)];
+            a.add(i % SIDE, i / SIDE, code);
+            a.check_cut(pixels, i, code);
         }
-        for (b, &code) in chunk.iter().enumerate() {
-            if code >= pixel::END_EFFECTOR_BASE {
-                let i = start + w * 32 + b;
-                let a = &mut acc[kind(code)];
-                a.add(i % SIDE, i / SIDE, code);
-                a.check_cut(pixels, i, code);
-            }
+    }
+    let done = len - chunks.remainder().len();
+    for (b, &code) in chunks.remainder().iter().enumerate() {
+        if code >= pixel::END_EFFECTOR_BASE {
+            let i = start + done + b;
+            let a = &mut acc[kind(code)];
+            a.add(i % SIDE, i / SIDE, code);
+            a.check_cut(pixels, i, code);
         }
+    }
+}
+
+/// Bit `k` set where byte `k` of `chunk` has its top bit set (a marker
+/// code).
+#[inline]
+fn top_bits64(chunk: &[u8; 64]) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of x86-64; four unaligned 16-byte loads
+        // inside the 64-byte array.
+        unsafe {
+            let p = chunk.as_ptr() as *const __m128i;
+            let m = |k: usize| _mm_movemask_epi8(_mm_loadu_si128(p.add(k))) as u16 as u64;
+            m(0) | m(1) << 16 | m(2) << 32 | m(3) << 48
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        chunk
+            .iter()
+            .enumerate()
+            .fold(0, |m, (k, &c)| m | (u64::from(c >> 7) << k))
     }
 }
 
@@ -732,6 +765,17 @@ mod run_tests {
         }
     }
 
+    /// [`scan_block`] as it was: every pixel of the block in turn.
+    fn scan_all_per_pixel(pixels: &[u8], acc: &mut [Acc; 2]) {
+        for (i, &code) in pixels.iter().enumerate() {
+            if code >= pixel::END_EFFECTOR_BASE {
+                let a = &mut acc[kind(code)];
+                a.add(i % SIDE, i / SIDE, code);
+                a.check_cut(pixels, i, code);
+            }
+        }
+    }
+
     fn same(a: &Acc, b: &Acc) -> bool {
         (
             a.w,
@@ -760,9 +804,10 @@ mod run_tests {
     }
 
     /// Windows of rendered frames (markers whole, cut by obstacles, by each
-    /// other and by the image border) sum to the same bits with runs.
+    /// other and by the image border) sum to the same bits with runs, and
+    /// whole frames with the vector block scan.
     #[test]
-    fn runs_of_fully_covered_pixels_sum_as_pixel_by_pixel() {
+    fn runs_and_blocks_sum_as_pixel_by_pixel() {
         let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/");
         let mut s: u64 = 7;
         let mut rnd = move || {
@@ -800,6 +845,17 @@ mod run_tests {
                         _ => Vec3::new(0.2 + 0.4 * rnd(), -0.3 + 0.6 * rnd(), 0.4 * rnd()),
                     };
                     let truth = r.render(&th, Some(goal), &mut px);
+                    // The whole frame, as a lost marker is searched for.
+                    let (mut a, mut b) = ([Acc::default(); 2], [Acc::default(); 2]);
+                    scan_all(&px, &mut a);
+                    scan_all_per_pixel(&px, &mut b);
+                    for m in 0..2 {
+                        assert!(
+                            same(&a[m], &b[m]),
+                            "{cell} camera {}: whole-frame sums of marker {m} differ",
+                            k + 1
+                        );
+                    }
                     for c in [truth.end_effector_uv_px, truth.target_uv_px] {
                         if !c[0].is_finite() {
                             continue;
