@@ -101,12 +101,15 @@ fn killing_camera_1_keeps_the_goal_and_the_camera_comes_back() {
     assert_eq!(f["map_before"], 1, "map 1 was not in use: {f}");
     assert_eq!(f["map_after"], 2, "no switch to map 2: {f}");
     let switch = f["map_switch_after_cycles"].as_u64().unwrap();
-    // Without SCHED_FIFO a frame of camera 2 can miss its deadline too.
-    // Under SCHED_FIFO the groups of tests running beside this one share
-    // its cycle CPU at the same priority, so one of their frames can hold
-    // up camera 2's by a cycle (3 was seen once in 9 soak runs beside a
-    // CPU hog).
-    let most = if realtime(&r) { 4 } else { 10 };
+    // Counted in the servo's cycles, held ones included. Without
+    // SCHED_FIFO a frame of camera 2 can miss its deadline too. Under
+    // SCHED_FIFO the groups of tests running beside this one share its
+    // cycle CPU at the same priority, so their frames can hold up camera
+    // 2's for a few cycles: 3 was seen once in 9 soak runs beside a CPU
+    // hog, and 7 once in 12 (four test groups, two hogs, two vCPUs). Ten
+    // cycles are 10 ms at 1 kHz; a group alone switched in one (the
+    // README's fault figures).
+    let most = 10;
     assert!(switch <= most, "map switched after {switch} cycles: {f}");
     // Start-up of a debug build on a loaded machine; 40-53 ms in release.
     let most_ms = if realtime(&r) { 1000.0 } else { 3000.0 };
