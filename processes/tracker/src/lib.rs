@@ -646,15 +646,8 @@ fn scan_block(pixels: &[u8], start: usize, len: usize, acc: &mut [Acc; 2]) {
             a.check_cut(pixels, i, code);
         }
     }
-    let done = len - chunks.remainder().len();
-    for (b, &code) in chunks.remainder().iter().enumerate() {
-        if code >= pixel::END_EFFECTOR_BASE {
-            let i = start + done + b;
-            let a = &mut acc[kind(code)];
-            a.add(i % SIDE, i / SIDE, code);
-            a.check_cut(pixels, i, code);
-        }
-    }
+    // Whole rows of 512 pixels: no remainder.
+    debug_assert!(chunks.remainder().is_empty());
 }
 
 /// Bit `k` set where byte `k` of `chunk` has its top bit set (a marker

@@ -23,7 +23,7 @@
 //! random paths, with jumps, goal changes, restarts and buffers in any
 //! order).
 
-use crate::{fill_span, marker_box, Capsule, Renderer, SIDE};
+use crate::{fill_span, marker_box, Capsule, Renderer, NO_TRUTH, SIDE};
 use vm_cell::MAX_JOINTS;
 use vm_msgs::{pixel, FrameTruth};
 use vm_world::Vec3;
@@ -446,15 +446,11 @@ impl BandRenderer {
             truth.target_whole = g.whole as u32;
         }
         if let Some((c, r, front)) = ee {
-            let inside = c[0] - r >= 0.0
-                && c[1] - r >= 0.0
-                && c[0] + r <= SIDE as f64
-                && c[1] + r <= SIDE as f64;
-            let unhidden =
-                self.full
-                    .paint_marker(c, r, front, pixel::END_EFFECTOR_BASE, pixels, |_, _, _| {});
+            let whole = self
+                .full
+                .paint_marker(c, r, front, pixel::END_EFFECTOR_BASE, pixels);
             truth.end_effector_uv_px = c;
-            truth.end_effector_whole = (inside && unhidden) as u32;
+            truth.end_effector_whole = whole as u32;
             if g.drawn {
                 let t = g.uv;
                 if (c[0] - t[0]).hypot(c[1] - t[1]) < r + g.r + 1.0 {
@@ -491,22 +487,13 @@ impl BandRenderer {
         };
         if let Some(g) = goal_m {
             if let Some((c, r, front)) = self.full.marker_at(g) {
-                let inside = c[0] - r >= 0.0
-                    && c[1] - r >= 0.0
-                    && c[0] + r <= SIDE as f64
-                    && c[1] + r <= SIDE as f64;
-                let unhidden = self.full.paint_marker(
-                    c,
-                    r,
-                    front,
-                    pixel::TARGET_BASE,
-                    &mut self.layer,
-                    |_, _, _| {},
-                );
+                let whole =
+                    self.full
+                        .paint_marker(c, r, front, pixel::TARGET_BASE, &mut self.layer);
                 self.goal = Goal {
                     key,
                     uv: c,
-                    whole: inside && unhidden,
+                    whole,
                     r,
                     drawn: true,
                     bbox: marker_box(c, r).filter(|b| b[0] <= b[2] && b[1] <= b[3]),
@@ -536,13 +523,6 @@ impl BandRenderer {
     }
 }
 
-const NO_TRUTH: FrameTruth = FrameTruth {
-    end_effector_uv_px: [f64::NAN; 2],
-    target_uv_px: [f64::NAN; 2],
-    end_effector_whole: 0,
-    target_whole: 0,
-};
-
 /// What drawing a link on one row needs.
 #[derive(Clone, Copy)]
 struct RowCtx<'a> {
@@ -555,77 +535,72 @@ struct RowCtx<'a> {
     layer: &'a [u8],
 }
 
-impl RowCtx<'_> {
-    #[inline]
-    fn draw_link(&self, link: &Link, run: (u16, u16), line: &mut [u8]) {
-        draw_link(self, link, run, line)
-    }
-}
-
 /// Draws one link's run on row `y` over the static layer: filled outside
 /// the row's special columns, pixel by pixel (the goal marker stays in
 /// front, an obstacle hides the link where it is nearer) inside them.
-#[inline]
-fn draw_link(row: &RowCtx, link: &Link, run: (u16, u16), line: &mut [u8]) {
-    let RowCtx {
-        full,
-        obstacle: (omin, omax),
-        y,
-        special,
-        layer,
-    } = *row;
-    let Some(c) = &link.capsule else { return };
-    if run.0 > run.1 {
-        return;
-    }
-    let (x0, x1) = (run.0 as usize, run.1 as usize);
-    let (s0, s1) = (special.0 as usize, special.1 as usize);
-    if special.0 > special.1 || x1 < s0 || x0 > s1 {
-        fill_span(line, x0, x1, pixel::ARM);
-        return;
-    }
-    let (p0, p1) = (x0.max(s0), x1.min(s1));
-    if x0 < p0 {
-        fill_span(line, x0, p0 - 1, pixel::ARM);
-    }
-    if p1 < x1 {
-        fill_span(line, p1 + 1, x1, pixel::ARM);
-    }
-    // The link's depth along the run lies between its ends' depths: where
-    // every obstacle pixel of the row is farther than the link's far end,
-    // or nearer than its near end, the depth test's outcome is known and
-    // the run is a byte select (bit for bit the per-pixel test: the margin
-    // is far above the rounding of the interpolated depth).
-    const MARGIN_M: f64 = 1e-9;
-    let (near, far) = (c.da.min(c.db) - c.r_m, c.da.max(c.db) - c.r_m);
-    let (line, layer) = (&mut line[p0..=p1], &layer[p0..=p1]);
-    if omin as f64 >= far + MARGIN_M {
-        // In front of every obstacle: the arm wherever the goal is not.
-        for (px, &l) in line.iter_mut().zip(layer) {
-            *px = if l < pixel::TARGET_BASE {
-                pixel::ARM
-            } else {
-                *px
-            };
+impl RowCtx<'_> {
+    #[inline]
+    fn draw_link(&self, link: &Link, run: (u16, u16), line: &mut [u8]) {
+        let RowCtx {
+            full,
+            obstacle: (omin, omax),
+            y,
+            special,
+            layer,
+        } = *self;
+        let Some(c) = &link.capsule else { return };
+        if run.0 > run.1 {
+            return;
         }
-        return;
-    }
-    if (omax as f64) < near - MARGIN_M {
-        // Behind every obstacle: the arm only on the background.
-        for (px, &l) in line.iter_mut().zip(layer) {
-            *px = if l == pixel::BACKGROUND {
-                pixel::ARM
-            } else {
-                *px
-            };
+        let (x0, x1) = (run.0 as usize, run.1 as usize);
+        let (s0, s1) = (special.0 as usize, special.1 as usize);
+        if special.0 > special.1 || x1 < s0 || x0 > s1 {
+            fill_span(line, x0, x1, pixel::ARM);
+            return;
         }
-        return;
-    }
-    let depth_row = &full.obstacle_depth[y * SIDE + p0..=y * SIDE + p1];
-    let (t0, k) = c.depth_line(y);
-    for (i, (px, &l)) in line.iter_mut().zip(layer).enumerate() {
-        if l < pixel::TARGET_BASE && c.visible(t0, k, p0 + i, depth_row[i]) {
-            *px = pixel::ARM;
+        let (p0, p1) = (x0.max(s0), x1.min(s1));
+        if x0 < p0 {
+            fill_span(line, x0, p0 - 1, pixel::ARM);
+        }
+        if p1 < x1 {
+            fill_span(line, p1 + 1, x1, pixel::ARM);
+        }
+        // The link's depth along the run lies between its ends' depths: where
+        // every obstacle pixel of the row is farther than the link's far end,
+        // or nearer than its near end, the depth test's outcome is known and
+        // the run is a byte select (bit for bit the per-pixel test: the margin
+        // is far above the rounding of the interpolated depth).
+        const MARGIN_M: f64 = 1e-9;
+        let (near, far) = (c.da.min(c.db) - c.r_m, c.da.max(c.db) - c.r_m);
+        let (line, layer) = (&mut line[p0..=p1], &layer[p0..=p1]);
+        if omin as f64 >= far + MARGIN_M {
+            // In front of every obstacle: the arm wherever the goal is not.
+            for (px, &l) in line.iter_mut().zip(layer) {
+                *px = if l < pixel::TARGET_BASE {
+                    pixel::ARM
+                } else {
+                    *px
+                };
+            }
+            return;
+        }
+        if (omax as f64) < near - MARGIN_M {
+            // Behind every obstacle: the arm only on the background.
+            for (px, &l) in line.iter_mut().zip(layer) {
+                *px = if l == pixel::BACKGROUND {
+                    pixel::ARM
+                } else {
+                    *px
+                };
+            }
+            return;
+        }
+        let depth_row = &full.obstacle_depth[y * SIDE + p0..=y * SIDE + p1];
+        let (t0, k) = c.depth_line(y);
+        for (i, (px, &l)) in line.iter_mut().zip(layer).enumerate() {
+            if l < pixel::TARGET_BASE && c.visible(t0, k, p0 + i, depth_row[i]) {
+                *px = pixel::ARM;
+            }
         }
     }
 }

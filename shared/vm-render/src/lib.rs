@@ -195,12 +195,7 @@ impl Renderer {
             let r = self.arm.spec().joints[i].link_radius_m;
             self.draw_capsule(pts[i], pts[i + 1], r, pixels);
         }
-        let mut truth = FrameTruth {
-            end_effector_uv_px: [f64::NAN; 2],
-            target_uv_px: [f64::NAN; 2],
-            end_effector_whole: 0,
-            target_whole: 0,
-        };
+        let mut truth = NO_TRUTH;
         let mut target_r = None;
         if let Some(g) = goal_m {
             if let Some((uv, whole, r)) = self.draw_marker(g, pixel::TARGET_BASE, pixels) {
@@ -301,9 +296,8 @@ impl Renderer {
 
     /// The marker of radius `r` (pixels) centred at `c`, whose front is at
     /// depth `front`: its pixel codes from `base` written into `pixels`
-    /// where no obstacle is in front. `row(y, x0, x1)` is told each row
-    /// where something was drawn (or hidden), with the marker's box. Returns
-    /// whether no obstacle hid any of it.
+    /// where no obstacle is in front. Returns whether it was drawn whole:
+    /// inside the image, and no obstacle hid any of it.
     pub(crate) fn paint_marker(
         &self,
         c: [f64; 2],
@@ -311,11 +305,14 @@ impl Renderer {
         front: f64,
         base: u8,
         pixels: &mut [u8],
-        mut row: impl FnMut(usize, usize, usize),
     ) -> bool {
+        let inside = c[0] - r >= 0.0
+            && c[1] - r >= 0.0
+            && c[0] + r <= SIDE as f64
+            && c[1] + r <= SIDE as f64;
         let mut unhidden = true;
         let Some([x0, y0, x1, y1]) = marker_box(c, r) else {
-            return unhidden;
+            return false;
         };
         let (inner, outer) = ((r - 0.5).max(0.0).powi(2), (r + 0.5).powi(2));
         let full = pixel::marker(base, 1.0).expect("full coverage shows");
@@ -334,7 +331,6 @@ impl Renderer {
             };
             let (ilo, ihi) =
                 run(lo, hi, c[0], inner - dy * dy, |x| d2(x, dy) <= inner).unwrap_or((hi + 1, hi));
-            let mut drawn = false;
             let hides = y >= b[1] && y <= b[3];
             let line = &mut pixels[y * SIDE..(y + 1) * SIDE];
             let mut put = |x: usize, code: u8, line: &mut [u8]| {
@@ -351,12 +347,10 @@ impl Renderer {
             for x in (lo..ilo).chain(ihi + 1..=hi) {
                 let cover = (r + 0.5 - d2(x, dy).sqrt()).clamp(0.0, 1.0) as f32;
                 if let Some(code) = pixel::marker(base, cover) {
-                    drawn = true;
                     put(x, code, line);
                 }
             }
             if ilo <= ihi {
-                drawn = true;
                 if hides && ihi >= b[0] && ilo <= b[2] {
                     for x in ilo..=ihi {
                         put(x, full, line);
@@ -365,23 +359,16 @@ impl Renderer {
                     fill_span(line, ilo, ihi, full);
                 }
             }
-            if drawn {
-                row(y, x0, x1);
-            }
         }
-        unhidden
+        inside && unhidden
     }
 
     /// A marker at `p`; returns its true projection, whether it was drawn
     /// whole (inside the image, nothing in front of it) and its radius.
     fn draw_marker(&self, p: Vec3, base: u8, pixels: &mut [u8]) -> Option<([f64; 2], bool, f64)> {
         let (c, r, front) = self.marker_at(p)?;
-        let inside = c[0] - r >= 0.0
-            && c[1] - r >= 0.0
-            && c[0] + r <= SIDE as f64
-            && c[1] + r <= SIDE as f64;
-        let unhidden = self.paint_marker(c, r, front, base, pixels, |_, _, _| {});
-        Some((c, inside && unhidden, r))
+        let whole = self.paint_marker(c, r, front, base, pixels);
+        Some((c, whole, r))
     }
 
     /// The projected centre, radius (pixels) and front depth of a marker at
@@ -393,6 +380,14 @@ impl Renderer {
         Some((c, r, depth - self.marker_radius_m))
     }
 }
+
+/// The truth of a frame with neither marker in view.
+pub(crate) const NO_TRUTH: FrameTruth = FrameTruth {
+    end_effector_uv_px: [f64::NAN; 2],
+    target_uv_px: [f64::NAN; 2],
+    end_effector_whole: 0,
+    target_whole: 0,
+};
 
 /// The pixel box `[x0, y0, x1, y1]` (inclusive) a marker of radius `r` at
 /// `c` may touch; `None` when it lies wholly above or left of the image.
