@@ -195,9 +195,9 @@ pub fn exact_timers() {
 /// handing it back to the kernel: no `malloc` block gets a mapping of its
 /// own, and the heap is never trimmed (the usual setting for real-time
 /// programs). A buffer freed and asked for again, such as the planner's
-/// grids from one solve to the next, then comes back without page faults:
-/// a 512² solve faulted in about 750 fresh pages each time, on this VM
-/// about a tenth of its time. What it costs: the process keeps its peak
+/// grids from one solve to the next, then comes back without page faults
+/// (`visuomotor bench-plan`, about 28 solves, made 25,326 page faults with
+/// glibc's defaults and 4,240 with this). What it costs: the process keeps its peak
 /// heap. glibc only; elsewhere it does nothing. Call it first thing in
 /// `main`, before the large allocations.
 pub fn keep_freed_memory() {
