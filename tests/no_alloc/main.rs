@@ -534,8 +534,10 @@ fn the_process_loops_do_not_allocate_with_their_ports() {
             Sender::Controller,
             Box::new(move |node| {
                 let settings = som_controller::stage::Settings::load(&path).unwrap();
-                let s = som_controller::stage::RouteStage::new(node, &settings, file, None, false)
-                    .unwrap();
+                let s = som_controller::stage::RouteStage::new(
+                    node, &settings, file, None, false, false,
+                )
+                .unwrap();
                 Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, sizes))
             }),
         ));

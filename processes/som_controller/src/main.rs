@@ -40,6 +40,10 @@ struct Args {
     /// With --learn: the learner's seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Replaying a recording (`supervisor replay`): take each planned route
+    /// at the cycle the replay's cue names, waiting for the planner.
+    #[arg(long, conflicts_with_all = ["learn", "bare"])]
+    replay: bool,
     /// Take a map file trained on another cell (refused otherwise).
     #[arg(long)]
     allow_other_cell: bool,
@@ -57,7 +61,8 @@ fn main() {
             let file = stage::load_maps(&args.maps, cfg.n, &cfg.cell, args.allow_other_cell)?;
             let node = Node::open(run, "controller", Sender::Controller)?;
             let plan_camera = args.plan_camera.map(|c| c as usize - 1);
-            let mut stage = stage::RouteStage::new(&node, &cfg, file, plan_camera, args.bare)?;
+            let mut stage =
+                stage::RouteStage::new(&node, &cfg, file, plan_camera, args.bare, args.replay)?;
             return vm_node::run(node, &mut stage);
         };
         if total == 0 {

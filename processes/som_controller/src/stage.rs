@@ -16,8 +16,8 @@ use vm_ipc::{now_ns, Listen, Notify, Pub, Sub};
 use vm_mapfile::MapFile;
 use vm_msgs::{
     controller_state as cs, hold_reason as hr, pixel, service, CameraFrame, ControllerStatus,
-    Header, JointCommand, JointState, MarkerSighting, Observation, RunId, Sender, FRAME_PIXELS,
-    FRAME_SIDE_PX,
+    Header, JointCommand, JointState, MarkerSighting, Observation, ReplayCue, RunId, Sender,
+    FRAME_PIXELS, FRAME_SIDE_PX,
 };
 use vm_node::{config_part, BadInput, Node, Stage, Wake, KEEP_ALIVE_NS};
 use vm_planner::Mask;
@@ -336,6 +336,7 @@ impl CycleIo {
         if vm_ipc::send(&self.commands, cmd) {
             let _ = self.done.notify();
         }
+        status.joint_state_seq = self.joint_state.map_or(0, |js| js.header.seq);
         // Stamped as the command it describes: no second clock read.
         status.header = Header::new(node.run, Sender::Controller, self.seq, t_out);
         vm_ipc::send(&self.status, status);
@@ -354,19 +355,29 @@ pub struct RouteStage {
     controller: Controller,
     handoff: FrameHandoff,
     last_plan_ms: f64,
+    /// The planner's answers taken so far.
+    routes_taken: u64,
+    /// Replaying a recording: the cues that say when to take each answer.
+    replay: Option<Sub<ReplayCue>>,
     bare: bool,
     log: ChangeLog,
 }
 
+/// How long a replayed cycle waits for the planner's answer it must take.
+const REPLAY_ROUTE_WAIT: std::time::Duration = std::time::Duration::from_secs(30);
+
 impl RouteStage {
     /// The controller of the maps in `file`; `plan_camera` (0-based) pins
-    /// one-map routes to a camera; `bare` answers at once without work.
+    /// one-map routes to a camera; `bare` answers at once without work;
+    /// `replay` takes the planner's answers when a replay's cues say (and
+    /// waits for them), not when they come.
     pub fn new(
         node: &Node,
         cfg: &Settings,
         file: MapFile,
         plan_camera: Option<usize>,
         bare: bool,
+        replay: bool,
     ) -> anyhow::Result<Self> {
         let params = vm_control::control_params(&cfg.som, &cfg.planner, &cfg.group);
         let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
@@ -389,6 +400,11 @@ impl RouteStage {
             controller: Controller::new(maps, cfg.n, params),
             handoff: FrameHandoff::new(FRAME_PIXELS),
             last_plan_ms: 0.0,
+            routes_taken: 0,
+            replay: match replay {
+                true => Some(ipc.subscriber(service::REPLAY_CUE)?),
+                false => None,
+            },
             bare,
             log: ChangeLog::spawn(),
         })
@@ -397,40 +413,86 @@ impl RouteStage {
     /// Takes the planner's answers, if any are ready (never waits).
     fn take_routes(&mut self) {
         while let Ok(d) = self.planner.done.try_recv() {
-            self.last_plan_ms = d.ms;
-            if let Some(f) = d.frames {
-                self.handoff.returned(f);
-            }
-            // The planner thread has logged the error; the cycle takes its
-            // kind.
-            if let Some(old) = self.controller.on_route(d.id, d.result.map_err(|e| e.why)) {
-                let _ = self.planner.jobs.try_send(PlanJob::Drop(old));
-            }
+            self.take_route(d);
         }
     }
 
-    /// Hands a waiting route request to the planner with this cycle's
-    /// frames (a copy into the recycled buffers).
-    fn hand_off(&mut self, node: &mut Node) {
+    /// Replaying: the cue for tick `seq` (the replay sends it before the
+    /// tick's frames, and waits for this tick's answer before the next).
+    fn replay_cue(&mut self, node: &mut Node, seq: u64) -> anyhow::Result<Option<ReplayCue>> {
+        let Some(cues) = &self.replay else {
+            return Ok(None);
+        };
+        let (run, dropped) = (node.run, &mut node.hb.dropped);
+        let cue = vm_ipc::latest_from(cues, run, Sender::Supervisor, dropped)
+            .filter(|c| c.validate().is_ok() && c.header.seq == seq)
+            .ok_or_else(|| anyhow::anyhow!("replay: no cue for tick {seq}"))?;
+        Ok(Some(cue))
+    }
+
+    /// Replaying: takes the planner's answers until `taken` are, waiting
+    /// for each (off the real-time path: a replay has no deadline).
+    fn take_routes_until(&mut self, seq: u64, taken: u64) -> anyhow::Result<()> {
+        while self.routes_taken < taken {
+            match self.planner.done.recv_timeout(REPLAY_ROUTE_WAIT) {
+                Ok(d) => self.take_route(d),
+                Err(_) => anyhow::bail!(
+                    "replay: tick {seq} had taken {taken} routes, the planner gave {} in {} s",
+                    self.routes_taken,
+                    REPLAY_ROUTE_WAIT.as_secs()
+                ),
+            }
+        }
+        Ok(())
+    }
+
+    /// Takes one answer of the planner.
+    fn take_route(&mut self, d: vm_control::PlanDone) {
+        self.routes_taken += 1;
+        self.last_plan_ms = d.ms;
+        if let Some(f) = d.frames {
+            self.handoff.returned(f);
+        }
+        // The planner thread has logged the error; the cycle takes its
+        // kind.
+        if let Some(old) = self.controller.on_route(d.id, d.result.map_err(|e| e.why)) {
+            let _ = self.planner.jobs.try_send(PlanJob::Drop(old));
+        }
+    }
+
+    /// Hands a waiting route request to the planner with the frames the
+    /// tracker saw for `obs` (a copy into the recycled buffers). A camera
+    /// stale for `obs` gives none, even when its frame came late: which
+    /// frames the planner sees then depends only on the observations, so a
+    /// replay of them plans the same routes.
+    fn hand_off(&mut self, node: &mut Node, obs: &Observation) {
         if !self.handoff.waiting() {
             return;
         }
         let (frames, run, dropped) = (&self.frames, node.run, &mut node.hb.dropped);
         let job = self.handoff.offer(|c, buf| {
-            let mut newest = None;
+            let mut this_tick = None;
             while let Ok(Some(s)) = frames[c].receive() {
                 let f = s.payload();
                 match f.header.check_origin(run, CAMERAS[c]) {
                     Ok(()) if f.validate().is_ok() && f.camera as usize == c + 1 => {
-                        newest = Some(s)
+                        if f.header.seq == obs.header.seq
+                            && f.state_sent_ns == obs.trace.state_sent_ns
+                        {
+                            this_tick = Some(s)
+                        }
                     }
                     Ok(()) => dropped.invalid(),
                     Err(why) => dropped.foreign(why),
                 }
             }
-            newest
-                .map(|s| buf.copy_from_slice(&s.payload().pixels))
-                .is_some()
+            match this_tick {
+                Some(s) if obs.stale[c] == 0 => {
+                    buf.copy_from_slice(&s.payload().pixels);
+                    true
+                }
+                _ => false,
+            }
         });
         if let Some(job) = job {
             let _ = self.planner.jobs.try_send(job);
@@ -456,7 +518,18 @@ impl Stage for RouteStage {
                 .answer(node, &obs, t_in, js.joint_rad, status(cs::IDLE, 0));
             return Ok(());
         }
-        self.take_routes();
+        match self.replay_cue(node, obs.header.seq)? {
+            // The recorded controller did not answer this observation: say
+            // it was seen (a status, no command) and change nothing.
+            Some(cue) if cue.answered == 0 => {
+                let mut s = status(cs::IDLE, 0);
+                s.header = Header::new(node.run, Sender::Controller, obs.header.seq, now_ns());
+                vm_ipc::send(&self.io.status, s);
+                return Ok(());
+            }
+            Some(cue) => self.take_routes_until(obs.header.seq, cue.routes_taken)?,
+            None => self.take_routes(),
+        }
         let usable = |c: usize, s: &MarkerSighting| -> Sighting {
             if obs.stale[c] != 0 {
                 None
@@ -481,8 +554,9 @@ impl Stage for RouteStage {
         if let Some(request) = step.request {
             self.handoff.request(request);
         }
-        self.hand_off(node);
+        self.hand_off(node, &obs);
         let s = ControllerStatus {
+            routes_taken: self.routes_taken,
             error_px: if step.error_px.is_finite() {
                 step.error_px
             } else {

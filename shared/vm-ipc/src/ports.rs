@@ -44,8 +44,12 @@ fn ice<E: core::fmt::Debug>(what: &str) -> impl FnOnce(E) -> IpcError + '_ {
 /// How much a subscriber buffers, and how many ports a service admits.
 #[derive(Clone, Copy, Debug)]
 pub struct Qos {
-    /// Samples a subscriber holds per publisher (the oldest is overwritten).
+    /// Samples a cycle subscriber holds per publisher (the oldest is
+    /// overwritten).
     pub buffer: usize,
+    /// Samples a recording subscriber holds ([`Ipc::deep_subscriber`]): the
+    /// service's largest buffer, which sizes each publisher's pool.
+    pub deep: usize,
     /// Publishers the service admits (a restarted process needs a second slot
     /// until the dead one is cleaned up).
     pub publishers: usize,
@@ -54,22 +58,26 @@ pub struct Qos {
 }
 
 impl Qos {
-    /// The cycle path: the latest sample or two.
+    /// The cycle path: the latest sample or two; a recorder keeps 64 cycles
+    /// (64 ms at 1 kHz) between its drains.
     pub const CYCLE: Self = Self {
         buffer: 2,
+        deep: 64,
         publishers: 4,
         subscribers: 8,
     };
-    /// Camera frames: few readers (the tracker, the controller's planner),
-    /// so that each camera's pool of 256 KiB samples stays small.
+    /// Camera frames: the tracker, the controller's planner, a recorder and
+    /// one viewer; each camera's pool of 256 KiB samples stays at about 8 MB.
     pub const FRAME: Self = Self {
         buffer: 2,
+        deep: 4,
         publishers: 2,
-        subscribers: 3,
+        subscribers: 5,
     };
     /// Reports and heartbeats the supervisor drains every few milliseconds.
     pub const REPORT: Self = Self {
         buffer: 1024,
+        deep: 1024,
         publishers: 16,
         subscribers: 4,
     };
@@ -155,7 +163,7 @@ impl Ipc {
         self.node
             .service_builder(&Self::service_name(name)?)
             .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(q.buffer)
+            .subscriber_max_buffer_size(q.deep)
             .history_size(0)
             .max_publishers(q.publishers)
             .max_subscribers(q.subscribers)
@@ -184,6 +192,21 @@ impl Ipc {
     ) -> Result<Sub<T>, IpcError> {
         self.pubsub::<T>(name)?
             .subscriber_builder()
+            .buffer_size(qos_of(name).buffer)
+            .create()
+            .map_err(ice(name))
+    }
+
+    /// A subscriber on service `name` that holds the service's largest
+    /// buffer ([`Qos::deep`]), for a recorder that drains it every few
+    /// milliseconds and must not miss a sample in between.
+    pub fn deep_subscriber<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
+        &self,
+        name: &str,
+    ) -> Result<Sub<T>, IpcError> {
+        self.pubsub::<T>(name)?
+            .subscriber_builder()
+            .buffer_size(qos_of(name).deep)
             .create()
             .map_err(ice(name))
     }

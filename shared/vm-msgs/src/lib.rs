@@ -122,6 +122,9 @@ pub mod service {
     pub const HEARTBEAT: &str = "visuomotor/v1/heartbeat";
     /// `som_controller` → `supervisor`: its state each cycle.
     pub const CONTROLLER_STATUS: &str = "visuomotor/v1/controller_status";
+    /// `supervisor replay` → `som_controller --replay`: when the recorded
+    /// run took each planned route.
+    pub const REPLAY_CUE: &str = "visuomotor/v1/replay_cue";
 }
 
 /// Who sent a message.
@@ -329,7 +332,8 @@ message!(
     Heartbeat,
     ControllerStatus,
     CycleReport,
-    TrackerReport
+    TrackerReport,
+    ReplayCue
 );
 
 /// Why a received message was refused.
@@ -631,7 +635,7 @@ pub mod hold_reason {
 /// The controller's state each cycle, to the supervisor: named fields, one
 /// meaning each.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmControllerStatusV2")]
+#[type_name("VmControllerStatusV3")]
 #[repr(C)]
 pub struct ControllerStatus {
     /// Common header; `seq` is the tick answered.
@@ -650,6 +654,12 @@ pub struct ControllerStatus {
     /// Online learning: the number of the target it wants shown next
     /// (1-based; 0 when not learning).
     pub learn_target: u64,
+    /// The tick of the `JointState` the command was computed from (a replay
+    /// feeds the same one).
+    pub joint_state_seq: u64,
+    /// The planner's answers taken so far, this cycle's included (a replay
+    /// takes them at the same cycles).
+    pub routes_taken: u64,
     /// [`controller_state`].
     pub state: u32,
     /// The map in use: 1, 2, or 0 when holding.
@@ -671,6 +681,8 @@ impl ControllerStatus {
             map_switches: 0,
             learn_moves: 0,
             learn_target: 0,
+            joint_state_seq: 0,
+            routes_taken: 0,
             state,
             map,
             hold: hold_reason::NONE,
@@ -766,6 +778,37 @@ impl SceneGoal {
     }
 }
 
+/// What a replay tells the controller before each recorded cycle: whether
+/// the recorded controller answered the cycle's observation (it had not
+/// started yet, or it was held up and took a later one), and how many of
+/// the planner's answers it had taken by then, so that the replayed one
+/// takes each route at the same cycle (it waits for the planner where the
+/// recorded one had not had to).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("VmReplayCueV1")]
+#[repr(C)]
+pub struct ReplayCue {
+    /// Common header; `seq` is the recorded tick.
+    pub header: Header,
+    /// [`ControllerStatus::routes_taken`] as recorded for the tick.
+    pub routes_taken: u64,
+    /// 1 when the recorded controller answered the tick's observation.
+    pub answered: u32,
+    /// Padding, 0.
+    pub reserved: u32,
+}
+
+impl ReplayCue {
+    /// Checks the header.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        check_header(&self.header)?;
+        if self.answered > 1 {
+            return Err(Invalid::Count("answered", self.answered));
+        }
+        Ok(())
+    }
+}
+
 /// Liveness, from every process at least every wait timeout. What a
 /// process is doing goes in messages of its own ([`ControllerStatus`]).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -799,7 +842,8 @@ const _: () = assert!(core::mem::size_of::<Observation>() == 40 + 144 + 6 * 24 +
 const _: () = assert!(core::mem::size_of::<JointCommand>() == 40 + 144 + 64 + 8);
 const _: () = assert!(core::mem::size_of::<SceneGoal>() == 40 + 24 + 8);
 const _: () = assert!(core::mem::size_of::<Heartbeat>() == 40 + 16 + 24);
-const _: () = assert!(core::mem::size_of::<ControllerStatus>() == 40 + 6 * 8 + 16);
+const _: () = assert!(core::mem::size_of::<ControllerStatus>() == 40 + 8 * 8 + 16);
+const _: () = assert!(core::mem::size_of::<ReplayCue>() == 40 + 8 + 8);
 const _: () = assert!(core::mem::size_of::<Trace>() == 18 * 8);
 const _: () =
     assert!(core::mem::size_of::<CycleReport>() == 40 + 144 + 2 * 64 + 8 + 24 + 24 + 16 + 8);
@@ -817,7 +861,8 @@ mod tests {
         assert_eq!(core::mem::size_of::<JointCommand>(), 256);
         assert_eq!(core::mem::size_of::<SceneGoal>(), 72);
         assert_eq!(core::mem::size_of::<Heartbeat>(), 80);
-        assert_eq!(core::mem::size_of::<ControllerStatus>(), 104);
+        assert_eq!(core::mem::size_of::<ControllerStatus>(), 120);
+        assert_eq!(core::mem::size_of::<ReplayCue>(), 56);
         assert_eq!(core::mem::size_of::<Trace>(), 144);
         assert_eq!(core::mem::size_of::<CycleReport>(), 392);
         assert_eq!(core::mem::size_of::<TrackerReport>(), 96);
