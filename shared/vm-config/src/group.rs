@@ -72,6 +72,34 @@ pub struct GroupConfig {
     /// While the group runs, idle CPUs poll instead of sleeping (a PM QoS
     /// latency of 0, held by the supervisor), where allowed.
     pub idle_poll: bool,
+    /// A recording keeps the camera frames of every this many cycles.
+    pub record_frame_every: u64,
+    /// Deadline misses, as a share of cycles: past `warn` a second's status
+    /// line is flagged; past `error` a run fails `--check`.
+    pub miss_ratio: Thresholds,
+    /// The e2e p99 as a share of the period, the same way.
+    pub p99_ratio: Thresholds,
+}
+
+/// A warn and an error threshold (warn ≤ error).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Thresholds {
+    /// Flagged on the status line.
+    pub warn: f64,
+    /// Fails `supervisor run --check`.
+    pub error: f64,
+}
+
+fn thresholds(name: &str, warn: f64, error: f64, max: f64) -> VResult<Thresholds> {
+    let w = range(&format!("group.warn_{name}"), warn, 0.0, max)?;
+    let e = range(&format!("group.error_{name}"), error, 0.0, max)?;
+    if w > e {
+        return err(
+            format!("group.warn_{name}"),
+            format!("must not exceed group.error_{name} ({e}), got {w}"),
+        );
+    }
+    Ok(Thresholds { warn: w, error: e })
 }
 
 impl GroupConfig {
@@ -179,6 +207,14 @@ fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
         )? as u64,
         cycle_cpu: cycle_cpu(&g.cycle_cpu)?,
         idle_poll: g.idle_poll,
+        record_frame_every: range(
+            "group.record_frame_every",
+            g.record_frame_every as f64,
+            1.0,
+            1_000_000.0,
+        )? as u64,
+        miss_ratio: thresholds("miss_ratio", g.warn_miss_ratio, g.error_miss_ratio, 1.0)?,
+        p99_ratio: thresholds("p99_ratio", g.warn_p99_ratio, g.error_p99_ratio, 100.0)?,
     })
 }
 

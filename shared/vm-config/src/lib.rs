@@ -24,7 +24,7 @@ mod group;
 #[allow(missing_docs)] // the fields are the file's keys, documented there
 pub mod raw;
 
-pub use group::{CycleCpu, GroupConfig};
+pub use group::{CycleCpu, GroupConfig, Thresholds};
 use raw::RawConfig;
 
 /// Why a configuration could not be loaded.

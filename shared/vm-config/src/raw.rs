@@ -49,6 +49,11 @@ pub struct RawGroup {
     pub startup_grace_ms: u64,
     pub cycle_cpu: RawCycleCpu,
     pub idle_poll: bool,
+    pub record_frame_every: u64,
+    pub warn_miss_ratio: f64,
+    pub error_miss_ratio: f64,
+    pub warn_p99_ratio: f64,
+    pub error_p99_ratio: f64,
 }
 
 /// `group.cycle_cpu`: a CPU number or a word (`"auto"`, `"off"`).
@@ -84,6 +89,11 @@ impl Default for RawGroup {
             startup_grace_ms: 300,
             cycle_cpu: RawCycleCpu::Word("auto".into()),
             idle_poll: true,
+            record_frame_every: 10,
+            warn_miss_ratio: 0.001,
+            error_miss_ratio: 0.01,
+            warn_p99_ratio: 0.6,
+            error_p99_ratio: 0.95,
         }
     }
 }
