@@ -20,7 +20,72 @@ pub enum Cmd {
     ///
     /// Trains the maps first if the map file does not exist. Without
     /// --duration-s a named scenario runs until its goal is reached.
-    Run(RunArgs),
+    Run(Box<RunArgs>),
+    /// Replay a recording through a fresh tracker and controller (no
+    /// cameras, no servo) and compare their answers with the recorded ones.
+    ///
+    /// The recording must keep every frame: `supervisor run --record F
+    /// --frame-every 1`. Exit 0 when every observation and command came
+    /// out as recorded; with --compare, exit 3 at a difference, naming the
+    /// first cycle that differed.
+    Replay(ReplayArgs),
+}
+
+/// `supervisor replay`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct ReplayArgs {
+    /// The MCAP file of `supervisor run --record`.
+    pub file: PathBuf,
+    /// Fail (exit 3) when a replayed observation or command differs from
+    /// the recorded one.
+    #[arg(long)]
+    pub compare: bool,
+    /// The map file (default: the one the run used, as recorded; its
+    /// checksum must match the recorded one).
+    #[arg(long)]
+    pub maps: Option<PathBuf>,
+    /// Write the replay's report (JSON) here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Directory of the process binaries (default: next to this one).
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// iceoryx2 file prefix of the replay (default: one of its own).
+    #[arg(long)]
+    pub ipc_prefix: Option<String>,
+    /// iceoryx2 root directory of the replay.
+    #[arg(long)]
+    pub ipc_root: Option<String>,
+    /// Print only the summary line.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+impl ReplayArgs {
+    /// The replay's options.
+    pub fn options(&self) -> anyhow::Result<supervisor::replay::ReplayOptions> {
+        Ok(supervisor::replay::ReplayOptions {
+            file: self.file.clone(),
+            maps: self.maps.clone(),
+            bin_dir: bin_dir(self.bin_dir.clone())?,
+            ipc_prefix: self
+                .ipc_prefix
+                .clone()
+                .unwrap_or_else(|| format!("vmreplay{}_", std::process::id())),
+            ipc_root: self.ipc_root.clone(),
+            verbose: !self.quiet,
+        })
+    }
+}
+
+fn bin_dir(given: Option<PathBuf>) -> anyhow::Result<PathBuf> {
+    Ok(match given {
+        Some(d) => d,
+        None => std::env::current_exe()?
+            .parent()
+            .map(|p| p.to_path_buf())
+            .unwrap_or_default(),
+    })
 }
 
 /// `supervisor run`'s arguments.
@@ -123,6 +188,16 @@ pub struct RunArgs {
     /// restart and recovery times.
     #[arg(long)]
     inject: Vec<supervisor::Fault>,
+    /// Record the run to this MCAP file (Foxglove opens it; `supervisor
+    /// replay` replays it): every small message each cycle, the camera
+    /// frames every --frame-every cycles. The recorder is off the cycle
+    /// path; what it cannot keep it drops, and the report counts it.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// With --record: keep the camera frames of every this many cycles
+    /// (default: group.record_frame_every; 1 for a replay).
+    #[arg(long, requires = "record", value_parser = clap::value_parser!(u64).range(1..))]
+    frame_every: Option<u64>,
 }
 
 impl RunArgs {
@@ -139,13 +214,7 @@ impl RunArgs {
                 return Err(BadInput(e).into());
             }
         }
-        let bin_dir = match self.bin_dir {
-            Some(d) => d,
-            None => std::env::current_exe()?
-                .parent()
-                .map(|p| p.to_path_buf())
-                .unwrap_or_default(),
-        };
+        let bin_dir = bin_dir(self.bin_dir)?;
         let opts = RunOptions {
             config_path: self.config.clone(),
             scenario: self.scenario,
@@ -172,6 +241,10 @@ impl RunArgs {
             learn_from_maps: self.learn_from_maps,
             learn_save: self.learn_save,
             inject: self.inject,
+            record: self.record.map(|out| supervisor::record::RecordOptions {
+                out,
+                frame_every: self.frame_every,
+            }),
         };
         Ok((opts, self.report))
     }

@@ -90,9 +90,9 @@ impl std::str::FromStr for Fault {
             "term" => FaultAction::Term,
             _ => return Err(bad()),
         };
-        if !MEMBERS.iter().any(|m| m.0 == process) {
+        if !MEMBERS.iter().any(|m| m.0 == process) && process != "recorder" {
             return Err(format!(
-                "{text:?}: unknown process {process:?}; the members are {}",
+                "{text:?}: unknown process {process:?}; the members are {}, and the recorder (with --record)",
                 MEMBERS.map(|m| m.0).join(", ")
             ));
         }

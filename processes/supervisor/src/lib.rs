@@ -6,8 +6,9 @@
 //! maps and start pose ([`setup`]), the members' launch settings
 //! ([`launch`]), the process table ([`group`]) with its liveness and restart
 //! policy as pure functions ([`policy`]), the goal driver ([`goals`]), the
-//! faults ([`faults`]), the metrics ([`metrics`]), the report ([`report`])
-//! and the run that ties them together ([`session`]).
+//! faults ([`faults`]), the metrics ([`metrics`]), the report ([`report`]),
+//! the recorder ([`record`]), the replay of a recording ([`replay`]) and the
+//! run that ties them together ([`session`]).
 
 pub mod faults;
 pub mod figure;
@@ -18,6 +19,8 @@ pub mod lock;
 pub mod metrics;
 pub mod policy;
 pub mod probe;
+pub mod record;
+pub mod replay;
 pub mod report;
 pub mod scenario;
 pub mod session;

@@ -4,13 +4,49 @@
 
 mod cli;
 
-use cli::{Cli, Cmd};
+use cli::{Cli, Cmd, ReplayArgs};
 use vm_ipc::Termination;
+
+/// Exit status of a replay that differs from its recording (`--compare`).
+const DIFFERS: i32 = 3;
+
+fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
+    let opts = args.options()?;
+    let r = supervisor::replay::replay(&opts)?;
+    if let Some(path) = &args.report {
+        std::fs::write(path, serde_json::to_string_pretty(&r)?)
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+    }
+    println!(
+        "replay of {}: {} of {} observations and {} of {} commands as recorded, {} routes taken ({:.1} s)",
+        r.file, r.observations_equal, r.observations, r.commands_equal, r.commands, r.routes_taken, r.wall_s
+    );
+    for (what, d) in [
+        ("observation", &r.first_observation_divergence),
+        ("command", &r.first_command_divergence),
+        ("controller status", &r.first_status_divergence),
+    ] {
+        if let Some(d) = d {
+            println!(
+                "first {what} that differs: tick {} (cycle {}): {}",
+                d.tick, d.cycle, d.what
+            );
+        }
+    }
+    if args.compare && !r.identical() {
+        eprintln!("supervisor: error: the replay differs from the recording");
+        std::process::exit(DIFFERS);
+    }
+    Ok(())
+}
 
 fn main() {
     vm_node::main("supervisor", |cli: Cli| {
         let term = Termination::install();
-        let Cmd::Run(args) = cli.cmd;
+        let args = match cli.cmd {
+            Cmd::Run(args) => *args,
+            Cmd::Replay(args) => return replay(&args),
+        };
         let (opts, report) = args.options()?;
         let doc = vm_node::load_document(&opts.config_path)?;
         let mut cfg = vm_node::config_part(vm_sim::Config::from_document(&doc))?;

@@ -133,6 +133,10 @@ pub struct RunReport {
     pub unexplained_holds: u32,
     /// Every goal shown and what became of it.
     pub goals: Vec<crate::goals::GoalRecord>,
+    /// The recording (`--record`): the file, what the recorder kept and
+    /// lost, and whether it died.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<crate::record::RecordingReport>,
     /// Why the run did not do what its scenario asks (a named scenario's
     /// goal not reached, a goal of `random` timed out, `learn` not
     /// finished); the exit code is then 1.
@@ -280,6 +284,7 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         goals_a_map_sees_reached: seen.1,
         unexplained_holds: goals.unexplained_holds,
         goals: goals.records.clone(),
+        recording: None,
         missed: None,
     }
 }

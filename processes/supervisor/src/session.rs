@@ -81,6 +81,8 @@ pub struct RunOptions {
     pub learn_save: PathBuf,
     /// Faults to inject.
     pub inject: Vec<Fault>,
+    /// Record the run.
+    pub record: Option<crate::record::RecordOptions>,
 }
 
 impl RunOptions {
@@ -251,6 +253,12 @@ pub struct Session<'a> {
     idle_poll: Option<std::fs::File>,
     progress: u64,
     timeout_s: f64,
+    /// The recorder, while it runs (`--record`).
+    recorder: Option<crate::record::Recorder>,
+    /// When to kill the recorder (`--inject kill:recorder@…`), s.
+    kill_recorder_at_s: Option<f64>,
+    /// What the recorder kept, once it has stopped.
+    recording: Option<crate::record::RecordingReport>,
 }
 
 /// The environment every member gets: the run's prefix, root, run id and
@@ -448,7 +456,22 @@ impl<'a> Session<'a> {
             }
         };
         let timeout_s = opts.run_timeout_s(learning, learn_targets, cfg.group.period_us);
-        let faults = FaultTracker::new(&opts.inject, cfg.som.map_cameras);
+        let (on_recorder, on_members): (Vec<Fault>, Vec<Fault>) = opts
+            .inject
+            .iter()
+            .cloned()
+            .partition(|f| f.process == "recorder");
+        let kill_recorder_at_s = match on_recorder.as_slice() {
+            [] => None,
+            [f] if opts.record.is_some() && f.action == crate::FaultAction::Kill && !f.moving => {
+                Some(f.at_s)
+            }
+            _ => {
+                let e = "--inject on the recorder: one kill:recorder@SECONDS, with --record";
+                return Err(BadInput(e.into()).into());
+            }
+        };
+        let faults = FaultTracker::new(&on_members, cfg.som.map_cameras);
         Ok(Self {
             cfg,
             opts,
@@ -470,11 +493,72 @@ impl<'a> Session<'a> {
             idle_poll,
             progress: 0,
             timeout_s,
+            recorder: None,
+            kill_recorder_at_s,
+            recording: None,
         })
     }
 
-    /// Starts the members in dependency order, each ready before the next.
+    /// Starts the recorder (`--record`) and waits until its subscribers are
+    /// open (it writes its stats file then), so that it has the run from
+    /// the first tick: a replay needs the tracker's and the controller's
+    /// inputs from their start.
+    fn start_recorder(&mut self) -> anyhow::Result<()> {
+        let Some(rec) = &self.opts.record else {
+            return Ok(());
+        };
+        let l = &self.group.launch;
+        let mut meta = vec![
+            ("scenario".to_string(), self.opts.scenario.clone()),
+            ("seed".to_string(), self.opts.seed.to_string()),
+            (
+                "allow_other_cell".to_string(),
+                l.allow_other_cell.to_string(),
+            ),
+            ("bare".to_string(), l.bare.to_string()),
+            ("learn".to_string(), l.learn.is_some().to_string()),
+        ];
+        if let Some(c) = l.plan_camera {
+            meta.push(("plan_camera".to_string(), (c + 1).to_string()));
+        }
+        let maps = (!self.opts.bare).then_some(self.opts.maps.as_path());
+        let r = crate::record::Recorder::start(
+            &self.opts.bin_dir,
+            &member_env(self.opts, self.run_id),
+            &self.opts.config_path,
+            maps,
+            rec,
+            &meta,
+            self.kill_recorder_at_s,
+        )?;
+        let since = Instant::now();
+        let timeout = Duration::from_secs_f64(self.cfg.group.ready_timeout_s);
+        self.recorder = Some(r);
+        while !self.recorder.as_ref().is_some_and(|r| r.ready()) {
+            if let Some(r) = self.recorder.as_mut() {
+                r.watch();
+                if let Some(died) = r.died() {
+                    anyhow::bail!("the recorder exited before it was ready ({died})");
+                }
+            }
+            if since.elapsed() > timeout {
+                anyhow::bail!(
+                    "the recorder was not ready within {:.1} s",
+                    timeout.as_secs_f64()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        if self.opts.verbose {
+            eprintln!("recording to {}", rec.out.display());
+        }
+        Ok(())
+    }
+
+    /// Starts the recorder if asked, then the members in dependency order,
+    /// each ready before the next.
     pub fn start(&mut self) -> anyhow::Result<()> {
+        self.start_recorder()?;
         for i in 0..MEMBERS.len() {
             self.group.spawn(i)?;
             let since = Instant::now();
@@ -495,6 +579,9 @@ impl<'a> Session<'a> {
                         == self.cycle_cpu.map(|c| vec![c])
             })
             .count();
+        if let Some(r) = self.recorder.as_mut() {
+            r.group_up();
+        }
         if self.opts.verbose {
             let on = self
                 .cycle_cpu
@@ -527,6 +614,9 @@ impl<'a> Session<'a> {
             })?;
             if term.requested() {
                 return Ok("stopped by signal".into());
+            }
+            if let Some(r) = self.recorder.as_mut() {
+                r.watch();
             }
             let since = t_run.elapsed().as_secs_f64();
             let following = self.inbox.status.state == cs::FOLLOWING;
@@ -596,6 +686,11 @@ impl<'a> Session<'a> {
         result: anyhow::Result<String>,
         wall_s: f64,
     ) -> anyhow::Result<RunReport> {
+        // The recorder first, so that it has the run to its last cycle and
+        // closes its file before the members go.
+        if let Some(r) = self.recorder.take() {
+            self.recording = Some(r.stop(Duration::from_secs(10)));
+        }
         self.group.stop();
         std::thread::sleep(Duration::from_millis(5));
         self.inbox.drain(&mut self.group, &mut self.metrics);
@@ -633,6 +728,7 @@ impl<'a> Session<'a> {
             cycle_cpu,
             members_on_cycle_cpu,
             idle_poll,
+            recording,
             ..
         } = self;
         drop(group);
@@ -669,6 +765,7 @@ impl<'a> Session<'a> {
             heartbeat_gap_ms,
         };
         let mut report = report::build(outcome, &metrics, &goals);
+        report.recording = recording;
         report.missed = match &scenario {
             _ if report.failure.is_some() || opts.bare => None,
             Scenario::Named(_) if !report.goal_reached => {
