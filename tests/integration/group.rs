@@ -17,6 +17,7 @@ pub fn bin_dir() -> PathBuf {
         "camera_sim",
         "tracker",
         "som_controller",
+        "recorder",
     ] {
         assert!(
             dir.join(b).exists(),

@@ -9,6 +9,7 @@ mod graph;
 mod group;
 mod learning;
 mod planning;
+mod record;
 mod stages;
 
 use std::path::PathBuf;

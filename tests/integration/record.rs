@@ -1,0 +1,222 @@
+//! Recording, replay and the recorder's faults, through the supervisor
+//! binary: a recorded run reads back with its channels and counts, replays
+//! bit for bit, a tampered recording is caught, and a killed recorder
+//! leaves the loop alone.
+
+use crate::group::{bin_dir, Isolated};
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+use vm_msgs::{service, JointCommand, JointState, Observation};
+use vm_record::{Recorded, Recording, Writer};
+
+fn replay(file: &Path, run: &Isolated, extra: &[&str]) -> (i32, String) {
+    let out = Command::new(bin_dir().join("supervisor"))
+        .arg("replay")
+        .arg(file)
+        .args(["--ipc-prefix", &format!("{}rp", run.prefix)])
+        .args(["--ipc-root", run.root.to_str().unwrap()])
+        .arg("--quiet")
+        .args(extra)
+        .output()
+        .expect("supervisor replay starts");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (out.status.code().unwrap_or(-1), text)
+}
+
+/// A copy of `from` at `to` with the joint command of cycle `k` changed by
+/// one unit in the last place of its first joint.
+fn tamper(from: &Recording, to: &Path, k: usize) -> u64 {
+    let mut md = from.metadata.clone();
+    md.remove("clock_offset_ns");
+    let mut w = Writer::create(to, md).unwrap();
+    macro_rules! copy {
+        ($($t:ty),*) => {$(
+            for m in from.messages::<$t>().unwrap() {
+                w.message(&m).unwrap();
+            }
+        )*};
+    }
+    copy!(JointState, Observation);
+    let mut cmds = from.messages::<JointCommand>().unwrap();
+    let tick = cmds[k].header.seq;
+    cmds[k].joint_rad[0] = f64::from_bits(cmds[k].joint_rad[0].to_bits() + 1);
+    for c in &cmds {
+        w.message(c).unwrap();
+    }
+    copy!(
+        vm_msgs::ControllerStatus,
+        vm_msgs::SceneGoal,
+        vm_msgs::CycleReport,
+        vm_msgs::TrackerReport
+    );
+    // SAFETY: a frame is numbers and bytes only; all-zero is one.
+    let mut frame: Box<vm_msgs::CameraFrame> = unsafe { Box::new(core::mem::zeroed()) };
+    for f in from.frames() {
+        frame.pixels.copy_from_slice(&f.pixels().unwrap());
+        frame.camera = f.camera as u32;
+        frame.header.seq = f.seq as u64;
+        frame.state_sent_ns = f.state_sent_ns;
+        w.frame(&frame).unwrap();
+    }
+    w.finish().unwrap();
+    tick
+}
+
+#[test]
+fn a_recorded_run_reads_back_replays_bit_for_bit_and_a_changed_command_is_caught() {
+    let maps = crate::shared_map_file();
+    let run = Isolated::new("rec");
+    std::fs::create_dir_all(&run.root).unwrap();
+    let file = run.root.join("run.mcap");
+    // Every frame, at 250 Hz: the recorder keeps up (a PNG per frame).
+    let (code, out, err, r) = run.supervisor(
+        &[
+            "--scenario",
+            "two-map",
+            "--maps",
+            maps.to_str().unwrap(),
+            "--record",
+            file.to_str().unwrap(),
+            "--frame-every",
+            "1",
+            "--period-us",
+            "4000",
+        ],
+        Duration::from_secs(120),
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    assert_eq!(r["goal_reached"], true, "{out}");
+    let stats = &r["recording"]["stats"];
+    assert_eq!(stats["finished"], true, "{}", r["recording"]);
+    assert!(stats["write_error"].is_null(), "{stats}");
+    for (topic, lost) in stats["lost"].as_object().unwrap() {
+        assert_eq!(lost, 0, "the recorder lost {topic} messages: {stats}");
+    }
+
+    let rec = Recording::open(&file).unwrap();
+    assert!(rec.truncated.is_none(), "{:?}", rec.truncated);
+    for k in [
+        "config",
+        "maps_fnv1a64",
+        "clock_offset_ns",
+        "run_id",
+        "frame_every",
+    ] {
+        assert!(rec.metadata.contains_key(k), "metadata lacks {k}");
+    }
+    // The file holds what the recorder counted, a channel per service.
+    for (topic, n) in stats["written"].as_object().unwrap() {
+        assert_eq!(rec.counts.get(topic).copied(), n.as_u64(), "{topic}");
+    }
+    // One joint state per tick, every tick from the first to the last.
+    let js = rec.messages::<JointState>().unwrap();
+    let (first, last) = (js[0].header.seq, js.last().unwrap().header.seq);
+    assert_eq!(js.len() as u64, last - first + 1, "ticks {first}..={last}");
+    assert!(js.len() > 200, "{} ticks", js.len());
+    // A frame per camera per tick from its first (the cameras start one
+    // after the other) to the end.
+    for c in 1..=3 {
+        let seqs: Vec<u64> = rec
+            .frames()
+            .iter()
+            .filter(|f| f.camera == c)
+            .map(|f| f.seq as u64)
+            .collect();
+        let (a, b) = (seqs[0], *seqs.last().unwrap());
+        assert_eq!(seqs.len() as u64, b - a + 1, "camera {c}: frames {a}..={b}");
+        assert!(
+            b + 2 >= last && a < first + 100,
+            "camera {c}: frames {a}..={b} of {first}..={last}"
+        );
+        assert_eq!(rec.counts[service::CAMERA_FRAME[c - 1]], seqs.len() as u64);
+    }
+    let cmds = rec.counts[JointCommand::TOPIC];
+    assert!(cmds > 100, "{cmds} commands");
+
+    // The Python reader, where it is installed (tools/mcap_check.py says
+    // how): it decodes every message through its schema.
+    let py = Command::new("python3")
+        .args(["-c", "import mcap, mcap_ros2"])
+        .status();
+    if py.is_ok_and(|s| s.success()) {
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/mcap_check.py");
+        let out = Command::new("python3")
+            .arg(script)
+            .arg("--json")
+            .arg(&file)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        for (topic, n) in &rec.counts {
+            assert_eq!(
+                v["channels"][topic]["messages"].as_u64(),
+                Some(*n),
+                "{topic}"
+            );
+        }
+    } else {
+        eprintln!("python3 with mcap and mcap-ros2-support is not installed: the Rust reader alone checked the file");
+    }
+
+    let (code, text) = replay(&file, &run, &["--compare"]);
+    assert_eq!(code, 0, "{text}");
+    assert!(
+        text.contains(&format!("{cmds} of {cmds} commands as recorded")),
+        "{text}"
+    );
+
+    let changed = run.root.join("changed.mcap");
+    let k = cmds as usize / 2;
+    let tick = tamper(&rec, &changed, k);
+    let (code, text) = replay(&changed, &run, &["--compare"]);
+    assert_eq!(code, 3, "{text}");
+    assert!(
+        text.contains(&format!("first command that differs: tick {tick} ")),
+        "{text}"
+    );
+    let _ = std::fs::remove_dir_all(&run.root);
+    run.assert_clean();
+}
+
+#[test]
+fn a_killed_recorder_leaves_the_loop_untouched_and_its_file_readable() {
+    let maps = crate::shared_map_file();
+    let run = Isolated::new("reckill");
+    std::fs::create_dir_all(&run.root).unwrap();
+    let file = run.root.join("killed.mcap");
+    let (code, out, err, r) = run.supervisor(
+        &[
+            "--scenario",
+            "two-map",
+            "--maps",
+            maps.to_str().unwrap(),
+            "--record",
+            file.to_str().unwrap(),
+            "--inject",
+            "kill:recorder@0.3s",
+        ],
+        Duration::from_secs(120),
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    assert_eq!(r["goal_reached"], true, "{out}");
+    assert_eq!(r["collisions"], 0);
+    crate::group::assert_no_restarts(&r);
+    let rec_report = &r["recording"];
+    assert!(rec_report["killed_at_s"].is_number(), "{rec_report}");
+    assert!(rec_report["died"].is_array(), "{rec_report}");
+    // Killed: no summary, but what it had written reads back.
+    let rec = Recording::open(&file).unwrap();
+    assert!(rec.counts.values().sum::<u64>() > 0 || rec.truncated.is_some());
+    let _ = std::fs::remove_dir_all(&run.root);
+    run.assert_clean();
+}
