@@ -220,3 +220,72 @@ fn a_killed_recorder_leaves_the_loop_untouched_and_its_file_readable() {
     let _ = std::fs::remove_dir_all(&run.root);
     run.assert_clean();
 }
+
+/// The default config with the error thresholds `(misses, p99)` and warn
+/// thresholds no higher.
+fn thresholds_config(dir: &Path, miss: f64, p99: f64) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/default.toml"),
+    )
+    .unwrap();
+    let mut out = String::new();
+    for line in text.lines() {
+        let l = match line.split_once(" = ").map(|(k, _)| k) {
+            Some("warn_miss_ratio") | Some("error_miss_ratio") => {
+                format!("{} = {miss}", line.split_once(" = ").unwrap().0)
+            }
+            Some("warn_p99_ratio") | Some("error_p99_ratio") => {
+                format!("{} = {p99}", line.split_once(" = ").unwrap().0)
+            }
+            _ => line.to_string(),
+        };
+        out.push_str(&l);
+        out.push('\n');
+    }
+    let path = dir.join(format!("check-{miss}-{p99}.toml"));
+    std::fs::write(&path, out).unwrap();
+    path
+}
+
+#[test]
+fn check_fails_a_run_past_an_error_threshold_and_passes_one_within() {
+    let maps = crate::shared_map_file();
+    let run = Isolated::new("check");
+    std::fs::create_dir_all(&run.root).unwrap();
+    // A p99 bound of a hundredth of the period: no run keeps it.
+    let strict = thresholds_config(&run.root, 1.0, 0.01);
+    let args = |cfg: &Path| {
+        vec![
+            "--config".to_string(),
+            cfg.to_str().unwrap().to_string(),
+            "--scenario".into(),
+            "idle".into(),
+            "--duration-s".into(),
+            "1.5".into(),
+            "--maps".into(),
+            maps.to_str().unwrap().to_string(),
+            "--check".into(),
+        ]
+    };
+    let a = args(&strict);
+    let a: Vec<&str> = a.iter().map(String::as_str).collect();
+    let (code, out, err, r) = run.supervisor(&a, Duration::from_secs(60));
+    assert_eq!(code, 3, "{out}{err}");
+    assert!(err.contains("fails --check: e2e p99"), "{err}");
+    let failed = r["check_failed"].as_array().unwrap();
+    assert_eq!(failed.len(), 1, "{failed:?}");
+    assert!(
+        r["seconds_past_warn"].as_u64().unwrap() >= 1,
+        "{}",
+        r["seconds_past_warn"]
+    );
+    // The widest bounds the config takes: every run keeps them.
+    let lenient = thresholds_config(&run.root, 1.0, 100.0);
+    let a = args(&lenient);
+    let a: Vec<&str> = a.iter().map(String::as_str).collect();
+    let (code, out, err, r) = run.supervisor(&a, Duration::from_secs(60));
+    assert_eq!(code, 0, "{out}{err}");
+    assert_eq!(r["check_failed"].as_array().unwrap().len(), 0);
+    let _ = std::fs::remove_dir_all(&run.root);
+    run.assert_clean();
+}

@@ -194,6 +194,11 @@ pub struct RunArgs {
     /// path; what it cannot keep it drops, and the report counts it.
     #[arg(long)]
     record: Option<PathBuf>,
+    /// Exit 3 when the run breaks an error threshold of [group]
+    /// (error_miss_ratio: deadline misses; error_p99_ratio: the e2e p99 as
+    /// a share of the period), for CI. The report lists what it broke.
+    #[arg(long)]
+    check: bool,
     /// With --record: keep the camera frames of every this many cycles
     /// (default: group.record_frame_every; 1 for a replay).
     #[arg(long, requires = "record", value_parser = clap::value_parser!(u64).range(1..))]
@@ -203,7 +208,7 @@ pub struct RunArgs {
 impl RunArgs {
     /// The run's options, the report path, and the config file; bad
     /// values are bad input.
-    pub fn options(self) -> anyhow::Result<(RunOptions, Option<PathBuf>)> {
+    pub fn options(self) -> anyhow::Result<(RunOptions, Option<PathBuf>, bool)> {
         for (name, v) in [
             ("--duration-s", self.duration_s),
             ("--timeout-s", self.timeout_s),
@@ -246,6 +251,6 @@ impl RunArgs {
                 frame_every: self.frame_every,
             }),
         };
-        Ok((opts, self.report))
+        Ok((opts, self.report, self.check))
     }
 }

@@ -7,8 +7,9 @@
 //! ([`launch`]), the process table ([`group`]) with its liveness and restart
 //! policy as pure functions ([`policy`]), the goal driver ([`goals`]), the
 //! faults ([`faults`]), the metrics ([`metrics`]), the report ([`report`]),
-//! the recorder ([`record`]), the replay of a recording ([`replay`]) and the
-//! run that ties them together ([`session`]).
+//! the recorder ([`record`]), the replay of a recording ([`replay`]), the
+//! live status line and the run's check ([`status`]) and the run that ties
+//! them together ([`session`]).
 
 pub mod faults;
 pub mod figure;
@@ -25,6 +26,7 @@ pub mod report;
 pub mod scenario;
 pub mod session;
 pub mod setup;
+pub mod status;
 
 pub use faults::{Fault, FaultAction, FaultReport};
 pub use report::RunReport;

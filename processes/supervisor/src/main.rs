@@ -9,6 +9,8 @@ use vm_ipc::Termination;
 
 /// Exit status of a replay that differs from its recording (`--compare`).
 const DIFFERS: i32 = 3;
+/// Exit status of a run that broke an error threshold (`--check`).
+const CHECK_FAILED: i32 = 3;
 
 fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
     let opts = args.options()?;
@@ -47,7 +49,7 @@ fn main() {
             Cmd::Run(args) => *args,
             Cmd::Replay(args) => return replay(&args),
         };
-        let (opts, report) = args.options()?;
+        let (opts, report, check) = args.options()?;
         let doc = vm_node::load_document(&opts.config_path)?;
         let mut cfg = vm_node::config_part(vm_sim::Config::from_document(&doc))?;
         cfg.group = vm_node::load_group(&doc)?;
@@ -66,6 +68,13 @@ fn main() {
         }
         if let Some(why) = &r.missed {
             anyhow::bail!("{why}");
+        }
+        if check && !r.check_failed.is_empty() {
+            eprintln!(
+                "supervisor: error: the run fails --check: {}",
+                r.check_failed.join("; ")
+            );
+            std::process::exit(CHECK_FAILED);
         }
         Ok(())
     })

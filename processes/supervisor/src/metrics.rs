@@ -186,9 +186,49 @@ impl Latency {
     }
 }
 
+/// The figures of the last second, for the status line; taken and reset
+/// once a second.
+#[derive(Default)]
+pub struct Window {
+    /// Cycles.
+    pub cycles: u64,
+    /// Of those, deadline misses.
+    pub misses: u64,
+    /// E2E latency.
+    pub e2e: Latency,
+    /// Each stage's work: servo, camera (each of the three), tracker,
+    /// controller.
+    pub exec: [Latency; 4],
+}
+
+/// The stages' names in [`Window::exec`] order.
+pub const STAGES: [&str; 4] = ["servo", "camera", "tracker", "controller"];
+
+impl Window {
+    /// Empties it for the next second (the histograms keep their memory).
+    pub fn reset(&mut self) {
+        self.cycles = 0;
+        self.misses = 0;
+        self.e2e.0.reset();
+        for h in &mut self.exec {
+            h.0.reset();
+        }
+    }
+
+    /// The stage whose median work was the longest, and that median, µs.
+    pub fn slowest_stage(&self) -> Option<(&'static str, f64)> {
+        (0..STAGES.len())
+            .filter(|&i| !self.exec[i].0.is_empty())
+            .map(|i| (STAGES[i], self.exec[i].percentiles().p50))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+    }
+}
+
 /// Everything measured over the run.
 #[derive(Default)]
 pub struct Metrics {
+    /// The last second's figures (the status line).
+    pub window: Window,
     /// Cycles since the loop closed.
     pub cycles: u64,
     /// Cycles whose command missed its deadline.
@@ -374,6 +414,9 @@ impl Metrics {
         }
         self.cycles += 1;
         self.deadline_misses += r.missed as u64;
+        self.window.cycles += 1;
+        self.window.misses += r.missed as u64;
+        self.window.exec[0].value(t.servo_exec_ns);
         if r.missed != 0 {
             self.miss_run += 1;
             self.miss_runs += u64::from(self.miss_run == 1);
@@ -387,6 +430,7 @@ impl Metrics {
             return;
         }
         self.e2e.span(t.state_sent_ns, t.command_in_ns);
+        self.window.e2e.span(t.state_sent_ns, t.command_in_ns);
         let cam_in = t.camera_in_ns.iter().copied().max().unwrap_or(0);
         let cam_sent = t.camera_sent_ns.iter().copied().max().unwrap_or(0);
         if t.camera_in_ns.iter().all(|&v| v > 0) {
@@ -399,9 +443,12 @@ impl Metrics {
             .span(t.controller_sent_ns, t.command_in_ns);
         for &e in &t.camera_exec_ns {
             self.exec_camera.value(e);
+            self.window.exec[1].value(e);
         }
         self.exec_tracker.value(t.tracker_exec_ns);
         self.exec_controller.value(t.controller_exec_ns);
+        self.window.exec[2].value(t.tracker_exec_ns);
+        self.window.exec[3].value(t.controller_exec_ns);
     }
 
     /// Takes one tracker report.

@@ -133,6 +133,12 @@ pub struct RunReport {
     pub unexplained_holds: u32,
     /// Every goal shown and what became of it.
     pub goals: Vec<crate::goals::GoalRecord>,
+    /// Seconds whose status line was past a warn threshold
+    /// (`group.warn_miss_ratio`, `group.warn_p99_ratio`).
+    pub seconds_past_warn: u64,
+    /// The error thresholds the run broke (`supervisor run --check` fails
+    /// when there is one): `group.error_miss_ratio`, `group.error_p99_ratio`.
+    pub check_failed: Vec<String>,
     /// The recording (`--record`): the file, what the recorder kept and
     /// lost, and whether it died.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -285,6 +291,8 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         unexplained_holds: goals.unexplained_holds,
         goals: goals.records.clone(),
         recording: None,
+        seconds_past_warn: 0,
+        check_failed: Vec::new(),
         missed: None,
     }
 }

@@ -259,6 +259,8 @@ pub struct Session<'a> {
     kill_recorder_at_s: Option<f64>,
     /// What the recorder kept, once it has stopped.
     recording: Option<crate::record::RecordingReport>,
+    /// The live status line.
+    status_line: crate::status::StatusLine,
 }
 
 /// The environment every member gets: the run's prefix, root, run id and
@@ -472,6 +474,7 @@ impl<'a> Session<'a> {
             }
         };
         let faults = FaultTracker::new(&on_members, cfg.som.map_cameras);
+        let status_line = crate::status::StatusLine::new(&cfg.group, opts.verbose);
         Ok(Self {
             cfg,
             opts,
@@ -496,6 +499,7 @@ impl<'a> Session<'a> {
             recorder: None,
             kill_recorder_at_s,
             recording: None,
+            status_line,
         })
     }
 
@@ -618,6 +622,13 @@ impl<'a> Session<'a> {
             if let Some(r) = self.recorder.as_mut() {
                 r.watch();
             }
+            let restarts = self.group.members.iter().map(|m| m.restarts).sum();
+            self.status_line.tick(
+                Instant::now(),
+                &mut self.metrics.window,
+                &self.inbox.status,
+                restarts,
+            );
             let since = t_run.elapsed().as_secs_f64();
             let following = self.inbox.status.state == cs::FOLLOWING;
             self.faults
@@ -729,6 +740,7 @@ impl<'a> Session<'a> {
             members_on_cycle_cpu,
             idle_poll,
             recording,
+            status_line,
             ..
         } = self;
         drop(group);
@@ -766,6 +778,12 @@ impl<'a> Session<'a> {
         };
         let mut report = report::build(outcome, &metrics, &goals);
         report.recording = recording;
+        report.seconds_past_warn = status_line.warned_seconds;
+        report.check_failed = crate::status::check(
+            report.deadline_miss_rate,
+            report.e2e_latency_us.p99,
+            &cfg.group,
+        );
         report.missed = match &scenario {
             _ if report.failure.is_some() || opts.bare => None,
             Scenario::Named(_) if !report.goal_reached => {

@@ -588,6 +588,21 @@ pub mod controller_state {
     pub const LEARNED: u32 = 7;
     /// The largest state.
     pub const MAX: u32 = LEARNED;
+
+    /// The state as a word.
+    pub fn name(code: u32) -> &'static str {
+        match code {
+            IDLE => "idle",
+            PLANNING => "planning",
+            FOLLOWING => "following",
+            REACHED => "reached",
+            HOLDING => "holding",
+            FAILED => "failed",
+            LEARNING => "learning",
+            LEARNED => "learned",
+            _ => "unknown",
+        }
+    }
 }
 
 /// Why the controller holds ([`ControllerStatus::hold`]).
