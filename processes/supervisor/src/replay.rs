@@ -440,6 +440,15 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<ReplayReport> {
         env.push((vm_ipc::ENV_PERIOD_US.to_string(), p.to_string()));
     }
     let ipc_config = vm_ipc::run_config(&opts.ipc_prefix, opts.ipc_root.as_deref())?;
+    let iox2_dir = crate::session::iox2_dir(&opts.ipc_prefix);
+    let iox2_file =
+        vm_ipc::write_config_file(&iox2_dir, &opts.ipc_prefix, opts.ipc_root.as_deref())?;
+    std::env::set_var(vm_ipc::ENV_IOX2_CONFIG, &iox2_file);
+    vm_ipc::load_config_file();
+    env.push((
+        vm_ipc::ENV_IOX2_CONFIG.to_string(),
+        iox2_file.display().to_string(),
+    ));
     let result = (|| {
         let ipc = Ipc::with_config("replay", &ipc_config)?;
         let feeder = Feeder::open(&ipc, run)?;
@@ -506,6 +515,7 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<ReplayReport> {
     vm_ipc::cleanup_dead_nodes(&ipc_config);
     vm_ipc::remove_global_segment(&ipc_config, &opts.ipc_prefix);
     let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&iox2_dir);
     let mut report = result?;
     report.wall_s = t0.elapsed().as_secs_f64();
     Ok(report)

@@ -276,7 +276,31 @@ fn member_env(opts: &RunOptions, run_id: RunId) -> Vec<(String, String)> {
     if let Some(p) = opts.period_us {
         env.push((vm_ipc::ENV_PERIOD_US.to_string(), p.to_string()));
     }
+    let file = iox2_dir(&opts.ipc_prefix).join("config/iceoryx2.toml");
+    env.push((
+        vm_ipc::ENV_IOX2_CONFIG.to_string(),
+        file.display().to_string(),
+    ));
     env
+}
+
+/// The CPU's model name (for the plots' titles).
+fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines().find_map(|l| {
+                l.strip_prefix("model name")
+                    .map(|r| r.trim_start_matches([' ', '\t', ':']).to_string())
+            })
+        })
+        .unwrap_or_else(|| "unknown CPU".into())
+}
+
+/// Where the run's iceoryx2 config file goes: `<this>/config/iceoryx2.toml`,
+/// which `iox2` reads when started in `<this>`.
+pub fn iox2_dir(prefix: &str) -> PathBuf {
+    std::env::temp_dir().join("vm-iox2").join(prefix)
 }
 
 /// Puts the supervisor itself under `SCHED_FIFO`, one below the members,
@@ -399,6 +423,14 @@ impl<'a> Session<'a> {
         }
         let run_id = vm_ipc::draw_run_id();
         let ipc_config = vm_ipc::run_config(&opts.ipc_prefix, opts.ipc_root.as_deref())?;
+        // The run's iceoryx2 config as a file: iceoryx2's tools read it, and
+        // every member loads it (so iceoryx2 no longer warns it has none).
+        let iox2_dir = iox2_dir(&opts.ipc_prefix);
+        let iox2_file =
+            vm_ipc::write_config_file(&iox2_dir, &opts.ipc_prefix, opts.ipc_root.as_deref())
+                .map_err(|e| anyhow::anyhow!("writing {}: {e}", iox2_dir.display()))?;
+        std::env::set_var(vm_ipc::ENV_IOX2_CONFIG, &iox2_file);
+        vm_ipc::load_config_file();
         let cleaned = vm_ipc::cleanup_dead_nodes(&ipc_config);
         if cleaned > 0 {
             tracing::info!("removed the resources of {cleaned} dead node(s) of an earlier run");
@@ -586,6 +618,7 @@ impl<'a> Session<'a> {
         if let Some(r) = self.recorder.as_mut() {
             r.group_up();
         }
+        self.status_line.start(Instant::now());
         if self.opts.verbose {
             let on = self
                 .cycle_cpu
@@ -594,6 +627,10 @@ impl<'a> Session<'a> {
                 "group up in {:.2} s: {}{on}",
                 self.group.elapsed_s(),
                 MEMBERS.map(|m| m.0).join(", ")
+            );
+            eprintln!(
+                "iceoryx2's tools see this run from {}: cd there, then `iox2 node list` or `iox2 service list`",
+                iox2_dir(&self.opts.ipc_prefix).display()
             );
         }
         Ok(())
@@ -705,6 +742,8 @@ impl<'a> Session<'a> {
         self.group.stop();
         std::thread::sleep(Duration::from_millis(5));
         self.inbox.drain(&mut self.group, &mut self.metrics);
+        self.status_line
+            .finish(Instant::now(), &mut self.metrics.window);
         let restarts = self
             .group
             .members
@@ -747,6 +786,7 @@ impl<'a> Session<'a> {
         drop((inbox, goal_pub, node));
         vm_ipc::cleanup_dead_nodes(&ipc_config);
         vm_ipc::remove_global_segment(&ipc_config, &opts.ipc_prefix);
+        let _ = std::fs::remove_dir_all(iox2_dir(&opts.ipc_prefix));
         let (ended, failure) = match result {
             Ok(e) => (e, None),
             Err(e) => ("failed".to_string(), Some(format!("{e:#}"))),
@@ -813,6 +853,19 @@ impl<'a> Session<'a> {
         }
         if let (Some(dir), false) = (&opts.figures, scenario.is_learning()) {
             crate::figure::trajectories(&cfg, metrics.poses.poses(), goals.current(), dir)?;
+        }
+        if let Some(dir) = &opts.figures {
+            std::fs::create_dir_all(dir)?;
+            let title = format!(
+                "{}: {} cycles at {} µs, {} misses — {}",
+                opts.scenario,
+                report.cycles,
+                cfg.group.period_us,
+                report.deadline_misses,
+                cpu_model()
+            );
+            crate::plots::latency(&metrics, cfg.group.period_us, &title, dir)?;
+            crate::plots::timeline(&status_line.seconds, cfg.group.period_us, &title, dir)?;
         }
         Ok(report)
     }

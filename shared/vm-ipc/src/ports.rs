@@ -276,3 +276,50 @@ pub fn send<T: Copy + core::fmt::Debug + ZeroCopySend>(p: &Pub<T>, value: T) -> 
         Err(_) => false,
     }
 }
+
+/// Environment variable with the path of the run's iceoryx2 config file
+/// ([`write_config_file`]), which every member loads as iceoryx2's global
+/// config ([`load_config_file`]).
+pub const ENV_IOX2_CONFIG: &str = "VM_IOX2_CONFIG";
+
+/// Writes the run's iceoryx2 config (its prefix and root) as the TOML file
+/// iceoryx2 reads, at `dir/config/iceoryx2.toml`: the file iceoryx2's own
+/// tools load when started in `dir` (`cd dir && iox2 node list`). Returns
+/// the file's path.
+pub fn write_config_file(
+    dir: &std::path::Path,
+    prefix: &str,
+    root: Option<&str>,
+) -> std::io::Result<std::path::PathBuf> {
+    let config = dir.join("config");
+    std::fs::create_dir_all(&config)?;
+    let path = config.join("iceoryx2.toml");
+    let quote = |s: &str| format!("\"{}\"", s.replace('\\', "\\\\").replace('"', "\\\""));
+    let mut text = format!(
+        "# The iceoryx2 config of a visuomotor run (written by the supervisor).\n[global]\nprefix = {}\n",
+        quote(prefix)
+    );
+    if let Some(r) = root {
+        let r = if r.ends_with('/') {
+            r.to_string()
+        } else {
+            format!("{r}/")
+        };
+        text += &format!("root-path = {}\n", quote(&r));
+    }
+    std::fs::write(&path, text)?;
+    Ok(path)
+}
+
+/// Loads the file named by [`ENV_IOX2_CONFIG`], if set, as iceoryx2's
+/// global config, before anything asks for it: iceoryx2 then finds its
+/// config instead of warning that it uses defaults. Every port is opened
+/// with the run's explicit config ([`run_config`]) either way.
+pub fn load_config_file() {
+    let Ok(p) = std::env::var(ENV_IOX2_CONFIG) else {
+        return;
+    };
+    if let Ok(path) = iceoryx2::prelude::FilePath::new(p.as_bytes()) {
+        let _ = Config::setup_global_config_from_file(&path);
+    }
+}

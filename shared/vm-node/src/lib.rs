@@ -151,6 +151,7 @@ pub fn member_run_id(program: &str, standalone: bool) -> Result<RunId, BadInput>
 /// exits with `body`'s code (see [`run_main`]).
 pub fn main<A: clap::Parser>(program: &str, body: impl FnOnce(A) -> anyhow::Result<()>) -> ! {
     vm_ipc::keep_freed_memory();
+    vm_ipc::load_config_file();
     init_logging();
     run_main(program, || body(parse_args::<A>()?))
 }
