@@ -18,6 +18,7 @@ pub mod group;
 pub mod launch;
 pub mod lock;
 pub mod metrics;
+pub mod plots;
 pub mod policy;
 pub mod probe;
 pub mod record;

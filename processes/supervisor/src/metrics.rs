@@ -167,6 +167,25 @@ impl Latency {
         }
     }
 
+    /// The distribution as (value µs, share of samples at or below it),
+    /// at each recorded value: the CDF.
+    pub fn cdf(&self) -> Vec<(f64, f64)> {
+        let h = &self.0;
+        let n = h.len().max(1) as f64;
+        h.iter_recorded()
+            .map(|v| {
+                (
+                    h.highest_equivalent(v.value_iterated_to()) as f64 / 1e3,
+                    v.count_since_last_iteration() as f64,
+                )
+            })
+            .scan(0.0, |acc, (x, c)| {
+                *acc += c;
+                Some((x, *acc / n))
+            })
+            .collect()
+    }
+
     /// The percentiles in µs.
     pub fn percentiles(&self) -> Percentiles {
         let h = &self.0;

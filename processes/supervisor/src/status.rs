@@ -25,6 +25,23 @@ pub struct StatusLine {
     print: bool,
     /// Seconds past a warn threshold so far.
     pub warned_seconds: u64,
+    /// Each second's figures, for the timeline plot (one entry a second).
+    pub seconds: Vec<Second>,
+}
+
+/// One second of the run.
+#[derive(Clone, Copy, Debug)]
+pub struct Second {
+    /// When it ended, s after the group was up.
+    pub t_s: f64,
+    /// Cycles.
+    pub cycles: u64,
+    /// Deadline misses.
+    pub misses: u64,
+    /// E2E p50, µs.
+    pub p50_us: f64,
+    /// E2E p99, µs.
+    pub p99_us: f64,
 }
 
 impl StatusLine {
@@ -40,6 +57,29 @@ impl StatusLine {
             p99_warn_us: g.p99_ratio.warn * g.period_us as f64,
             print,
             warned_seconds: 0,
+            seconds: Vec::new(),
+        }
+    }
+
+    /// The group is up: the line's seconds count from now.
+    pub fn start(&mut self, now: Instant) {
+        self.t0 = now;
+        self.next = now + Duration::from_secs(1);
+    }
+
+    /// The run is over: what `w` holds since the last line becomes the
+    /// last (partial) second of [`Self::seconds`].
+    pub fn finish(&mut self, now: Instant, w: &mut Window) {
+        if w.cycles > 0 {
+            let e = w.e2e.percentiles();
+            self.seconds.push(Second {
+                t_s: (now - self.t0).as_secs_f64(),
+                cycles: w.cycles,
+                misses: w.misses,
+                p50_us: e.p50,
+                p99_us: e.p99,
+            });
+            w.reset();
         }
     }
 
@@ -50,6 +90,16 @@ impl StatusLine {
             return;
         }
         self.next = now + Duration::from_secs(1);
+        if w.cycles > 0 {
+            let e = w.e2e.percentiles();
+            self.seconds.push(Second {
+                t_s: (now - self.t0).as_secs_f64(),
+                cycles: w.cycles,
+                misses: w.misses,
+                p50_us: e.p50,
+                p99_us: e.p99,
+            });
+        }
         let line = self.line(now, w, status, restarts);
         w.reset();
         let Some((line, warn)) = line else {
