@@ -37,8 +37,8 @@ struct Args {
     #[arg(long)]
     out: PathBuf,
     /// Keep the camera frames of every this many cycles (default: the
-    /// config's `group.record_frame_every`).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    /// config's `group.record_frame_every`; 0: none, not subscribed to).
+    #[arg(long)]
     frame_every: Option<u64>,
     /// Where to write the counts, once a second and at the end (JSON).
     #[arg(long)]
@@ -123,6 +123,8 @@ struct Recorder {
     stats: Stats,
     gaps: BTreeMap<&'static str, Gaps>,
     frame_gaps: [Gaps; NUM_CAMERAS],
+    /// Frames taken from the subscribers, to write (kept between drains).
+    pending: Vec<Box<CameraFrame>>,
 }
 
 impl Recorder {
@@ -181,24 +183,37 @@ impl Recorder {
         }
     }
 
-    fn drain_frames(&mut self, c: usize, sub: &Sub<CameraFrame>) {
-        while let Ok(Some(s)) = sub.receive() {
-            let f = s.payload();
-            if f.header.origin(self.run).is_err() || f.validate().is_err() {
-                self.stats.foreign += 1;
-                continue;
+    /// Takes the frames to keep from every camera's subscriber first (a
+    /// copy each, so the samples go back to the cameras' pools at once and
+    /// no camera's few-deep buffer overflows while another's PNG is made),
+    /// then writes them.
+    fn drain_frames(&mut self, subs: &[Sub<CameraFrame>; NUM_CAMERAS]) {
+        let mut kept = 0;
+        for (c, sub) in subs.iter().enumerate() {
+            while let Ok(Some(s)) = sub.receive() {
+                let f = s.payload();
+                if f.header.origin(self.run).is_err() || f.validate().is_err() {
+                    self.stats.foreign += 1;
+                    continue;
+                }
+                if f.header.seq % self.frame_every != 0 {
+                    continue;
+                }
+                self.frame_gaps[c].note(f.header.seq, self.frame_every);
+                if kept == self.pending.len() {
+                    self.pending.push(Box::new(*f));
+                } else {
+                    *self.pending[kept] = *f;
+                }
+                kept += 1;
             }
-            if f.header.seq % self.frame_every != 0 {
-                continue;
-            }
-            self.frame_gaps[c].note(f.header.seq, self.frame_every);
-            // The PNG is made from the sample in place; the sample goes
-            // back to the camera's pool right after.
+        }
+        for k in 0..kept {
             let Some(w) = self.writer.as_mut() else {
                 self.stats.not_written += 1;
                 continue;
             };
-            if let Err(e) = w.frame(f) {
+            if let Err(e) = w.frame(&self.pending[k]) {
                 self.stop_writing(e);
             }
         }
@@ -275,11 +290,16 @@ fn main() {
             cycle: ipc.deep_subscriber(service::CYCLE_REPORT)?,
             tracker: ipc.deep_subscriber(service::TRACKER_REPORT)?,
         };
-        let frames: [Sub<CameraFrame>; NUM_CAMERAS] = [
-            ipc.deep_subscriber(service::CAMERA_FRAME[0])?,
-            ipc.deep_subscriber(service::CAMERA_FRAME[1])?,
-            ipc.deep_subscriber(service::CAMERA_FRAME[2])?,
-        ];
+        // A subscriber holds samples of the cameras' pools until it drains
+        // them; with no frames kept, none is opened.
+        let frames: Option<[Sub<CameraFrame>; NUM_CAMERAS]> = match frame_every {
+            0 => None,
+            _ => Some([
+                ipc.deep_subscriber(service::CAMERA_FRAME[0])?,
+                ipc.deep_subscriber(service::CAMERA_FRAME[1])?,
+                ipc.deep_subscriber(service::CAMERA_FRAME[2])?,
+            ]),
+        };
         let mut rec = Recorder {
             writer: Some(writer),
             run,
@@ -291,6 +311,7 @@ fn main() {
             },
             gaps: BTreeMap::new(),
             frame_gaps: [Gaps::default(); NUM_CAMERAS],
+            pending: Vec::new(),
         };
         // Ready: the subscribers are open (the supervisor waits for this
         // file before it starts the members).
@@ -304,8 +325,12 @@ fn main() {
         let poll = Duration::from_millis(args.poll_ms);
         loop {
             let stop = term.requested() || parent.orphaned();
-            // The per-tick messages first: they are what a replay needs
-            // whole; the frames (a PNG each) after.
+            // The frames first: their buffers are the shallowest (the
+            // small messages' hold 64 cycles); then the per-tick messages,
+            // which a replay needs whole.
+            if let Some(f) = &frames {
+                rec.drain_frames(f);
+            }
             rec.drain(&small.js, true);
             rec.drain(&small.cycle, true);
             rec.drain(&small.obs, false);
@@ -313,9 +338,6 @@ fn main() {
             rec.drain(&small.status, false);
             rec.drain(&small.tracker, false);
             rec.drain(&small.goal, false);
-            for (c, sub) in frames.iter().enumerate() {
-                rec.drain_frames(c, sub);
-            }
             if stop {
                 break;
             }

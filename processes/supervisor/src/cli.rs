@@ -200,8 +200,8 @@ pub struct RunArgs {
     #[arg(long)]
     check: bool,
     /// With --record: keep the camera frames of every this many cycles
-    /// (default: group.record_frame_every; 1 for a replay).
-    #[arg(long, requires = "record", value_parser = clap::value_parser!(u64).range(1..))]
+    /// (default: group.record_frame_every; 1 for a replay; 0 for none).
+    #[arg(long, requires = "record")]
     frame_every: Option<u64>,
 }
 

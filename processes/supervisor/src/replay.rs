@@ -394,7 +394,7 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<ReplayReport> {
     }
     if get("frame_every") != Some("1") {
         return Err(bad(format!(
-            "{} keeps frames every {} cycles; a replay needs every frame (record with --frame-every 1)",
+            "{} keeps frames every {} cycles (0: none); a replay needs every frame (record with --frame-every 1)",
             opts.file.display(),
             get("frame_every").unwrap_or("?")
         )));

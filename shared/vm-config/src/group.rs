@@ -72,7 +72,8 @@ pub struct GroupConfig {
     /// While the group runs, idle CPUs poll instead of sleeping (a PM QoS
     /// latency of 0, held by the supervisor), where allowed.
     pub idle_poll: bool,
-    /// A recording keeps the camera frames of every this many cycles.
+    /// A recording keeps the camera frames of every this many cycles (0:
+    /// none, and the recorder does not subscribe to them).
     pub record_frame_every: u64,
     /// Deadline misses, as a share of cycles: past `warn` a second's status
     /// line is flagged; past `error` a run fails `--check`.
@@ -210,7 +211,7 @@ fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
         record_frame_every: range(
             "group.record_frame_every",
             g.record_frame_every as f64,
-            1.0,
+            0.0,
             1_000_000.0,
         )? as u64,
         miss_ratio: thresholds("miss_ratio", g.warn_miss_ratio, g.error_miss_ratio, 1.0)?,
