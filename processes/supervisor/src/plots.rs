@@ -272,3 +272,46 @@ pub fn timeline(seconds: &[Second], period_us: u64, title: &str, dir: &Path) -> 
     }
     save(&buf, (w, h), &dir.join("timeline.png"))
 }
+
+/// Saves `canvas` at `path` with `title` and a legend (a coloured line and
+/// a label per entry) drawn over its top-left corner.
+pub fn with_legend(
+    canvas: &vm_raster::Canvas,
+    title: &str,
+    legend: &[(&str, vm_raster::Rgb)],
+    path: &Path,
+) -> Res {
+    register_font();
+    let (w, h) = (canvas.width(), canvas.height());
+    let mut buf = Vec::with_capacity((w * h * 3) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let vm_raster::Rgb(r, g, b) = canvas.pixel(x, y);
+            buf.extend_from_slice(&[r, g, b]);
+        }
+    }
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        let line_h = 15i32;
+        let box_w = 250i32;
+        let box_h = line_h * (legend.len() as i32 + 1) + 8;
+        root.draw(&Rectangle::new(
+            [(4, 4), (4 + box_w, 4 + box_h)],
+            WHITE.mix(0.8).filled(),
+        ))
+        .map_err(err)?;
+        let font = (FAMILY, 13).into_font();
+        root.draw(&Text::new(title.to_string(), (10, 8), font.clone().color(&BLACK)))
+            .map_err(err)?;
+        for (i, (label, c)) in legend.iter().enumerate() {
+            let y = 8 + line_h * (i as i32 + 1) + 6;
+            let colour = RGBColor(c.0, c.1, c.2);
+            root.draw(&PathElement::new(vec![(10, y), (30, y)], colour.stroke_width(3)))
+                .map_err(err)?;
+            root.draw(&Text::new(label.to_string(), (36, y - 7), font.clone().color(&BLACK)))
+                .map_err(err)?;
+        }
+        root.present().map_err(err)?;
+    }
+    save(&buf, (w, h), path)
+}

@@ -261,6 +261,10 @@ pub struct Session<'a> {
     recording: Option<crate::record::RecordingReport>,
     /// The live status line.
     status_line: crate::status::StatusLine,
+    /// The first goal, for the figures' planned route.
+    first_goal: Option<vm_world::Vec3>,
+    /// The camera one-map routes are planned in.
+    plan_camera: Option<usize>,
 }
 
 /// The environment every member gets: the run's prefix, root, run id and
@@ -476,6 +480,8 @@ impl<'a> Session<'a> {
             };
             group.probe_cycle_cpu(c, prio.min(99))?;
         }
+        let first_goal = (!learning).then(|| plan.goals.first().copied()).flatten();
+        let plan_camera = plan.plan_camera;
         let (goals, learn) = match learning {
             true => (
                 GoalDriver::new(vec![], false, Duration::MAX),
@@ -490,6 +496,7 @@ impl<'a> Session<'a> {
             }
         };
         let timeout_s = opts.run_timeout_s(learning, learn_targets, cfg.group.period_us);
+
         let (on_recorder, on_members): (Vec<Fault>, Vec<Fault>) = opts
             .inject
             .iter()
@@ -532,6 +539,8 @@ impl<'a> Session<'a> {
             kill_recorder_at_s,
             recording: None,
             status_line,
+            first_goal,
+            plan_camera,
         })
     }
 
@@ -780,8 +789,11 @@ impl<'a> Session<'a> {
             idle_poll,
             recording,
             status_line,
+            first_goal,
+            plan_camera,
             ..
         } = self;
+        let start_rad = group.launch.start_rad.clone();
         drop(group);
         drop((inbox, goal_pub, node));
         vm_ipc::cleanup_dead_nodes(&ipc_config);
@@ -852,7 +864,16 @@ impl<'a> Session<'a> {
                 Some(report.collisions as f64 * 1000.0 / targets);
         }
         if let (Some(dir), false) = (&opts.figures, scenario.is_learning()) {
-            crate::figure::trajectories(&cfg, metrics.poses.poses(), goals.current(), dir)?;
+            let planned = match (first_goal, MapFile::load(&opts.maps)) {
+                (Some(g), Ok(file)) => {
+                    let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
+                    crate::figure::plan_first_goal(&cfg, &file, &start_rad, g, plan_camera)
+                        .map(|p| (p, cams))
+                }
+                _ => None,
+            };
+            let plan = planned.as_ref().map(|(p, c)| (p, *c));
+            crate::figure::trajectories(&cfg, metrics.poses.poses(), goals.current(), plan, dir)?;
         }
         if let Some(dir) = &opts.figures {
             std::fs::create_dir_all(dir)?;
