@@ -12,8 +12,34 @@ import argparse
 import json
 import sys
 
-from mcap.reader import make_reader
+from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
+
+
+def read(path, counts, schemas, first):
+    """Every message, decoded; a file a killed recorder left without its
+    summary is read from the start up to where it ends (returned: why)."""
+    meta = {}
+    with open(path, "rb") as f:
+        try:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}.get("run", {})
+            it = reader.iter_decoded_messages()
+            truncated = None
+        except Exception:
+            f.seek(0)
+            reader = NonSeekingReader(f, decoder_factories=[DecoderFactory()])
+            # In file order: sorting by time would read to the end first.
+            it = reader.iter_decoded_messages(log_time_order=False)
+            truncated = "no summary"
+        try:
+            for schema, channel, message, decoded in it:
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                schemas[channel.topic] = schema.name
+                first.setdefault(channel.topic, decoded)
+        except Exception as e:  # the end of a truncated file
+            truncated = f"ends early: {type(e).__name__}"
+    return meta, truncated
 
 
 def main():
@@ -22,18 +48,9 @@ def main():
     ap.add_argument("--json", action="store_true", help="print the counts as JSON")
     args = ap.parse_args()
     counts, schemas, first = {}, {}, {}
-    with open(args.file, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        meta = {}
-        for m in reader.iter_metadata():
-            if m.name == "run":
-                meta = dict(m.metadata)
-        for schema, channel, message, decoded in reader.iter_decoded_messages():
-            counts[channel.topic] = counts.get(channel.topic, 0) + 1
-            schemas[channel.topic] = schema.name
-            if channel.topic not in first:
-                first[channel.topic] = decoded
+    meta, truncated = read(args.file, counts, schemas, first)
     out = {
+        "truncated": truncated,
         "channels": {t: {"schema": schemas[t], "messages": n} for t, n in sorted(counts.items())},
         "metadata_keys": sorted(meta),
         "maps_fnv1a64": meta.get("maps_fnv1a64"),
@@ -52,6 +69,8 @@ def main():
         for t, c in out["channels"].items():
             print(f"{t:40s} {c['schema']:42s} {c['messages']:8d}")
         print("metadata:", ", ".join(out["metadata_keys"]))
+        if truncated:
+            print(f"truncated ({truncated}): read up to its last whole record")
     return 0
 
 

@@ -197,26 +197,44 @@ fn a_killed_recorder_leaves_the_loop_untouched_and_its_file_readable() {
     let (code, out, err, r) = run.supervisor(
         &[
             "--scenario",
-            "two-map",
+            "random",
+            "--duration-s",
+            "3",
             "--maps",
             maps.to_str().unwrap(),
             "--record",
             file.to_str().unwrap(),
             "--inject",
-            "kill:recorder@0.3s",
+            "kill:recorder@1.5s",
         ],
         Duration::from_secs(120),
     );
     assert_eq!(code, 0, "{out}{err}");
-    assert_eq!(r["goal_reached"], true, "{out}");
+    assert!(r["goals_reached"].as_u64().unwrap() >= 1, "{out}");
     assert_eq!(r["collisions"], 0);
     crate::group::assert_no_restarts(&r);
     let rec_report = &r["recording"];
     assert!(rec_report["killed_at_s"].is_number(), "{rec_report}");
     assert!(rec_report["died"].is_array(), "{rec_report}");
-    // Killed: no summary, but what it had written reads back.
+    // Killed: no summary, and the chunk in progress is lost; what the
+    // recorder had counted (at its last flush, once a second) reads back.
     let rec = Recording::open(&file).unwrap();
-    assert!(rec.counts.values().sum::<u64>() > 0 || rec.truncated.is_some());
+    assert!(
+        rec.truncated.is_some(),
+        "a killed recorder's file has no summary"
+    );
+    let written = rec_report["stats"]["written"].as_object().unwrap();
+    assert!(
+        written[JointState::TOPIC].as_u64().unwrap() > 500,
+        "{written:?}"
+    );
+    for (topic, n) in written {
+        let got = rec.counts.get(topic).copied().unwrap_or(0);
+        assert!(
+            got >= n.as_u64().unwrap(),
+            "{topic}: {got} read back, {n} counted"
+        );
+    }
     let _ = std::fs::remove_dir_all(&run.root);
     run.assert_clean();
 }
