@@ -55,7 +55,12 @@ pub fn plan_first_goal(
     let mut at_goal = [None; 3];
     for (c, r) in renderers.iter().enumerate() {
         let t = r.render(start_rad, Some(goal), &mut codes);
-        raw.push(vm_control::mask_from_codes(&codes, side, pixel::OBSTACLE, None));
+        raw.push(vm_control::mask_from_codes(
+            &codes,
+            side,
+            pixel::OBSTACLE,
+            None,
+        ));
         start[c] = (t.end_effector_whole == 1).then_some(t.end_effector_uv_px);
         at_goal[c] = (t.target_whole == 1).then_some(t.target_uv_px);
     }
@@ -84,12 +89,7 @@ fn draw_route(canvas: &mut Canvas, p: &PlannedRoute, cam: usize, maps: [[usize; 
             for x in 0..psi.width().min(side) {
                 let v = psi.at(x, y);
                 if v > 0.0 {
-                    let t = ((v.log10() + 6.0) / 6.0).clamp(0.0, 1.0);
-                    let c = Rgb(
-                        (60.0 + 190.0 * t) as u8,
-                        (60.0 + 140.0 * t * t) as u8,
-                        (160.0 * (1.0 - t) + 40.0) as u8,
-                    );
+                    let c = vm_raster::heat((v.log10() + 6.0) / 6.0);
                     canvas.blend(x as i64, y as i64, c, 0.45);
                 }
             }
@@ -99,7 +99,9 @@ fn draw_route(canvas: &mut Canvas, p: &PlannedRoute, cam: usize, maps: [[usize; 
     let m = &p.margin[cam];
     for y in 1..m.height().saturating_sub(1) {
         for x in 1..m.width().saturating_sub(1) {
-            if m.get(x, y) && (!m.get(x - 1, y) || !m.get(x + 1, y) || !m.get(x, y - 1) || !m.get(x, y + 1)) {
+            if m.get(x, y)
+                && (!m.get(x - 1, y) || !m.get(x + 1, y) || !m.get(x, y - 1) || !m.get(x, y + 1))
+            {
                 canvas.blend(x as i64, y as i64, MARGIN, 1.0);
             }
         }
@@ -182,7 +184,10 @@ pub fn trajectories(
                 ("changeover point M (ring)", MIDDLE),
                 ("potential, log10 psi (heat)", Rgb(250, 200, 60)),
             ],
-            None => vec![("executed path (end effector)", EXECUTED), ("start (ring)", START)],
+            None => vec![
+                ("executed path (end effector)", EXECUTED),
+                ("start (ring)", START),
+            ],
         };
         let title = format!("camera {}", k + 1);
         let path = dir.join(format!("camera{}-run.png", k + 1));

@@ -37,6 +37,23 @@ fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow::anyhow!("plotting: {e:?}")
 }
 
+/// Draws a chart's series labels at `pos`.
+fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    c: &mut ChartContext<'a, DB, CT>,
+    pos: SeriesLabelPosition,
+) -> Res
+where
+    DB::ErrorType: 'static,
+{
+    c.configure_series_labels()
+        .position(pos)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font((FAMILY, 13))
+        .draw()
+        .map_err(err)
+}
+
 /// The series colours: e2e, then the four hops.
 const COLOURS: [RGBColor; 5] = [
     RGBColor(20, 20, 20),
@@ -120,12 +137,7 @@ pub fn latency(m: &Metrics, period_us: u64, title: &str, dir: &Path) -> Res {
                 PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
             });
         }
-        c.configure_series_labels()
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .label_font((FAMILY, 13))
-            .draw()
-            .map_err(err)?;
+        legend(&mut c, SeriesLabelPosition::UpperRight)?;
 
         // CDFs.
         let mut c = ChartBuilder::on(&right)
@@ -162,13 +174,7 @@ pub fn latency(m: &Metrics, period_us: u64, title: &str, dir: &Path) -> Res {
             BLACK.mix(0.4).stroke_width(1),
         )))
         .map_err(err)?;
-        c.configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .label_font((FAMILY, 13))
-            .draw()
-            .map_err(err)?;
+        legend(&mut c, SeriesLabelPosition::LowerRight)?;
         root.present().map_err(err)?;
     }
     save(&buf, (w, h), &dir.join("latency.png"))
@@ -261,13 +267,7 @@ pub fn timeline(seconds: &[Second], period_us: u64, title: &str, dir: &Path) -> 
         .map_err(err)?
         .label(format!("period {period_us} µs"))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], COLOURS[4]));
-        c.configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .label_font((FAMILY, 13))
-            .draw()
-            .map_err(err)?;
+        legend(&mut c, SeriesLabelPosition::UpperRight)?;
         root.present().map_err(err)?;
     }
     save(&buf, (w, h), &dir.join("timeline.png"))
@@ -301,15 +301,26 @@ pub fn with_legend(
         ))
         .map_err(err)?;
         let font = (FAMILY, 13).into_font();
-        root.draw(&Text::new(title.to_string(), (10, 8), font.clone().color(&BLACK)))
-            .map_err(err)?;
+        root.draw(&Text::new(
+            title.to_string(),
+            (10, 8),
+            font.clone().color(&BLACK),
+        ))
+        .map_err(err)?;
         for (i, (label, c)) in legend.iter().enumerate() {
             let y = 8 + line_h * (i as i32 + 1) + 6;
             let colour = RGBColor(c.0, c.1, c.2);
-            root.draw(&PathElement::new(vec![(10, y), (30, y)], colour.stroke_width(3)))
-                .map_err(err)?;
-            root.draw(&Text::new(label.to_string(), (36, y - 7), font.clone().color(&BLACK)))
-                .map_err(err)?;
+            root.draw(&PathElement::new(
+                vec![(10, y), (30, y)],
+                colour.stroke_width(3),
+            ))
+            .map_err(err)?;
+            root.draw(&Text::new(
+                label.to_string(),
+                (36, y - 7),
+                font.clone().color(&BLACK),
+            ))
+            .map_err(err)?;
         }
         root.present().map_err(err)?;
     }

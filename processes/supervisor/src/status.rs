@@ -44,6 +44,20 @@ pub struct Second {
     pub p99_us: f64,
 }
 
+impl Second {
+    /// The figures in `w`, ended `t_s` after the group was up.
+    fn of(t_s: f64, w: &Window) -> Self {
+        let e = w.e2e.percentiles();
+        Self {
+            t_s,
+            cycles: w.cycles,
+            misses: w.misses,
+            p50_us: e.p50,
+            p99_us: e.p99,
+        }
+    }
+}
+
 impl StatusLine {
     /// The line of a run of `g`, printed when `print`.
     pub fn new(g: &GroupConfig, print: bool) -> Self {
@@ -71,14 +85,8 @@ impl StatusLine {
     /// last (partial) second of [`Self::seconds`].
     pub fn finish(&mut self, now: Instant, w: &mut Window) {
         if w.cycles > 0 {
-            let e = w.e2e.percentiles();
-            self.seconds.push(Second {
-                t_s: (now - self.t0).as_secs_f64(),
-                cycles: w.cycles,
-                misses: w.misses,
-                p50_us: e.p50,
-                p99_us: e.p99,
-            });
+            self.seconds
+                .push(Second::of((now - self.t0).as_secs_f64(), w));
             w.reset();
         }
     }
@@ -91,14 +99,8 @@ impl StatusLine {
         }
         self.next = now + Duration::from_secs(1);
         if w.cycles > 0 {
-            let e = w.e2e.percentiles();
-            self.seconds.push(Second {
-                t_s: (now - self.t0).as_secs_f64(),
-                cycles: w.cycles,
-                misses: w.misses,
-                p50_us: e.p50,
-                p99_us: e.p99,
-            });
+            self.seconds
+                .push(Second::of((now - self.t0).as_secs_f64(), w));
         }
         let line = self.line(now, w, status, restarts);
         w.reset();

@@ -225,6 +225,17 @@ impl Canvas {
     }
 }
 
+/// A heat-map colour for `t` in [0, 1] (dark blue to yellow), as the
+/// potential figures use for log10 ψ.
+pub fn heat(t: f64) -> Rgb {
+    let t = t.clamp(0.0, 1.0);
+    Rgb(
+        (40.0 + 200.0 * t) as u8,
+        (40.0 + 120.0 * t * t) as u8,
+        (90.0 * (1.0 - t) + 30.0) as u8,
+    )
+}
+
 /// The convex hull of a point set (Andrew's monotone chain), counter-clockwise.
 pub fn convex_hull(points: &[[f64; 2]]) -> Vec<[f64; 2]> {
     let mut p: Vec<[f64; 2]> = points.to_vec();

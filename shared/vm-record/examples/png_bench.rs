@@ -4,7 +4,12 @@ fn main() {
     let path = std::env::args().nth(1).expect("a recording");
     let rec = vm_record::Recording::open(std::path::Path::new(&path)).expect("readable");
     let pal = vm_record::palette();
-    let frames: Vec<Vec<u8>> = rec.frames().iter().take(600).map(|f| f.pixels().unwrap()).collect();
+    let frames: Vec<Vec<u8>> = rec
+        .frames()
+        .iter()
+        .take(600)
+        .map(|f| f.pixels().unwrap())
+        .collect();
     let mut out = Vec::new();
     let mut t = Vec::new();
     let mut bytes = 0;

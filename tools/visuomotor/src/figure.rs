@@ -147,12 +147,7 @@ pub fn draw_plan(
                 for x in 0..psi.width().min(w as usize) {
                     let v = psi.at(x, y);
                     if v > 0.0 {
-                        let t = ((v.log10() + 6.0) / 6.0).clamp(0.0, 1.0);
-                        let c = Rgb(
-                            (40.0 + 200.0 * t) as u8,
-                            (40.0 + 120.0 * t * t) as u8,
-                            (90.0 * (1.0 - t) + 30.0) as u8,
-                        );
+                        let c = vm_raster::heat((v.log10() + 6.0) / 6.0);
                         canvas.blend(x as i64, y as i64, c, 0.55);
                     }
                 }
