@@ -11,6 +11,7 @@
 //! so that the report has them even when it is killed.
 
 use clap::Parser;
+use recorder::Gaps;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -84,26 +85,6 @@ struct Stats {
     seconds: f64,
     /// The file was closed with its summary.
     finished: bool,
-}
-
-/// Gaps in a topic's ticks.
-#[derive(Default, Clone, Copy)]
-struct Gaps {
-    last: Option<u64>,
-    lost: u64,
-}
-
-impl Gaps {
-    /// Notes tick `seq`; `step` is the expected spacing. A tick that goes
-    /// back (a restarted servo counts from 0) starts over.
-    fn note(&mut self, seq: u64, step: u64) {
-        if let Some(last) = self.last {
-            if seq > last + step {
-                self.lost += (seq - last) / step - 1;
-            }
-        }
-        self.last = Some(seq);
-    }
 }
 
 struct Small {
