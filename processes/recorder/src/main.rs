@@ -44,10 +44,9 @@ struct Args {
     /// Where to write the counts, once a second and at the end (JSON).
     #[arg(long)]
     stats: Option<PathBuf>,
-    /// Drain the subscribers every this many µs (default: 500 when it keeps
-    /// frames, which it holds one a camera, else 2000).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(100..=50_000))]
-    poll_us: Option<u64>,
+    /// Drain the subscribers every this many ms.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u64).range(1..=50))]
+    poll_ms: u64,
     /// Extra metadata, `key=value` (the supervisor adds the scenario and
     /// the seed).
     #[arg(long = "meta", value_parser = key_value)]
@@ -274,21 +273,12 @@ fn main() {
         };
         // A subscriber holds samples of the cameras' pools until it drains
         // them; with no frames kept, none is opened.
-        // Each frame a subscriber holds is one more buffer of the camera's
-        // pool in turn, and the camera's band renderer then draws into an
-        // older one (more pixels changed): keeping every Nth frame, hold
-        // one a camera and drain often; keeping every frame (a replay's
-        // recording), hold the most.
-        let frame_buffer = match frame_every {
-            1 => vm_ipc::Qos::FRAME.deep,
-            _ => 1,
-        };
         let frames: Option<[Sub<CameraFrame>; NUM_CAMERAS]> = match frame_every {
             0 => None,
             _ => Some([
-                ipc.subscriber_with_buffer(service::CAMERA_FRAME[0], frame_buffer)?,
-                ipc.subscriber_with_buffer(service::CAMERA_FRAME[1], frame_buffer)?,
-                ipc.subscriber_with_buffer(service::CAMERA_FRAME[2], frame_buffer)?,
+                ipc.deep_subscriber(service::CAMERA_FRAME[0])?,
+                ipc.deep_subscriber(service::CAMERA_FRAME[1])?,
+                ipc.deep_subscriber(service::CAMERA_FRAME[2])?,
             ]),
         };
         let mut rec = Recorder {
@@ -313,10 +303,7 @@ fn main() {
         );
         let t0 = Instant::now();
         let mut next_stats = t0 + Duration::from_secs(1);
-        let poll = Duration::from_micros(args.poll_us.unwrap_or(match frame_every {
-            0 => 2000,
-            _ => 500,
-        }));
+        let poll = Duration::from_millis(args.poll_ms);
         loop {
             let stop = term.requested() || parent.orphaned();
             // The frames first: their buffers are the shallowest (the

@@ -197,20 +197,6 @@ impl Ipc {
             .map_err(ice(name))
     }
 
-    /// A subscriber on service `name` that holds `buffer` samples (at most
-    /// [`Qos::deep`]).
-    pub fn subscriber_with_buffer<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
-        &self,
-        name: &str,
-        buffer: usize,
-    ) -> Result<Sub<T>, IpcError> {
-        self.pubsub::<T>(name)?
-            .subscriber_builder()
-            .buffer_size(buffer.clamp(1, qos_of(name).deep))
-            .create()
-            .map_err(ice(name))
-    }
-
     /// A subscriber on service `name` that holds the service's largest
     /// buffer ([`Qos::deep`]), for a recorder that drains it every few
     /// milliseconds and must not miss a sample in between.
