@@ -297,6 +297,38 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
     }
 }
 
+/// The summary's line on a recording: the file, what it holds, what the
+/// recorder lost, and whether it died.
+fn recording_line(rec: &crate::record::RecordingReport) -> String {
+    let n = |k: &str| -> u64 {
+        rec.stats
+            .as_ref()
+            .and_then(|s| s[k].as_object())
+            .map_or(0, |m| m.values().filter_map(|v| v.as_u64()).sum())
+    };
+    let died = match &rec.died {
+        Some((t, how)) => format!(
+            "; the recorder died at {t:.2} s ({how}), its file is read up to its last flush"
+        ),
+        None => String::new(),
+    };
+    let error = rec
+        .stats
+        .as_ref()
+        .and_then(|s| {
+            s["write_error"]
+                .as_str()
+                .map(|e| format!("; write error: {e}"))
+        })
+        .unwrap_or_default();
+    format!(
+        "recorded {}: {} messages, {} lost{died}{error}",
+        rec.file,
+        n("written"),
+        n("lost")
+    )
+}
+
 /// Prints the run's summary on stdout: one line with the figures, then a
 /// line per fault and per notable count; with `verbose`, the tracker and
 /// the changeovers and where the figures went.
@@ -338,6 +370,9 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
                 _ => String::new(),
             }
         );
+    }
+    if let Some(rec) = &r.recording {
+        println!("{}", recording_line(rec));
     }
     let drops: Vec<String> = r
         .dropped_messages
