@@ -384,6 +384,15 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<ReplayReport> {
         Recording::open(&opts.file).map_err(|e| bad(format!("{}: {e}", opts.file.display())))?;
     let md = &rec.metadata;
     let get = |k: &str| md.get(k).map(String::as_str);
+    if md.is_empty() {
+        return Err(bad(format!(
+            "{} is not a recording of `supervisor run --record` (no run metadata{})",
+            opts.file.display(),
+            rec.truncated
+                .as_ref()
+                .map_or(String::new(), |t| format!("; reading stopped: {t}"))
+        )));
+    }
     if get("protocol") != Some(&vm_msgs::PROTOCOL_VERSION.to_string()) {
         return Err(bad(format!(
             "{} was recorded with protocol {}, this build speaks {}",

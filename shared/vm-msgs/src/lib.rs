@@ -37,8 +37,10 @@ pub use trace::{CycleReport, Trace, TrackerReport};
 
 /// Version of this contract; a process refuses messages of another version.
 /// Version 2 added [`Header::run_id`]; 4 added
-/// [`CycleReport::tick_late_ns`].
-pub const PROTOCOL_VERSION: u32 = 4;
+/// [`CycleReport::tick_late_ns`]; 5 added what a replay needs
+/// ([`ControllerStatus::joint_state_seq`], [`ControllerStatus::routes_taken`],
+/// [`ReplayCue`]).
+pub const PROTOCOL_VERSION: u32 = 5;
 
 pub use vm_cell::FRAME_SIDE_PX;
 
