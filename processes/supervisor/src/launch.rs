@@ -2,7 +2,46 @@
 //! settings, once per (re)start, so that a restarted servo gets the arm's
 //! pose by a field, not by patching an argument list.
 
+use std::os::unix::process::CommandExt;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 use vm_msgs::Sender;
+
+/// Starts `program` with `args` and `env` as the supervisor starts what it
+/// watches: no stdin, its own process group, killed when the supervisor
+/// dies (`vm_ipc::child_pre_exec`).
+pub fn spawn_child(
+    program: &std::path::Path,
+    args: &[String],
+    env: &[(String, String)],
+) -> anyhow::Result<Child> {
+    let mut cmd = Command::new(program);
+    cmd.args(args).stdin(Stdio::null());
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    // SAFETY: child_pre_exec makes only async-signal-safe calls.
+    unsafe {
+        cmd.pre_exec(|| vm_ipc::child_pre_exec());
+    }
+    cmd.spawn()
+        .map_err(|e| anyhow::anyhow!("starting {}: {e}", program.display()))
+}
+
+/// SIGTERM, then SIGKILL if `child` has not exited within `grace`.
+pub fn stop_child(child: &mut Child, grace: Duration) {
+    // SAFETY: plain syscall.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let until = Instant::now() + grace;
+    while Instant::now() < until {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
 
 /// The `learn` scenario's settings for the servo and the controller.
 #[derive(Clone, Debug, PartialEq)]

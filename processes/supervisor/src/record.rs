@@ -4,9 +4,8 @@
 //! the report says when. What it kept and lost comes from the stats file it
 //! rewrites every second.
 
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::time::{Duration, Instant};
 
 /// What to record.
@@ -57,34 +56,24 @@ impl Recorder {
     ) -> anyhow::Result<Self> {
         let stats = opts.out.with_extension("stats.json");
         let _ = std::fs::remove_file(&stats);
-        let program = bin_dir.join("recorder");
-        let mut cmd = Command::new(&program);
-        cmd.arg("--config")
-            .arg(config)
-            .arg("--out")
-            .arg(&opts.out)
-            .arg("--stats")
-            .arg(&stats)
-            .stdin(Stdio::null());
+        let mut args: Vec<String> = vec![
+            "--config".into(),
+            config.display().to_string(),
+            "--out".into(),
+            opts.out.display().to_string(),
+            "--stats".into(),
+            stats.display().to_string(),
+        ];
         if let Some(m) = maps {
-            cmd.arg("--maps").arg(m);
+            args.extend(["--maps".into(), m.display().to_string()]);
         }
         if let Some(n) = opts.frame_every {
-            cmd.arg("--frame-every").arg(n.to_string());
+            args.extend(["--frame-every".into(), n.to_string()]);
         }
         for (k, v) in meta {
-            cmd.arg("--meta").arg(format!("{k}={v}"));
+            args.extend(["--meta".into(), format!("{k}={v}")]);
         }
-        for (k, v) in env {
-            cmd.env(k, v);
-        }
-        // SAFETY: child_pre_exec makes only async-signal-safe calls.
-        unsafe {
-            cmd.pre_exec(|| vm_ipc::child_pre_exec());
-        }
-        let child = cmd
-            .spawn()
-            .map_err(|e| anyhow::anyhow!("starting {}: {e}", program.display()))?;
+        let child = crate::launch::spawn_child(&bin_dir.join("recorder"), &args, env)?;
         Ok(Self {
             child: Some(child),
             file: opts.out.clone(),
@@ -135,22 +124,7 @@ impl Recorder {
     /// Stops it (SIGTERM, then SIGKILL after `grace`) and reads its counts.
     pub fn stop(mut self, grace: Duration) -> RecordingReport {
         if let Some(mut child) = self.child.take() {
-            // SAFETY: plain syscall.
-            unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-            let until = Instant::now() + grace;
-            loop {
-                match child.try_wait() {
-                    Ok(Some(_)) => break,
-                    Ok(None) if Instant::now() < until => {
-                        std::thread::sleep(Duration::from_millis(10))
-                    }
-                    _ => {
-                        let _ = child.kill();
-                        let _ = child.wait();
-                        break;
-                    }
-                }
-            }
+            crate::launch::stop_child(&mut child, grace);
         }
         let stats = std::fs::read_to_string(&self.stats)
             .ok()

@@ -185,16 +185,12 @@ impl Ipc {
             .map_err(ice(name))
     }
 
-    /// A subscriber on service `name`.
+    /// A subscriber on service `name` (the cycle's buffer, [`Qos::buffer`]).
     pub fn subscriber<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
         &self,
         name: &str,
     ) -> Result<Sub<T>, IpcError> {
-        self.pubsub::<T>(name)?
-            .subscriber_builder()
-            .buffer_size(qos_of(name).buffer)
-            .create()
-            .map_err(ice(name))
+        self.subscriber_holding(name, qos_of(name).buffer)
     }
 
     /// A subscriber on service `name` that holds the service's largest
@@ -204,9 +200,17 @@ impl Ipc {
         &self,
         name: &str,
     ) -> Result<Sub<T>, IpcError> {
+        self.subscriber_holding(name, qos_of(name).deep)
+    }
+
+    fn subscriber_holding<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
+        &self,
+        name: &str,
+        buffer: usize,
+    ) -> Result<Sub<T>, IpcError> {
         self.pubsub::<T>(name)?
             .subscriber_builder()
-            .buffer_size(qos_of(name).deep)
+            .buffer_size(buffer)
             .create()
             .map_err(ice(name))
     }

@@ -53,26 +53,29 @@ pub trait Recorded: Message {
     const SCHEMA: &'static str;
     /// The schema: its ROS 2 message definition.
     const DEFINITION: &'static str;
+    /// Its place in [`SMALL_TOPICS`] (and its channel's in a [`Writer`]).
+    const INDEX: usize;
 }
 
 macro_rules! recorded {
-    ($($t:ty => $topic:expr, $name:literal, $def:expr;)*) => {$(
+    ($($i:literal: $t:ty => $topic:expr, $name:literal, $def:expr;)*) => {$(
         impl Recorded for $t {
             const TOPIC: &'static str = $topic;
             const SCHEMA: &'static str = concat!("visuomotor_msgs/msg/", $name);
             const DEFINITION: &'static str = $def;
+            const INDEX: usize = $i;
         }
     )*};
 }
 
 recorded! {
-    JointState => service::JOINT_STATE, "JointState", schema::JOINT_STATE;
-    Observation => service::OBSERVATION, "Observation", schema::OBSERVATION;
-    JointCommand => service::JOINT_COMMAND, "JointCommand", schema::JOINT_COMMAND;
-    ControllerStatus => service::CONTROLLER_STATUS, "ControllerStatus", schema::CONTROLLER_STATUS;
-    SceneGoal => service::SCENE_GOAL, "SceneGoal", schema::SCENE_GOAL;
-    CycleReport => service::CYCLE_REPORT, "CycleReport", schema::CYCLE_REPORT;
-    TrackerReport => service::TRACKER_REPORT, "TrackerReport", schema::TRACKER_REPORT;
+    0: JointState => service::JOINT_STATE, "JointState", schema::JOINT_STATE;
+    1: Observation => service::OBSERVATION, "Observation", schema::OBSERVATION;
+    2: JointCommand => service::JOINT_COMMAND, "JointCommand", schema::JOINT_COMMAND;
+    3: ControllerStatus => service::CONTROLLER_STATUS, "ControllerStatus", schema::CONTROLLER_STATUS;
+    4: SceneGoal => service::SCENE_GOAL, "SceneGoal", schema::SCENE_GOAL;
+    5: CycleReport => service::CYCLE_REPORT, "CycleReport", schema::CYCLE_REPORT;
+    6: TrackerReport => service::TRACKER_REPORT, "TrackerReport", schema::TRACKER_REPORT;
 }
 
 /// The small messages' topics, in channel order.
@@ -277,37 +280,20 @@ impl Writer {
             let schema = mcap.add_schema(name, "ros2msg", def.as_bytes())?;
             Ok(mcap.add_channel(schema, topic, "cdr", &none)?)
         };
-        small[0] = add(
-            JointState::TOPIC,
-            JointState::SCHEMA,
-            JointState::DEFINITION,
-        )?;
-        small[1] = add(
-            Observation::TOPIC,
-            Observation::SCHEMA,
-            Observation::DEFINITION,
-        )?;
-        small[2] = add(
-            JointCommand::TOPIC,
-            JointCommand::SCHEMA,
-            JointCommand::DEFINITION,
-        )?;
-        small[3] = add(
-            ControllerStatus::TOPIC,
-            ControllerStatus::SCHEMA,
-            ControllerStatus::DEFINITION,
-        )?;
-        small[4] = add(SceneGoal::TOPIC, SceneGoal::SCHEMA, SceneGoal::DEFINITION)?;
-        small[5] = add(
-            CycleReport::TOPIC,
-            CycleReport::SCHEMA,
-            CycleReport::DEFINITION,
-        )?;
-        small[6] = add(
-            TrackerReport::TOPIC,
-            TrackerReport::SCHEMA,
-            TrackerReport::DEFINITION,
-        )?;
+        fn channel<T: Recorded>(
+            small: &mut [u16],
+            add: &mut impl FnMut(&str, &str, &str) -> Result<u16, RecordError>,
+        ) -> Result<(), RecordError> {
+            small[T::INDEX] = add(T::TOPIC, T::SCHEMA, T::DEFINITION)?;
+            Ok(())
+        }
+        channel::<JointState>(&mut small, &mut add)?;
+        channel::<Observation>(&mut small, &mut add)?;
+        channel::<JointCommand>(&mut small, &mut add)?;
+        channel::<ControllerStatus>(&mut small, &mut add)?;
+        channel::<SceneGoal>(&mut small, &mut add)?;
+        channel::<CycleReport>(&mut small, &mut add)?;
+        channel::<TrackerReport>(&mut small, &mut add)?;
         let mut frames = [0u16; NUM_CAMERAS];
         for (c, ch) in frames.iter_mut().enumerate() {
             *ch = add(
@@ -335,16 +321,9 @@ impl Writer {
         })
     }
 
-    fn index<T: Recorded>() -> usize {
-        SMALL_TOPICS
-            .iter()
-            .position(|t| *t == T::TOPIC)
-            .expect("every Recorded type has a topic in SMALL_TOPICS")
-    }
-
     /// Writes one small message, logged at its send stamp.
     pub fn message<T: Recorded>(&mut self, msg: &T) -> Result<(), RecordError> {
-        let i = Self::index::<T>();
+        let i = T::INDEX;
         encode(msg, &mut self.buf);
         let h = msg.header();
         let t = h.stamp_ns + self.offset_ns;
@@ -552,6 +531,24 @@ mod tests {
             schema::JOINT_STATE.split(schema::SEPARATOR).nth(1).unwrap()
         ));
         assert_eq!(h, vec![("h".to_string(), 0)]);
+    }
+
+    #[test]
+    fn each_type_s_index_names_its_topic() {
+        fn at<T: Recorded>() -> (&'static str, &'static str) {
+            (SMALL_TOPICS[T::INDEX], T::TOPIC)
+        }
+        for (a, b) in [
+            at::<JointState>(),
+            at::<Observation>(),
+            at::<JointCommand>(),
+            at::<ControllerStatus>(),
+            at::<SceneGoal>(),
+            at::<CycleReport>(),
+            at::<TrackerReport>(),
+        ] {
+            assert_eq!(a, b);
+        }
     }
 
     #[test]
