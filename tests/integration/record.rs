@@ -172,9 +172,20 @@ fn a_recorded_run_reads_back_replays_bit_for_bit_and_a_changed_command_is_caught
 
     let (code, text) = replay(&file, &run, &["--compare"]);
     assert_eq!(code, 0, "{text}");
+    // Every command compared came out as recorded: all of them but the
+    // last cycle or two, recorded after a camera's last frame (the
+    // recorder stops before the group).
+    let (same, compared) = text
+        .split(" commands as recorded")
+        .next()
+        .and_then(|t| t.rsplit(" and ").next())
+        .and_then(|t| t.split_once(" of "))
+        .map(|(a, b)| (a.parse::<u64>().unwrap(), b.parse::<u64>().unwrap()))
+        .unwrap_or_else(|| panic!("no command count in {text}"));
+    assert_eq!(same, compared, "{text}");
     assert!(
-        text.contains(&format!("{cmds} of {cmds} commands as recorded")),
-        "{text}"
+        compared + 3 >= cmds && compared <= cmds,
+        "{compared} of {cmds}: {text}"
     );
 
     let changed = run.root.join("changed.mcap");

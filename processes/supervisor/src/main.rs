@@ -20,8 +20,18 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
             .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
     }
     println!(
-        "replay of {}: {} of {} observations and {} of {} commands as recorded, {} routes taken ({:.1} s)",
-        r.file, r.observations_equal, r.observations, r.commands_equal, r.commands, r.routes_taken, r.wall_s
+        "replay of {}: {} of {} observations and {} of {} commands as recorded, {} routes taken ({:.1} s){}",
+        r.file,
+        r.observations_equal,
+        r.observations,
+        r.commands_equal,
+        r.commands,
+        r.routes_taken,
+        r.wall_s,
+        match r.tail_not_replayed {
+            0 => String::new(),
+            n => format!("; the last {n} cycle(s), recorded after a camera's last frame, not replayed"),
+        }
     );
     for (what, d) in [
         ("observation", &r.first_observation_divergence),

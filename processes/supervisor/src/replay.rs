@@ -21,10 +21,10 @@
 //! cycle that differs. A replay needs every frame (record with
 //! `--frame-every 1`) and a run without a tracker or controller restart.
 
+use crate::launch::spawn_child;
 use std::collections::HashMap;
-use std::os::unix::process::CommandExt;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::PathBuf;
+use std::process::Child;
 use std::time::{Duration, Instant};
 use vm_ipc::{now_ns, Ipc, Notify, Pub, Sub};
 use vm_msgs::{
@@ -77,6 +77,9 @@ pub struct ReplayReport {
     pub commands_equal: usize,
     /// Routes the replayed controller took.
     pub routes_taken: u64,
+    /// Observations at the recording's end not replayed: the recorder
+    /// stops before the group, so the last cycles can lack a frame.
+    pub tail_not_replayed: usize,
     /// The first observation that differed.
     pub first_observation_divergence: Option<Divergence>,
     /// The first command that differed.
@@ -110,7 +113,7 @@ fn bad(e: impl Into<String>) -> anyhow::Error {
 }
 
 /// The recorded inputs and answers, indexed by cycle.
-struct Recorded {
+struct Indexed {
     observations: Vec<Observation>,
     /// By (tick, the cycle's `JointState` stamp).
     commands: HashMap<(u64, u64), JointCommand>,
@@ -120,11 +123,14 @@ struct Recorded {
     states: HashMap<u64, Vec<JointState>>,
     /// By (camera, tick, the cycle's `JointState` stamp).
     frames: HashMap<(usize, u32, u64), usize>,
+    /// The cycle (its `JointState` stamp) of the last frame that every
+    /// camera had recorded: later observations are the recording's tail.
+    complete_until_ns: u64,
     n_joints: usize,
 }
 
-impl Recorded {
-    fn index(rec: &Recording) -> anyhow::Result<Self> {
+impl Indexed {
+    fn of(rec: &Recording) -> anyhow::Result<Self> {
         let observations = rec.messages::<Observation>()?;
         let commands: HashMap<_, _> = rec
             .messages::<JointCommand>()?
@@ -148,6 +154,12 @@ impl Recorded {
             .enumerate()
             .map(|(i, f)| ((f.camera, f.seq, f.state_sent_ns), i))
             .collect();
+        let mut last = [0u64; NUM_CAMERAS];
+        for f in rec.frames() {
+            let c = f.camera - 1;
+            last[c] = last[c].max(f.state_sent_ns);
+        }
+        let complete_until_ns = last.into_iter().min().unwrap_or(0);
         if observations.is_empty() || n_joints == 0 {
             return Err(bad("the recording holds no observations or joint states"));
         }
@@ -157,6 +169,7 @@ impl Recorded {
             statuses,
             states,
             frames,
+            complete_until_ns,
             n_joints,
         })
     }
@@ -180,19 +193,7 @@ struct Members {
 impl Members {
     fn stop(&mut self) {
         for (_, c) in &mut self.children {
-            // SAFETY: plain syscall.
-            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
-        }
-        let until = Instant::now() + Duration::from_secs(3);
-        for (_, c) in &mut self.children {
-            while Instant::now() < until {
-                if let Ok(Some(_)) = c.try_wait() {
-                    break;
-                }
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            let _ = c.kill();
-            let _ = c.wait();
+            crate::launch::stop_child(c, Duration::from_secs(3));
         }
         self.children.clear();
     }
@@ -357,26 +358,6 @@ fn command_difference(rec: &JointCommand, got: &JointCommand, n: usize) -> Optio
     ))
 }
 
-fn spawn(
-    bin_dir: &Path,
-    program: &str,
-    args: &[String],
-    env: &[(String, String)],
-) -> anyhow::Result<Child> {
-    let path = bin_dir.join(program);
-    let mut cmd = Command::new(&path);
-    cmd.args(args).stdin(Stdio::null());
-    for (k, v) in env {
-        cmd.env(k, v);
-    }
-    // SAFETY: child_pre_exec makes only async-signal-safe calls.
-    unsafe {
-        cmd.pre_exec(|| vm_ipc::child_pre_exec());
-    }
-    cmd.spawn()
-        .map_err(|e| anyhow::anyhow!("starting {}: {e}", path.display()))
-}
-
 /// Replays `opts.file`; see the module's documentation.
 pub fn replay(opts: &ReplayOptions) -> anyhow::Result<ReplayReport> {
     let t0 = Instant::now();
@@ -428,7 +409,7 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<ReplayReport> {
             maps.display()
         )));
     }
-    let idx = Recorded::index(&rec)?;
+    let idx = Indexed::of(&rec)?;
     if let Some(why) = &rec.truncated {
         tracing::warn!("the recording ends early ({why}); replaying what it holds");
     }
@@ -489,14 +470,13 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<ReplayReport> {
             vm_ipc::ENV_PERIOD_US.to_string(),
             TRACKER_PERIOD_US.to_string(),
         ));
-        let tracker = spawn(
-            &opts.bin_dir,
-            "tracker",
+        let tracker = spawn_child(
+            &opts.bin_dir.join("tracker"),
             &["--config".into(), cfg_arg],
             &tracker_env,
         )?;
         members.children.push(("tracker", tracker));
-        let ctl = spawn(&opts.bin_dir, "som_controller", &ctl_args, &env)?;
+        let ctl = spawn_child(&opts.bin_dir.join("som_controller"), &ctl_args, &env)?;
         members.children.push(("controller", ctl));
         // Ready: each member's first heartbeat.
         let mut ready = [false; 2];
@@ -532,7 +512,7 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<ReplayReport> {
 
 fn feed(
     rec: &Recording,
-    idx: &Recorded,
+    idx: &Indexed,
     feeder: &Feeder,
     members: &mut Members,
     opts: &ReplayOptions,
@@ -544,6 +524,7 @@ fn feed(
         commands: 0,
         commands_equal: 0,
         routes_taken: 0,
+        tail_not_replayed: 0,
         first_observation_divergence: None,
         first_command_divergence: None,
         first_status_divergence: None,
@@ -578,7 +559,7 @@ fn feed(
 fn feed_into(
     report: &mut ReplayReport,
     rec: &Recording,
-    idx: &Recorded,
+    idx: &Indexed,
     feeder: &Feeder,
     members: &mut Members,
     opts: &ReplayOptions,
@@ -588,6 +569,10 @@ fn feed_into(
     let mut last_routes = 0u64;
     let mut next_note = Instant::now() + Duration::from_secs(2);
     for (i, obs) in idx.observations.iter().enumerate() {
+        if obs.trace.state_sent_ns > idx.complete_until_ns {
+            report.tail_not_replayed = total - i;
+            break;
+        }
         let tick = obs.header.seq;
         let stamp_key = obs.trace.state_sent_ns;
         let cmd = idx.commands.get(&(tick, stamp_key));
