@@ -247,9 +247,12 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
     })
 }
 
+/// Where a [`Writer`] puts the file's bytes, in order (it never seeks).
+pub type Sink = Box<dyn Write + Send>;
+
 /// A recording being written.
 pub struct Writer {
-    mcap: mcap::Writer<BufWriter<std::fs::File>>,
+    mcap: mcap::Writer<mcap::write::NoSeek<Sink>>,
     small: [u16; SMALL_TOPICS.len()],
     frames: [u16; NUM_CAMERAS],
     offset_ns: u64,
@@ -263,17 +266,25 @@ pub struct Writer {
 impl Writer {
     /// Creates the file at `path` with its channels, and the metadata
     /// record `run` (`clock_offset_ns` added).
-    pub fn create(
-        path: &Path,
+    pub fn create(path: &Path, metadata: BTreeMap<String, String>) -> Result<Self, RecordError> {
+        let file = std::fs::File::create(path)?;
+        Self::to_sink(Box::new(BufWriter::with_capacity(1 << 20, file)), metadata)
+    }
+
+    /// A recording written to `sink` (the recorder's hands its bytes to a
+    /// thread of their own, so a slow disk never stalls the writer), which
+    /// gets whole chunks and a flush at each [`Writer::flush`].
+    pub fn to_sink(
+        sink: Sink,
         mut metadata: BTreeMap<String, String>,
     ) -> Result<Self, RecordError> {
-        let file = std::fs::File::create(path)?;
         let opts = mcap::WriteOptions::new()
             .compression(None)
             .profile("ros2")
             .library(concat!("visuomotor ", env!("CARGO_PKG_VERSION")))
-            .chunk_size(Some(1 << 20));
-        let mut mcap = opts.create(BufWriter::with_capacity(1 << 20, file))?;
+            .chunk_size(Some(1 << 20))
+            .disable_seeking(true);
+        let mut mcap = opts.create(mcap::write::NoSeek::new(sink))?;
         let none = BTreeMap::new();
         let mut small = [0u16; SMALL_TOPICS.len()];
         let mut add = |topic: &str, name: &str, def: &str| -> Result<u16, RecordError> {
