@@ -125,6 +125,18 @@ fn no_process_depends_on_the_tool_or_another_process() {
 }
 
 #[test]
+fn only_the_bridge_links_zenoh() {
+    let ws = workspace();
+    let linking: Vec<&String> = ws
+        .deps
+        .iter()
+        .filter(|(_, d)| d.contains("zenoh"))
+        .map(|(n, _)| n)
+        .collect();
+    assert_eq!(linking, [&"zenoh_bridge".to_string()], "{linking:?}");
+}
+
+#[test]
 fn the_check_sees_a_banned_link_when_there_is_one() {
     // The check itself: a graph in which the tracker reaches parry3d through
     // the config crate, as it did before the config was split by owner.

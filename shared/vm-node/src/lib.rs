@@ -98,10 +98,13 @@ pub fn load_group(doc: &vm_config::Document) -> anyhow::Result<vm_config::GroupC
     Ok(group)
 }
 
-/// Logging to stderr, filtered by `RUST_LOG` (default: info).
+/// Logging to stderr, filtered by `RUST_LOG` (default: info, and Zenoh's
+/// own crates, in the bridge, only from warnings up).
 pub fn init_logging() {
+    const DEFAULT: &str = "info,zenoh=warn,zenoh_transport=warn,zenoh_link_tcp=warn,\
+        zenoh_link_unixsock_stream=warn,zenoh_runtime=warn";
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
