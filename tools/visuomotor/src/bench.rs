@@ -54,6 +54,12 @@ pub struct MachineInfo {
     pub memcpy_frame_us: f64,
     /// An SSE2 scan of one frame for bytes with the top bit set, µs (p50).
     pub scan_frame_us: f64,
+    /// An empty iceoryx2 event round trip between two threads on one CPU,
+    /// µs (p50): the floor of a hop between members sharing the cycle CPU,
+    /// whose one-way hop is about half of it.
+    pub event_round_trip_one_cpu_us: Option<f64>,
+    /// The same between two threads on two CPUs (none on one core).
+    pub event_round_trip_two_cpus_us: Option<f64>,
 }
 
 impl MachineInfo {
@@ -67,8 +73,86 @@ impl MachineInfo {
             memset_frame_us: f.memset_us,
             memcpy_frame_us: f.memcpy_us,
             scan_frame_us: f.scan_us,
+            event_round_trip_one_cpu_us: event_round_trip(2000, Some((0, 0))),
+            event_round_trip_two_cpus_us: match m.cores {
+                0 | 1 => None,
+                _ => event_round_trip(2000, Some((0, 1))),
+            },
         }
     }
+
+    /// The floors, one line.
+    pub fn line(&self) -> String {
+        let us = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1} µs"));
+        format!(
+            "floor per frame (p50): memset {:.2} µs, memcpy {:.2} µs, SIMD scan {:.2} µs; \
+             empty event round trip (p50): one CPU {}, two CPUs {}",
+            self.memset_frame_us,
+            self.memcpy_frame_us,
+            self.scan_frame_us,
+            us(self.event_round_trip_one_cpu_us),
+            us(self.event_round_trip_two_cpus_us),
+        )
+    }
+}
+
+/// The p50 of `n` empty iceoryx2 event round trips between two threads
+/// (pinned to CPUs `cpus`, if given; the calling thread is not moved),
+/// each waiting as the members do (`vm_ipc::wait_event_until`), on a
+/// private prefix and root that are removed after. `None` if the events
+/// could not be made or a CPU not used.
+pub fn event_round_trip(n: usize, cpus: Option<(usize, usize)>) -> Option<f64> {
+    use std::sync::mpsc;
+    let id = format!("vmev{}_{}", std::process::id(), cpus.map_or(9, |c| c.1));
+    let root = std::env::temp_dir().join(&id);
+    std::fs::create_dir_all(&root).ok()?;
+    let config = vm_ipc::run_config(&id, root.to_str()).ok()?;
+    let (ready_tx, ready_rx) = mpsc::channel();
+    let c2 = config.clone();
+    let pong = std::thread::spawn(move || -> Option<()> {
+        if let Some((_, b)) = cpus {
+            vm_ipc::pin_to(&[b]).ok()?;
+        }
+        let ipc = vm_ipc::Ipc::with_config("pong", &c2).ok()?;
+        let ping = ipc.listener("bench/event/ping").ok()?;
+        let back = ipc.notifier("bench/event/pong").ok()?;
+        let _ = ready_tx.send(());
+        for _ in 0..n + n / 10 {
+            if !vm_ipc::wait_event_until(&ping, vm_ipc::now_ns() + 1_000_000_000) {
+                return None;
+            }
+            back.notify().ok()?;
+        }
+        Some(())
+    });
+    let ping = move || -> Option<Vec<f64>> {
+        if let Some((a, _)) = cpus {
+            vm_ipc::pin_to(&[a]).ok()?;
+        }
+        let ipc = vm_ipc::Ipc::with_config("ping", &config).ok()?;
+        let back = ipc.listener("bench/event/pong").ok()?;
+        let go = ipc.notifier("bench/event/ping").ok()?;
+        ready_rx.recv().ok()?;
+        let mut t = Vec::with_capacity(n);
+        for i in 0..n + n / 10 {
+            let t0 = std::time::Instant::now();
+            go.notify().ok()?;
+            if !vm_ipc::wait_event_until(&back, vm_ipc::now_ns() + 1_000_000_000) {
+                return None;
+            }
+            if i >= n / 10 {
+                t.push(t0.elapsed().as_nanos() as f64 / 1e3);
+            }
+        }
+        Some(t)
+    };
+    // On a thread of its own, so that this one's CPUs stay as they were.
+    let times = std::thread::spawn(ping).join().ok().flatten();
+    let ok = pong.join().ok().flatten();
+    let _ = std::fs::remove_dir_all(&root);
+    let mut t = times.filter(|_| ok.is_some())?;
+    t.sort_by(f64::total_cmp);
+    Some(vm_bench::quantile(&t, 0.5))
 }
 
 /// The JSON report.

@@ -199,10 +199,8 @@ pub fn table(b: &GroupBench) -> String {
         on(&b.group),
         on(&b.bare)
     );
-    s += &format!(
-        "floor per frame (p50): memset {:.2} µs, memcpy {:.2} µs, SIMD scan {:.2} µs\n",
-        b.floors.memset_frame_us, b.floors.memcpy_frame_us, b.floors.scan_frame_us
-    );
+    s += &b.floors.line();
+    s.push('\n');
     s += &format!(
         "{:<24}{:>12}{:>12}{:>8}\n",
         "end-to-end, µs", "group", "bare chain", "ratio"
