@@ -9,7 +9,11 @@ use std::path::Path;
 fn cell(name: &str) -> (visuomotor::cells::CellRow, Isolated) {
     let config = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../config/cells"))
         .join(format!("{name}.toml"));
-    let run = Isolated::new(&format!("cell{}", name.replace('-', "")));
+    // The machine to itself: two cells started together train for the
+    // same few seconds and then run their groups at the same time, two
+    // groups on the one cycle CPU, which missed 6-16 % of the deadlines in
+    // a debug build on a 2-vCPU AMD EPYC VM (5 % is the bound).
+    let run = Isolated::exclusive(&format!("cell{}", name.replace('-', "")));
     let b = visuomotor::cells::CellBench {
         train_targets: 0,
         eval_targets: 1000,
