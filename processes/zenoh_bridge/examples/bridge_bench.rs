@@ -85,7 +85,17 @@ fn bare(endpoint: &str, n: usize, size: usize) -> Summary {
 
 struct Killed(Child);
 impl Drop for Killed {
+    /// SIGTERM, so the bridge closes its iceoryx2 node; SIGKILL after 5 s.
     fn drop(&mut self) {
+        // SAFETY: plain syscall on our own child.
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(5) {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
@@ -227,6 +237,12 @@ fn bridged(endpoint: &str, dir: &std::path::Path, n: usize) -> Summary {
     }
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     echo.join().unwrap();
+    drop((obs, obs_done, cmds, wake, a, _a, _b));
+    for (p, r) in [(&pa, &ra), (&pb, &rb)] {
+        let c = vm_ipc::run_config(p, r.to_str()).unwrap();
+        vm_ipc::remove_global_segment(&c, p);
+        vm_ipc::remove_run_files(p, r.to_str());
+    }
     Summary::of(&mut t)
 }
 

@@ -307,5 +307,15 @@ fn messages_cross_both_ways_bit_for_bit_and_bad_arrivals_are_counted_and_dropped
             >= 100,
         "{s}"
     );
+    // Nothing of either host left in /dev/shm once its nodes are gone.
+    drop((
+        ci, oi, obs_pub, obs_done, obs_sub, obs_wake, cmd_pub, cmd_done, cmd_sub,
+    ));
+    for h in [&cell, &control] {
+        let c = vm_ipc::run_config(&h.prefix, Some(h.root.to_str().unwrap())).unwrap();
+        vm_ipc::remove_global_segment(&c, &h.prefix);
+        let left = vm_ipc::shm_files(&h.prefix);
+        assert!(left.is_empty(), "shared memory left: {left:?}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

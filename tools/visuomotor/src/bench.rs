@@ -109,6 +109,7 @@ pub fn event_round_trip(n: usize, cpus: Option<(usize, usize)>) -> Option<f64> {
     let config = vm_ipc::run_config(&id, root.to_str()).ok()?;
     let (ready_tx, ready_rx) = mpsc::channel();
     let c2 = config.clone();
+    let config2 = config.clone();
     let pong = std::thread::spawn(move || -> Option<()> {
         if let Some((_, b)) = cpus {
             vm_ipc::pin_to(&[b]).ok()?;
@@ -149,7 +150,8 @@ pub fn event_round_trip(n: usize, cpus: Option<(usize, usize)>) -> Option<f64> {
     // On a thread of its own, so that this one's CPUs stay as they were.
     let times = std::thread::spawn(ping).join().ok().flatten();
     let ok = pong.join().ok().flatten();
-    let _ = std::fs::remove_dir_all(&root);
+    vm_ipc::remove_global_segment(&config2, &id);
+    vm_ipc::remove_run_files(&id, root.to_str());
     let mut t = times.filter(|_| ok.is_some())?;
     t.sort_by(f64::total_cmp);
     Some(vm_bench::quantile(&t, 0.5))
