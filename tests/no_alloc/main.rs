@@ -535,7 +535,7 @@ fn the_process_loops_do_not_allocate_with_their_ports() {
             Box::new(move |node| {
                 let settings = som_controller::stage::Settings::load(&path).unwrap();
                 let s = som_controller::stage::RouteStage::new(
-                    node, &settings, file, None, false, false,
+                    node, &settings, file, None, false, false, false,
                 )
                 .unwrap();
                 Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, sizes))

@@ -32,6 +32,12 @@ struct Args {
     /// Joint speed limit, deg/s (default: group.servo_max_velocity_degps).
     #[arg(long)]
     max_velocity_degps: Option<f64>,
+    /// When a tick's command has not come by its deadline, act on the
+    /// newest one computed from a state at most this old instead of holding
+    /// (a controller on another host, over a link), µs; 0: only the tick's
+    /// own. The cycle counts as missed either way.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=1_000_000))]
+    command_max_age_us: u64,
     /// Run without a supervisor (for debugging by hand): the run id is then
     /// the standalone one, so this servo takes commands only from other
     /// standalone members, never from a supervised run.
@@ -62,7 +68,8 @@ fn main() {
         let mut hw = servo_sim::Hardware::new(&world, &group, &start[..n]);
         hw.set_clamp(args.clamp_commands);
         let node = Node::open(run, "servo", Sender::Servo)?;
-        let mut stage = stage::ServoStage::new(&node, hw, n, group.period_us, args.bare)?;
+        let mut stage = stage::ServoStage::new(&node, hw, n, group.period_us, args.bare)?
+            .with_command_max_age(args.command_max_age_us / group.period_us);
         vm_node::run(node, &mut stage)
     })
 }

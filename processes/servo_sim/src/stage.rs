@@ -3,7 +3,9 @@
 //! cycle that closed, applies the command of the last tick, publishes
 //! `JointState` k and wakes the cameras; then it waits for `JointCommand` k
 //! until the next deadline. A command that has not come by then is a
-//! deadline miss: the servo holds.
+//! deadline miss: the servo holds, or, given a command age
+//! ([`ServoStage::with_command_max_age`]), acts on the newest command that
+//! came late but was computed at most that many ticks ago.
 
 use crate::Hardware;
 use vm_ipc::{now_ns, Listen, Notify, Pub, Sub};
@@ -29,6 +31,10 @@ pub struct ServoStage {
     /// The loop has closed once: misses count from then.
     engaged: bool,
     last_cmd: Option<(JointCommand, u64)>,
+    /// The newest command for an earlier tick that came late.
+    late_cmd: Option<JointCommand>,
+    /// How many ticks old a late command may be to be acted on (0: none).
+    max_age_ticks: u64,
     last_state: Option<JointState>,
     /// The next tick's state, computed when its command came.
     precomputed: Option<JointState>,
@@ -64,6 +70,8 @@ impl ServoStage {
             seq: 0,
             engaged: false,
             last_cmd: None,
+            late_cmd: None,
+            max_age_ticks: 0,
             last_state: None,
             precomputed: None,
             pre_ns: 0,
@@ -72,9 +80,21 @@ impl ServoStage {
         })
     }
 
+    /// Acts on late commands computed at most `ticks` ago (see the module).
+    pub fn with_command_max_age(mut self, ticks: u64) -> Self {
+        self.max_age_ticks = ticks;
+        self
+    }
+
     /// Reports the cycle that just closed, with the command that answered
     /// it (if any).
-    fn report(&self, node: &Node, t_tick: u64, answered: Option<(JointCommand, u64)>) {
+    fn report(
+        &self,
+        node: &Node,
+        t_tick: u64,
+        answered: Option<(JointCommand, u64)>,
+        late: Option<&JointCommand>,
+    ) {
         let Some(prev) = &self.last_state else {
             return;
         };
@@ -108,6 +128,8 @@ impl ServoStage {
                 .filter(|(c, _)| c.validate(n).is_ok())
                 .map_or(0, |(c, _)| c.map),
             tick_late_ns: self.tick_late_ns,
+            late_command_age: late.map_or(0, |c| self.seq.saturating_sub(c.header.seq) as u32),
+            reserved: 0,
         };
         vm_ipc::send(&self.reports, report);
     }
@@ -133,6 +155,16 @@ impl ServoStage {
                     continue;
                 }
                 if c.header.seq != seq {
+                    // Late: kept (the newest valid one) if young enough.
+                    let age = seq.saturating_sub(c.header.seq);
+                    let newer = self.late_cmd.is_none_or(|l| c.header.seq > l.header.seq);
+                    if c.header.seq < seq && age <= self.max_age_ticks && newer {
+                        if c.validate(n).is_ok() {
+                            self.late_cmd = Some(*c);
+                        } else {
+                            node.hb.dropped.invalid();
+                        }
+                    }
                     continue;
                 }
                 let valid = c.validate(n).is_ok();
@@ -188,9 +220,18 @@ impl Stage for ServoStage {
         }
         // The command answering the last tick, if it came in time.
         let answered = self.last_cmd.filter(|(c, _)| c.header.seq == self.seq);
-        self.report(node, t_tick, answered);
+        // None came in time: the newest late one, if still young enough
+        // for the tick now closing (never one older).
+        let late_cmd = match answered {
+            Some(_) => None,
+            None => self
+                .late_cmd
+                .filter(|c| self.seq.saturating_sub(c.header.seq) <= self.max_age_ticks),
+        };
+        self.late_cmd = None;
+        self.report(node, t_tick, answered, late_cmd.as_ref());
         self.tick_late_ns = late;
-        self.engaged |= answered.is_some();
+        self.engaged |= answered.is_some() || late_cmd.is_some();
         self.seq += 1;
         let seq = self.seq;
         // The state was computed ahead when the command came in time (the
@@ -202,7 +243,7 @@ impl Stage for ServoStage {
                 .unwrap_or_else(|| self.hw.tick(None, false, seq)),
             _ => {
                 self.pre_ns = 0;
-                let cmd = answered.as_ref().map(|(c, _)| c);
+                let cmd = answered.as_ref().map(|(c, _)| c).or(late_cmd.as_ref());
                 self.hw.tick(cmd, self.engaged, seq)
             }
         };

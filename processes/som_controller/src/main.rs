@@ -47,6 +47,11 @@ struct Args {
     /// Take a map file trained on another cell (refused otherwise).
     #[arg(long)]
     allow_other_cell: bool,
+    /// Plan around the obstacle views a `zenoh_bridge --views` on the
+    /// cameras' host sends (this controller runs on another host, where
+    /// the frames are not).
+    #[arg(long, conflicts_with_all = ["learn", "replay"])]
+    views: bool,
     /// Run without a supervisor (for debugging by hand): it then reads and
     /// commands only standalone members, never a supervised run.
     #[arg(long)]
@@ -61,8 +66,15 @@ fn main() {
             let file = stage::load_maps(&args.maps, cfg.n, &cfg.cell, args.allow_other_cell)?;
             let node = Node::open(run, "controller", Sender::Controller)?;
             let plan_camera = args.plan_camera.map(|c| c as usize - 1);
-            let mut stage =
-                stage::RouteStage::new(&node, &cfg, file, plan_camera, args.bare, args.replay)?;
+            let mut stage = stage::RouteStage::new(
+                &node,
+                &cfg,
+                file,
+                plan_camera,
+                args.bare,
+                args.replay,
+                args.views,
+            )?;
             return vm_node::run(node, &mut stage);
         };
         if total == 0 {

@@ -16,8 +16,8 @@ use vm_ipc::{now_ns, Listen, Notify, Pub, Sub};
 use vm_mapfile::MapFile;
 use vm_msgs::{
     controller_state as cs, hold_reason as hr, pixel, service, CameraFrame, ControllerStatus,
-    Header, JointCommand, JointState, MarkerSighting, Observation, ReplayCue, RunId, Sender,
-    FRAME_PIXELS, FRAME_SIDE_PX,
+    Header, JointCommand, JointState, MarkerSighting, Observation, ObstacleView, ReplayCue, RunId,
+    Sender, FRAME_PIXELS, FRAME_SIDE_PX,
 };
 use vm_node::{config_part, BadInput, Node, Stage, Wake, KEEP_ALIVE_NS};
 use vm_planner::Mask;
@@ -347,10 +347,82 @@ impl CycleIo {
 
 const CAMERAS: [Sender; NUM_CAMERAS] = [Sender::Camera1, Sender::Camera2, Sender::Camera3];
 
+/// Where the planner's frames come from.
+enum FrameSource {
+    /// The cameras' own services, on this host.
+    Local([Sub<CameraFrame>; NUM_CAMERAS]),
+    /// Obstacle views from the cell host's bridge (`--views`): the
+    /// controller runs on another host, where frames never come.
+    Views(Box<Views>),
+}
+
+/// The obstacle views that came for the waiting request.
+struct Views {
+    sub: Sub<ObstacleView>,
+    /// The newest view of each camera (boxes made once).
+    got: [Box<ObstacleView>; NUM_CAMERAS],
+    /// Whether `got[c]` came for the waiting request and is not used yet.
+    fresh: [bool; NUM_CAMERAS],
+    /// Cameras whose view the planner has had (it keeps their obstacle
+    /// region).
+    ever: [bool; NUM_CAMERAS],
+    /// The tick since which the request waits: older views are not for it.
+    since: Option<u64>,
+}
+
+impl Views {
+    fn new(sub: Sub<ObstacleView>) -> Self {
+        Self {
+            sub,
+            // SAFETY: `ObstacleView` is integers and bytes only.
+            got: std::array::from_fn(|_| Box::new(unsafe { core::mem::zeroed() })),
+            fresh: [false; NUM_CAMERAS],
+            ever: [false; NUM_CAMERAS],
+            since: None,
+        }
+    }
+
+    /// Whether the planner can go: every camera's view came, or an earlier
+    /// one's region is still there. (The views of one request come one by
+    /// one; taking some before all are in would spend them.)
+    fn complete(&self) -> bool {
+        (0..NUM_CAMERAS).all(|c| self.fresh[c] || self.ever[c])
+    }
+
+    /// Takes the views that came since the request began to wait.
+    fn drain(&mut self, run: RunId, dropped: &mut vm_msgs::Dropped, since: u64) {
+        if self.since != Some(since) {
+            self.since = Some(since);
+            self.fresh = [false; NUM_CAMERAS];
+        }
+        while let Ok(Some(s)) = self.sub.receive() {
+            let v = s.payload();
+            match v.header.check_origin(run, Sender::Bridge) {
+                Ok(()) if v.validate().is_ok() => {
+                    let c = v.camera as usize - 1;
+                    if v.header.seq >= since {
+                        *self.got[c] = *v;
+                        self.fresh[c] = true;
+                    }
+                    tracing::debug!(
+                        "view of camera {} tick {} (waiting since {since})",
+                        c + 1,
+                        v.header.seq
+                    );
+                }
+                Ok(()) => dropped.invalid(),
+                Err(why) => dropped.foreign(why),
+            }
+        }
+    }
+}
+
 /// Following routes planned in image space.
 pub struct RouteStage {
     io: CycleIo,
-    frames: [Sub<CameraFrame>; NUM_CAMERAS],
+    frames: FrameSource,
+    /// The tick at which the waiting request began to wait.
+    waiting_since: u64,
     planner: PlannerThread,
     controller: Controller,
     handoff: FrameHandoff,
@@ -370,7 +442,8 @@ impl RouteStage {
     /// The controller of the maps in `file`; `plan_camera` (0-based) pins
     /// one-map routes to a camera; `bare` answers at once without work;
     /// `replay` takes the planner's answers when a replay's cues say (and
-    /// waits for them), not when they come.
+    /// waits for them), not when they come; `views` plans around the
+    /// obstacle views a bridge brings instead of local frames.
     pub fn new(
         node: &Node,
         cfg: &Settings,
@@ -378,6 +451,7 @@ impl RouteStage {
         plan_camera: Option<usize>,
         bare: bool,
         replay: bool,
+        views: bool,
     ) -> anyhow::Result<Self> {
         let params = vm_control::control_params(&cfg.som, &cfg.planner, &cfg.group);
         let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
@@ -391,11 +465,17 @@ impl RouteStage {
         let ipc = &node.ipc;
         Ok(Self {
             io: CycleIo::open(node, cfg.n)?,
-            frames: [
-                ipc.subscriber(service::CAMERA_FRAME[0])?,
-                ipc.subscriber(service::CAMERA_FRAME[1])?,
-                ipc.subscriber(service::CAMERA_FRAME[2])?,
-            ],
+            frames: match views {
+                true => FrameSource::Views(Box::new(Views::new(
+                    ipc.subscriber(service::OBSTACLE_VIEW)?,
+                ))),
+                false => FrameSource::Local([
+                    ipc.subscriber(service::CAMERA_FRAME[0])?,
+                    ipc.subscriber(service::CAMERA_FRAME[1])?,
+                    ipc.subscriber(service::CAMERA_FRAME[2])?,
+                ]),
+            },
+            waiting_since: 0,
             planner,
             controller: Controller::new(maps, cfg.n, params),
             handoff: FrameHandoff::new(FRAME_PIXELS),
@@ -469,31 +549,48 @@ impl RouteStage {
         if !self.handoff.waiting() {
             return;
         }
-        let (frames, run, dropped) = (&self.frames, node.run, &mut node.hb.dropped);
-        let job = self.handoff.offer(|c, buf| {
-            let mut this_tick = None;
-            while let Ok(Some(s)) = frames[c].receive() {
-                let f = s.payload();
-                match f.header.check_origin(run, CAMERAS[c]) {
-                    Ok(()) if f.validate().is_ok() && f.camera as usize == c + 1 => {
-                        if f.header.seq == obs.header.seq
-                            && f.state_sent_ns == obs.trace.state_sent_ns
-                        {
-                            this_tick = Some(s)
+        let (run, dropped) = (node.run, &mut node.hb.dropped);
+        let job = match &mut self.frames {
+            FrameSource::Local(frames) => self.handoff.offer(|c, buf| {
+                let mut this_tick = None;
+                while let Ok(Some(s)) = frames[c].receive() {
+                    let f = s.payload();
+                    match f.header.check_origin(run, CAMERAS[c]) {
+                        Ok(()) if f.validate().is_ok() && f.camera as usize == c + 1 => {
+                            if f.header.seq == obs.header.seq
+                                && f.state_sent_ns == obs.trace.state_sent_ns
+                            {
+                                this_tick = Some(s)
+                            }
                         }
+                        Ok(()) => dropped.invalid(),
+                        Err(why) => dropped.foreign(why),
                     }
-                    Ok(()) => dropped.invalid(),
-                    Err(why) => dropped.foreign(why),
                 }
-            }
-            match this_tick {
-                Some(s) if obs.stale[c] == 0 => {
-                    buf.copy_from_slice(&s.payload().pixels);
-                    true
+                match this_tick {
+                    Some(s) if obs.stale[c] == 0 => {
+                        buf.copy_from_slice(&s.payload().pixels);
+                        true
+                    }
+                    _ => false,
                 }
-                _ => false,
+            }),
+            FrameSource::Views(v) => {
+                v.drain(run, dropped, self.waiting_since);
+                if !v.complete() {
+                    return;
+                }
+                self.handoff.offer(|c, buf| match v.fresh[c] {
+                    true => {
+                        v.got[c].unpack_into(buf);
+                        v.fresh[c] = false;
+                        v.ever[c] = true;
+                        true
+                    }
+                    false => false,
+                })
             }
-        });
+        };
         if let Some(job) = job {
             let _ = self.planner.jobs.try_send(job);
         }
@@ -552,6 +649,9 @@ impl Stage for RouteStage {
         };
         let step = self.controller.step(&sensed);
         if let Some(request) = step.request {
+            if !self.handoff.waiting() {
+                self.waiting_since = obs.header.seq;
+            }
             self.handoff.request(request);
         }
         self.hand_off(node, &obs);
@@ -569,6 +669,7 @@ impl Stage for RouteStage {
             stale_cameras: (0..NUM_CAMERAS)
                 .filter(|&c| obs.stale[c] != 0)
                 .fold(0, |m, c| m | 1 << c),
+            frames_wanted: self.handoff.waiting() as u32,
             ..status(mode_code(step.mode), step.map)
         };
         self.log.note(Change {

@@ -185,9 +185,29 @@ pub struct RunArgs {
     /// ACTION:PROCESS@moving+SECONDS (seconds after the arm first
     /// follows a route).
     /// Repeatable; each appears in the report with its detection,
-    /// restart and recovery times.
+    /// restart and recovery times. On two hosts the link takes
+    /// cut:link@SECONDS+MILLISms (nothing crosses for that long) and
+    /// delay:link@SECONDS+MILLISms (from then on, the controller's
+    /// messages reach the cell that much later).
+    #[arg(long, value_parser = inject)]
+    inject: Vec<Injected>,
+    /// Run one host of a group split over two (see the config's
+    /// `[hosts]`): `cell` leads the run (the scenario, the report) and
+    /// prints the run id that `control` is started with.
+    #[arg(long, value_enum, conflicts_with = "split")]
+    host: Option<supervisor::hosts::Host>,
+    /// Run both hosts of the split here: this supervisor runs the cell,
+    /// and starts the control host's as a child, linked over Zenoh (a
+    /// Unix socket unless --link-endpoint names another endpoint).
     #[arg(long)]
-    inject: Vec<supervisor::Fault>,
+    split: bool,
+    /// The run id the cell's supervisor printed (`--host control`).
+    #[arg(long, value_parser = run_id)]
+    run_id: Option<vm_msgs::RunId>,
+    /// The bridge's endpoint instead of `[hosts]`'s: the cell listens on
+    /// it, the control host connects to it (e.g. tcp/127.0.0.1:7447).
+    #[arg(long)]
+    link_endpoint: Option<String>,
     /// Record the run to this MCAP file (Foxglove opens it; `supervisor
     /// replay` replays it): every small message each cycle, the camera
     /// frames every --frame-every cycles. The recorder is off the cycle
@@ -203,6 +223,28 @@ pub struct RunArgs {
     /// (default: group.record_frame_every; 1 for a replay; 0 for none).
     #[arg(long, requires = "record")]
     frame_every: Option<u64>,
+}
+
+/// A fault on a member or on the link.
+#[derive(Clone, Debug)]
+pub enum Injected {
+    Member(supervisor::Fault),
+    Link(supervisor::hosts::LinkFault),
+}
+
+fn inject(s: &str) -> Result<Injected, String> {
+    match supervisor::hosts::LinkFault::is_link(s) {
+        true => s.parse().map(Injected::Link),
+        false => s.parse().map(Injected::Member),
+    }
+}
+
+fn run_id(s: &str) -> Result<vm_msgs::RunId, String> {
+    u64::from_str_radix(s, 16)
+        .ok()
+        .filter(|&v| v != 0)
+        .map(vm_msgs::RunId)
+        .ok_or_else(|| format!("{s:?} is no run id: the hex number the cell's supervisor printed"))
 }
 
 impl RunArgs {
@@ -245,7 +287,27 @@ impl RunArgs {
             learn_targets: self.learn_targets,
             learn_from_maps: self.learn_from_maps,
             learn_save: self.learn_save,
-            inject: self.inject,
+            inject: self
+                .inject
+                .iter()
+                .filter_map(|f| match f {
+                    Injected::Member(m) => Some(m.clone()),
+                    Injected::Link(_) => None,
+                })
+                .collect(),
+            link_faults: self
+                .inject
+                .iter()
+                .filter_map(|f| match f {
+                    Injected::Link(l) => Some(l.clone()),
+                    Injected::Member(_) => None,
+                })
+                .collect(),
+            host: self.host,
+            split: self.split,
+            hosts: None,
+            run_id: self.run_id,
+            link_endpoint: self.link_endpoint,
             record: self.record.map(|out| supervisor::record::RecordOptions {
                 out,
                 frame_every: self.frame_every,

@@ -75,6 +75,7 @@ fn binary(bin_dir: &Path, name: &str) -> PathBuf {
         "servo" => "servo_sim",
         "camera1" | "camera2" | "camera3" => "camera_sim",
         "tracker" => "tracker",
+        "bridge" => "zenoh_bridge",
         _ => "som_controller",
     };
     bin_dir.join(program)
@@ -110,17 +111,18 @@ pub struct Group {
 }
 
 impl Group {
-    /// A group of the binaries in `bin_dir`, started with `launch` and the
-    /// environment every member gets.
+    /// A group of `names` (in start order), the binaries in `bin_dir`,
+    /// started with `launch` and the environment every member gets.
     pub fn new(
         bin_dir: &Path,
+        names: &[(&'static str, Sender)],
         launch: Launch,
         env: Vec<(String, String)>,
         policy: Policy,
     ) -> anyhow::Result<Self> {
         let now = Instant::now();
         let mut members = Vec::new();
-        for (name, sender) in MEMBERS {
+        for &(name, sender) in names {
             let program = binary(bin_dir, name);
             anyhow::ensure!(
                 program.exists(),

@@ -75,6 +75,14 @@ pub struct Launch {
     pub learn: Option<LearnLaunch>,
     /// The controller takes a map file of another cell.
     pub allow_other_cell: bool,
+    /// The servo acts on late commands this young, µs (0: only each tick's
+    /// own; the group on two hosts).
+    pub command_max_age_us: u64,
+    /// The controller plans around obstacle views (it runs away from the
+    /// cameras).
+    pub views: bool,
+    /// The bridge's arguments after `--config` (on two hosts).
+    pub bridge: Vec<String>,
 }
 
 fn pose_arg(p: &[f64]) -> String {
@@ -91,6 +99,12 @@ impl Launch {
         match who {
             Sender::Servo => {
                 a.extend(["--start-rad".into(), pose_arg(&self.start_rad)]);
+                if self.command_max_age_us > 0 {
+                    a.extend([
+                        "--command-max-age-us".into(),
+                        self.command_max_age_us.to_string(),
+                    ]);
+                }
                 if let Some(l) = &self.learn {
                     a.push("--clamp-commands".into());
                     a.extend([
@@ -111,6 +125,9 @@ impl Launch {
                 if self.allow_other_cell {
                     a.push("--allow-other-cell".into());
                 }
+                if self.views {
+                    a.push("--views".into());
+                }
                 if let Some(l) = &self.learn {
                     a.extend(["--learn".into(), l.targets.to_string()]);
                     a.extend(["--save".into(), l.save.clone()]);
@@ -119,6 +136,11 @@ impl Launch {
                         a.push("--learn-from-maps".into());
                     }
                 }
+            }
+            Sender::Bridge => {
+                // Carries messages; no stage to make bare.
+                a.extend(self.bridge.iter().cloned());
+                return a;
             }
             Sender::Tracker | Sender::Supervisor | Sender::Scenario => {}
         }
@@ -142,6 +164,9 @@ mod tests {
             plan_camera: Some(0),
             learn: None,
             allow_other_cell: false,
+            command_max_age_us: 0,
+            views: false,
+            bridge: vec![],
         }
     }
 

@@ -15,6 +15,7 @@ pub mod faults;
 pub mod figure;
 pub mod goals;
 pub mod group;
+pub mod hosts;
 pub mod launch;
 pub mod lock;
 pub mod metrics;

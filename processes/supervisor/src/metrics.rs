@@ -284,6 +284,10 @@ pub struct Metrics {
     pub min_clearance_m: f64,
     /// Commands refused by the servo (the latest count it reported).
     pub rejected_commands: u64,
+    /// Missed cycles in which the servo acted on a late command.
+    pub late_commands: u64,
+    /// The oldest late command it acted on, ticks.
+    pub late_command_age_max: u32,
     /// Tracker error against ground truth, whole markers, px.
     pub tracker_error_sum: f64,
     /// Number of error samples.
@@ -376,6 +380,10 @@ impl Metrics {
         self.collisions += r.collision as u64;
         self.min_clearance_m = self.min_clearance_m.min(r.min_clearance_m);
         self.rejected_commands = r.rejected_commands;
+        if r.late_command_age > 0 {
+            self.late_commands += 1;
+            self.late_command_age_max = self.late_command_age_max.max(r.late_command_age);
+        }
         let mut pose = [0.0; MAX_JOINTS];
         pose[..n].copy_from_slice(&r.joint_rad[..n]);
         self.poses.push(r.header.seq, &pose);

@@ -70,6 +70,11 @@ pub struct RunReport {
     pub max_motion_on_stale_top_deg: f64,
     /// Commands the servo refused.
     pub rejected_commands: u64,
+    /// Missed cycles in which the servo acted on a command that came late
+    /// (on two hosts, within `[hosts] command_max_age_us`).
+    pub late_commands: u64,
+    /// The oldest such command, ticks (never more than the age allows).
+    pub late_command_age_max_ticks: u32,
     /// Wall time of the run (after start-up), s.
     pub wall_s: f64,
     /// Why the run ended (`failed` when the group was stopped by a
@@ -147,6 +152,22 @@ pub struct RunReport {
     /// goal not reached, a goal of `random` timed out, `learn` not
     /// finished); the exit code is then 1.
     pub missed: Option<String>,
+    /// On two hosts: the host this report is from (the cell leads and
+    /// merges the control host's in).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub host: Option<crate::hosts::Host>,
+    /// The members this supervisor ran.
+    pub members: Vec<String>,
+    /// On two hosts: the bridge's counts (its stats file at the end).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bridge: Option<serde_json::Value>,
+    /// What the link's faults did.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub link_faults: Vec<crate::hosts::LinkFaultReport>,
+    /// `--split`: the control host's members, restarts, events, drops and
+    /// bridge counts, from its own supervisor's report.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub control_host: Option<serde_json::Value>,
 }
 
 /// Tracker accuracy.
@@ -266,6 +287,8 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         moved_on_stale_top: m.moved_on_stale_top,
         max_motion_on_stale_top_deg: m.max_motion_on_stale_top_rad.to_degrees(),
         rejected_commands: m.rejected_commands,
+        late_commands: m.late_commands,
+        late_command_age_max_ticks: m.late_command_age_max,
         wall_s: o.wall_s,
         ended: o.ended,
         failure: o.failure,
@@ -294,6 +317,11 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         seconds_past_warn: 0,
         check_failed: Vec::new(),
         missed: None,
+        host: None,
+        members: vec![],
+        bridge: None,
+        link_faults: vec![],
+        control_host: None,
     }
 }
 
@@ -329,10 +357,48 @@ fn recording_line(rec: &crate::record::RecordingReport) -> String {
     )
 }
 
+/// On two hosts: each host's members and restarts.
+fn hosts_line(r: &RunReport) -> Option<String> {
+    r.host?;
+    let restarts = |m: &BTreeMap<String, u32>| m.values().sum::<u32>();
+    let mut line = format!(
+        "hosts: cell {} (restarts {})",
+        r.members.join(", "),
+        restarts(&r.restarts)
+    );
+    if let Some(c) = &r.control_host {
+        let members: Vec<&str> = c["members"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|v| v.as_str()).collect())
+            .unwrap_or_default();
+        let rs: u64 = c["restarts"]
+            .as_object()
+            .map_or(0, |o| o.values().filter_map(|v| v.as_u64()).sum());
+        line += &format!("; control {} (restarts {rs})", members.join(", "));
+        if let Some(e) = c["error"].as_str() {
+            line += &format!("; {e}");
+        }
+    }
+    Some(line)
+}
+
 /// Prints the run's summary on stdout: one line with the figures, then a
 /// line per fault and per notable count; with `verbose`, the tracker and
 /// the changeovers and where the figures went.
 pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::Path>) {
+    if r.host == Some(crate::hosts::Host::Control) {
+        // The cell's supervisor has the cycles; this host has its members.
+        if verbose || r.failure.is_some() {
+            println!(
+                "control host: {} ({:.1} s), members {}, restarts {}",
+                r.ended,
+                r.wall_s,
+                r.members.join(", "),
+                r.restarts.values().sum::<u32>()
+            );
+        }
+        return;
+    }
     let e = &r.e2e_latency_us;
     println!(
         "{}{}: {} ({:.1} s), {} cycles at {} µs, {} deadline misses ({:.3} %), e2e p50 {:.0} µs p99 {:.0} µs max {:.0} µs, {} collisions, min clearance {:.1} mm, goal reached: {} ({} goals), final error {:.3} px, restarts {}",
@@ -354,6 +420,23 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
         r.final_error_px,
         r.restarts.values().sum::<u32>(),
     );
+    if let Some(line) = hosts_line(r) {
+        println!("{line}");
+    }
+    for f in &r.link_faults {
+        let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1} ms"));
+        println!(
+            "fault {}: first miss after {} ({} µs past its deadline), {} cycles missed ({} acted on a late command), closed in time again {} after the restore; {} collisions",
+            f.fault,
+            ms(f.held_after_ms),
+            f.hold_past_deadline_us
+                .map_or("-".to_string(), |v| format!("{v:.0}")),
+            f.missed_cycles,
+            f.late_cycles,
+            ms(f.recovered_after_ms),
+            f.collisions_after
+        );
+    }
     for f in &r.faults {
         let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0} ms"));
         println!(

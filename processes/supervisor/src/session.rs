@@ -7,7 +7,8 @@
 
 use crate::faults::{Fault, FaultTracker};
 use crate::goals::{GoalDriver, LearnDriver, Pass};
-use crate::group::{Group, MEMBERS};
+use crate::group::Group;
+use crate::hosts::{Follower, Host, LinkEnds, LinkFault, LinkFaults};
 use crate::launch::{Launch, LearnLaunch};
 use crate::lock::{self, RunLock};
 use crate::metrics::{DropTally, DroppedReport, Metrics};
@@ -83,9 +84,133 @@ pub struct RunOptions {
     pub inject: Vec<Fault>,
     /// Record the run.
     pub record: Option<crate::record::RecordOptions>,
+    /// The host this supervisor runs, when the group is on two
+    /// (`--host`; `--split` runs the cell here and the control host as a
+    /// child).
+    pub host: Option<Host>,
+    /// Run both hosts here (`--split`).
+    pub split: bool,
+    /// The config's `[hosts]` (read for `--host` and `--split`).
+    pub hosts: Option<vm_config::HostsConfig>,
+    /// The run id, when another supervisor leads (`--run-id`).
+    pub run_id: Option<RunId>,
+    /// The bridge's endpoint instead of `[hosts]`'s (`--link-endpoint`).
+    pub link_endpoint: Option<String>,
+    /// Faults on the link between the hosts.
+    pub link_faults: Vec<LinkFault>,
 }
 
 impl RunOptions {
+    /// Checks the two-host options against each other (before anything
+    /// is trained or started).
+    pub fn check_hosts(&self) -> Result<(), BadInput> {
+        let host = self.host_role();
+        let bad = |e: &str| Err(BadInput(e.into()));
+        if host == Some(Host::Control) && self.run_id.is_none() {
+            return bad("--host control needs --run-id: the one the cell's supervisor printed");
+        }
+        if host != Some(Host::Control) && self.run_id.is_some() {
+            return bad("--run-id is for --host control (the cell draws the run's id)");
+        }
+        if !self.link_faults.is_empty() && host != Some(Host::Cell) {
+            return bad(
+                "link faults (cut:link, delay:link) need two hosts: --split or --host cell",
+            );
+        }
+        if host == Some(Host::Control) && !self.inject.is_empty() {
+            return bad("--inject goes to the cell's supervisor, which leads the run");
+        }
+        Ok(())
+    }
+
+    /// The host this supervisor runs (`--split`: the cell).
+    pub fn host_role(&self) -> Option<Host> {
+        match self.split {
+            true => Some(Host::Cell),
+            false => self.host,
+        }
+    }
+
+    /// The bridge's endpoint on `host`: `--link-endpoint`, else for
+    /// `--split` a Unix socket in the run's directory, else `[hosts]`'s.
+    pub fn endpoint(&self, host: Host, hosts: &vm_config::HostsConfig) -> String {
+        if let Some(e) = &self.link_endpoint {
+            return e.clone();
+        }
+        match (self.split, host) {
+            (true, _) => format!(
+                "unixsock-stream/{}",
+                iox2_dir(&self.ipc_prefix).join("link.sock").display()
+            ),
+            (false, Host::Cell) => hosts.listen.clone(),
+            (false, Host::Control) => hosts.connect.clone(),
+        }
+    }
+
+    /// The control host's iceoryx2 prefix under `--split`.
+    pub fn follower_prefix(&self) -> String {
+        format!("{}ctl_", self.ipc_prefix)
+    }
+
+    /// The control host's supervisor's arguments under `--split`.
+    pub fn follower_args(&self, run: RunId, timeout_s: f64) -> Vec<String> {
+        let hosts = self.hosts.as_ref().expect("split has [hosts]");
+        let mut a: Vec<String> = [
+            "run",
+            "--host",
+            "control",
+            "--run-id",
+            &run.to_string(),
+            "--config",
+            &self.config_path.display().to_string(),
+            "--scenario",
+            &self.scenario,
+            "--seed",
+            &self.seed.to_string(),
+            "--maps",
+            &self.maps.display().to_string(),
+            "--bin-dir",
+            &self.bin_dir.display().to_string(),
+            "--ipc-prefix",
+            &self.follower_prefix(),
+            "--link-endpoint",
+            &self.endpoint(Host::Cell, hosts),
+            "--timeout-s",
+            &format!("{}", timeout_s + 60.0),
+            "--no-figures",
+            "--quiet",
+        ]
+        .map(String::from)
+        .to_vec();
+        if let Some(r) = &self.ipc_root {
+            a.extend([
+                "--ipc-root".into(),
+                format!("{}/ctl", r.trim_end_matches('/')),
+            ]);
+        }
+        if let Some(d) = self.duration_s {
+            a.extend(["--duration-s".into(), d.to_string()]);
+        }
+        if let Some(p) = self.period_us {
+            a.extend(["--period-us".into(), p.to_string()]);
+        }
+        if let Some(d) = self.heartbeat_deadline_ms {
+            a.extend(["--heartbeat-deadline-ms".into(), d.to_string()]);
+        }
+        if let Some(p) = self.idle_poll {
+            a.extend(["--idle-poll".into(), p.to_string()]);
+        }
+        for (flag, on) in [
+            ("--allow-other-cell", self.allow_other_cell),
+            ("--bare", self.bare),
+        ] {
+            if on {
+                a.push(flag.into());
+            }
+        }
+        a
+    }
+
     /// How the map file is taken.
     pub fn maps_policy(&self) -> crate::setup::MapsPolicy {
         use crate::setup::MapsPolicy as P;
@@ -112,6 +237,7 @@ impl RunOptions {
 /// stopped on return, whatever happened. Another group on the same prefix
 /// is bad input: nothing is started then.
 pub fn supervise(cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::Result<RunReport> {
+    opts.check_hosts()?;
     // Before anything starts (training included): one group per prefix.
     let _lock = RunLock::acquire(&opts.ipc_prefix, &lock::describe_run(&opts.scenario)).map_err(
         |e| match e {
@@ -119,9 +245,13 @@ pub fn supervise(cfg: Config, opts: &RunOptions, term: &Termination) -> anyhow::
             lock::LockError::Io { .. } => anyhow::Error::new(e),
         },
     )?;
+    let cpus = vm_ipc::cpus_allowed(0)?;
     let mut s = Session::prepare(cfg, opts)?;
     let t0 = Instant::now();
-    let result = s.start().and_then(|()| s.supervise(term));
+    let result = s
+        .start_follower(&cpus)
+        .and_then(|()| s.start())
+        .and_then(|()| s.supervise(term));
     s.finish(result, t0.elapsed().as_secs_f64())
 }
 
@@ -135,13 +265,13 @@ struct Inbox {
     prefix: String,
     /// The controller's latest status.
     status: ControllerStatus,
-    /// What each member dropped (in `MEMBERS` order), then the supervisor.
-    dropped: [DropTally; MEMBERS.len() + 1],
+    /// What each member dropped (in the group's order), then the supervisor.
+    dropped: Vec<DropTally>,
     own: Dropped,
 }
 
 impl Inbox {
-    fn open(ipc: &Ipc, run: RunId, prefix: &str) -> anyhow::Result<Self> {
+    fn open(ipc: &Ipc, run: RunId, prefix: &str, members: usize) -> anyhow::Result<Self> {
         Ok(Self {
             cycle_reports: ipc.subscriber(service::CYCLE_REPORT)?,
             tracker_reports: ipc.subscriber(service::TRACKER_REPORT)?,
@@ -150,7 +280,7 @@ impl Inbox {
             run,
             prefix: prefix.to_string(),
             status: ControllerStatus::idle(run, cs::IDLE, 0),
-            dropped: [DropTally::default(); MEMBERS.len() + 1],
+            dropped: vec![DropTally::default(); members + 1],
             own: Dropped::default(),
         })
     }
@@ -159,7 +289,7 @@ impl Inbox {
     /// controller's status, cycle and tracker reports into the metrics.
     /// Only this run's messages from their expected senders, and valid;
     /// the rest is counted.
-    fn drain(&mut self, group: &mut Group, metrics: &mut Metrics) {
+    fn drain(&mut self, group: &mut Group, metrics: &mut Metrics, link: &mut Option<LinkFaults>) {
         let before = self.own;
         while let Ok(Some(sample)) = self.heartbeats.receive() {
             let h = *sample.payload();
@@ -197,7 +327,13 @@ impl Inbox {
         }
         while let Ok(Some(r)) = self.cycle_reports.receive() {
             match r.header.check_origin(self.run, Sender::Servo) {
-                Ok(()) if r.validate().is_ok() => metrics.cycle(&r),
+                Ok(()) if r.validate().is_ok() => {
+                    metrics.cycle(&r);
+                    if let Some(l) = link.as_mut() {
+                        let late = r.late_command_age > 0;
+                        l.cycle(r.header.stamp_ns, r.missed != 0, r.tick_late_ns, late);
+                    }
+                }
                 Ok(()) => self.own.invalid(),
                 Err(why) => self.own.foreign(why),
             }
@@ -209,7 +345,8 @@ impl Inbox {
                 Err(why) => self.own.foreign(why),
             }
         }
-        if self.own != before && self.dropped[MEMBERS.len()].update(0, self.own) {
+        let own = self.dropped.len() - 1;
+        if self.own != before && self.dropped[own].update(0, self.own) {
             tracing::warn!(
                 "supervisor: drops messages not meant for this run on prefix {:?} ({:?})",
                 self.prefix,
@@ -219,10 +356,11 @@ impl Inbox {
     }
 
     /// What each member and the supervisor dropped, for the report.
-    fn dropped_report(&self) -> BTreeMap<String, DroppedReport> {
-        MEMBERS
+    fn dropped_report(&self, group: &Group) -> BTreeMap<String, DroppedReport> {
+        group
+            .members
             .iter()
-            .map(|m| m.0)
+            .map(|m| m.name)
             .chain(["supervisor"])
             .zip(self.dropped.iter())
             .map(|(name, t)| (name.to_string(), t.total().into()))
@@ -265,6 +403,12 @@ pub struct Session<'a> {
     first_goal: Option<vm_world::Vec3>,
     /// The camera one-map routes are planned in.
     plan_camera: Option<usize>,
+    /// The link's faults (the cell host of two).
+    link: Option<LinkFaults>,
+    /// The bridge's stats file (on two hosts).
+    bridge_stats: Option<PathBuf>,
+    /// The control host's supervisor (`--split`).
+    follower: Option<Follower>,
 }
 
 /// The environment every member gets: the run's prefix, root, run id and
@@ -405,6 +549,14 @@ impl<'a> Session<'a> {
         let scenario = Scenario::resolve(&opts.scenario, &cfg)?;
         let cycle_cpu = cycle_cpu(opts.cycle_cpu.unwrap_or(cfg.group.cycle_cpu))?;
         let learning = scenario.is_learning();
+        let host = opts.host_role();
+        if host.is_some() && learning {
+            let e = "learning runs on one host: --host and --split take route scenarios";
+            return Err(BadInput(e.into()).into());
+        }
+        if host.is_some() && opts.hosts.is_none() {
+            anyhow::bail!("--host and --split need the config's [hosts]");
+        }
         let learn_targets = match opts.learn_targets {
             0 => cfg.training.targets,
             k => k,
@@ -425,7 +577,7 @@ impl<'a> Session<'a> {
                 start_rad = start_pose(&cfg, &file, s)?;
             }
         }
-        let run_id = vm_ipc::draw_run_id();
+        let run_id = opts.run_id.unwrap_or_else(vm_ipc::draw_run_id);
         let ipc_config = vm_ipc::run_config(&opts.ipc_prefix, opts.ipc_root.as_deref())?;
         // The run's iceoryx2 config as a file: iceoryx2's tools read it, and
         // every member loads it (so iceoryx2 no longer warns it has none).
@@ -439,6 +591,21 @@ impl<'a> Session<'a> {
         if cleaned > 0 {
             tracing::info!("removed the resources of {cleaned} dead node(s) of an earlier run");
         }
+        let link_control = iox2_dir.join("link.control");
+        let bridge_stats = iox2_dir.join("bridge.json");
+        let bridge = match (host, &opts.hosts) {
+            (Some(h), Some(hosts)) => {
+                crate::hosts::LinkState::Up
+                    .write(&link_control)
+                    .map_err(|e| anyhow::anyhow!("writing {}: {e}", link_control.display()))?;
+                let ends = LinkEnds {
+                    endpoint: opts.endpoint(h, hosts),
+                    scout: hosts.scout,
+                };
+                crate::hosts::bridge_args(h, &ends, &link_control, &bridge_stats)
+            }
+            _ => vec![],
+        };
         let launch = Launch {
             config: opts.config_path.display().to_string(),
             maps: opts.maps.display().to_string(),
@@ -446,6 +613,12 @@ impl<'a> Session<'a> {
             bare: opts.bare,
             plan_camera: plan.plan_camera,
             allow_other_cell: opts.allow_other_cell,
+            command_max_age_us: match (host, &opts.hosts) {
+                (Some(Host::Cell), Some(h)) => h.command_max_age_us,
+                _ => 0,
+            },
+            views: host == Some(Host::Control),
+            bridge,
             learn: learning.then(|| LearnLaunch {
                 targets: learn_targets,
                 save: opts.learn_save.display().to_string(),
@@ -466,10 +639,14 @@ impl<'a> Session<'a> {
             env.push((vm_ipc::ENV_CYCLE_CPU.to_string(), c.to_string()));
         }
         let node = Ipc::with_config("supervisor", &ipc_config)?;
-        let inbox = Inbox::open(&node, run_id, &opts.ipc_prefix)?;
+        let names = match &opts.hosts {
+            Some(h) => crate::hosts::members(host, h),
+            None => crate::group::MEMBERS.to_vec(),
+        };
+        let inbox = Inbox::open(&node, run_id, &opts.ipc_prefix, names.len())?;
         let goal_pub = node.publisher::<SceneGoal>(service::SCENE_GOAL)?;
         let policy = Policy::from_config(&cfg.group);
-        let mut group = Group::new(&opts.bin_dir, launch, env, policy)?;
+        let mut group = Group::new(&opts.bin_dir, &names, launch, env, policy)?;
         if let Some(c) = cycle_cpu {
             // One above the members, so that a member that hangs at its
             // own priority does not hold the probe too.
@@ -541,7 +718,29 @@ impl<'a> Session<'a> {
             status_line,
             first_goal,
             plan_camera,
+            link: (host == Some(Host::Cell))
+                .then(|| LinkFaults::new(&opts.link_faults, link_control)),
+            bridge_stats: host.map(|_| bridge_stats),
+            follower: None,
         })
+    }
+
+    /// `--split`: starts the control host's supervisor, on the CPUs this
+    /// process had before it left the cycle CPU (`cpus`).
+    fn start_follower(&mut self, cpus: &[usize]) -> anyhow::Result<()> {
+        if !self.opts.split {
+            return Ok(());
+        }
+        let args = self.opts.follower_args(self.run_id, self.timeout_s);
+        let report = iox2_dir(&self.opts.ipc_prefix).join("control-report.json");
+        if self.opts.verbose {
+            eprintln!(
+                "split: the control host's supervisor runs as prefix {}",
+                self.opts.follower_prefix()
+            );
+        }
+        self.follower = Some(Follower::start(&args, report, cpus)?);
+        Ok(())
     }
 
     /// Starts the recorder (`--record`) and waits until its subscribers are
@@ -604,19 +803,23 @@ impl<'a> Session<'a> {
     /// each ready before the next.
     pub fn start(&mut self) -> anyhow::Result<()> {
         self.start_recorder()?;
-        for i in 0..MEMBERS.len() {
+        for i in 0..self.group.members.len() {
             self.group.spawn(i)?;
             let since = Instant::now();
             loop {
-                self.inbox.drain(&mut self.group, &mut self.metrics);
+                self.inbox
+                    .drain(&mut self.group, &mut self.metrics, &mut self.link);
                 if self.group.check_ready(i, since)? {
                     break;
                 }
                 std::thread::sleep(Duration::from_millis(2));
             }
         }
+        if self.opts.host_role() == Some(Host::Cell) {
+            self.await_controller()?;
+        }
         // Each member moved onto the cycle CPU before it reported ready.
-        self.members_on_cycle_cpu = (0..MEMBERS.len())
+        self.members_on_cycle_cpu = (0..self.group.members.len())
             .filter_map(|i| self.group.pid(i))
             .filter(|&pid| {
                 self.cycle_cpu.is_some()
@@ -635,7 +838,12 @@ impl<'a> Session<'a> {
             eprintln!(
                 "group up in {:.2} s: {}{on}",
                 self.group.elapsed_s(),
-                MEMBERS.map(|m| m.0).join(", ")
+                self.group
+                    .members
+                    .iter()
+                    .map(|m| m.name)
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
             eprintln!(
                 "iceoryx2's tools see this run from {}: cd there, then `iox2 node list` or `iox2 service list`",
@@ -645,14 +853,53 @@ impl<'a> Session<'a> {
         Ok(())
     }
 
+    /// The cell of two hosts: waits until the controller on the other host
+    /// answers (its status comes over the link), so that the scenario's
+    /// clock starts with the loop closed. The members are watched meanwhile.
+    fn await_controller(&mut self) -> anyhow::Result<()> {
+        let since = Instant::now();
+        let timeout = Duration::from_secs_f64(self.cfg.group.ready_timeout_s + 20.0);
+        if self.opts.verbose {
+            eprintln!(
+                "run {}: waiting for the controller on the other host (start it with --host control --run-id {})",
+                self.run_id, self.run_id
+            );
+        }
+        while self.inbox.status.header.stamp_ns == 0 {
+            self.inbox
+                .drain(&mut self.group, &mut self.metrics, &mut self.link);
+            self.group.watch(|_, _| {})?;
+            if let Some(f) = self.follower.as_mut() {
+                if let Some(st) = f.exited() {
+                    anyhow::bail!("the control host's supervisor exited ({st}) before its controller answered");
+                }
+            }
+            if since.elapsed() > timeout {
+                anyhow::bail!(
+                    "no status from the controller over the link within {:.0} s (is the control host's supervisor running, with run id {}?)",
+                    timeout.as_secs_f64(),
+                    self.run_id
+                );
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        tracing::info!(
+            "the controller on the other host answered {:.2} s after the cell was up",
+            since.elapsed().as_secs_f64()
+        );
+        Ok(())
+    }
+
     /// The loop until the scenario ends, its time is up, a signal comes or
     /// the group fails; returns why it ended.
     pub fn supervise(&mut self, term: &Termination) -> anyhow::Result<String> {
         let t_run = Instant::now();
         let mut last_node_check = Instant::now();
         let n = self.cfg.arm.joints.len();
+        let role = self.opts.host_role();
         loop {
-            self.inbox.drain(&mut self.group, &mut self.metrics);
+            self.inbox
+                .drain(&mut self.group, &mut self.metrics, &mut self.link);
             let pose = self.metrics.last_joint_rad;
             let ipc_config = &self.ipc_config;
             self.group.watch(|who, launch| {
@@ -679,6 +926,24 @@ impl<'a> Session<'a> {
             let following = self.inbox.status.state == cs::FOLLOWING;
             self.faults
                 .step(since, following, &mut self.group, &mut self.metrics);
+            let elapsed = self.group.elapsed_s();
+            if let Some(l) = self.link.as_mut() {
+                l.step(since, following, self.metrics.collisions, elapsed);
+            }
+            if let Some(f) = self.follower.as_mut() {
+                if let Some(st) = f.exited() {
+                    anyhow::bail!("the control host's supervisor exited ({st})");
+                }
+            }
+            // The control host follows the cell: it ends when stopped, or
+            // at its time limit, never on the scenario's clock.
+            if role == Some(Host::Control) {
+                if since >= self.timeout_s {
+                    return Ok(format!("timeout after {:.0} s", self.timeout_s));
+                }
+                std::thread::sleep(Duration::from_millis(2));
+                continue;
+            }
             // A node whose process is gone leaves its shared memory behind.
             if last_node_check.elapsed() > Duration::from_millis(250) {
                 self.dead_nodes += vm_ipc::cleanup_dead_nodes(&self.ipc_config);
@@ -749,8 +1014,19 @@ impl<'a> Session<'a> {
             self.recording = Some(r.stop(Duration::from_secs(10)));
         }
         self.group.stop();
+        let control_host = self.follower.take().map(|f| {
+            let grace =
+                Duration::from_millis(self.cfg.group.stop_grace_ms) * 4 + Duration::from_secs(5);
+            f.stop(grace)
+        });
         std::thread::sleep(Duration::from_millis(5));
-        self.inbox.drain(&mut self.group, &mut self.metrics);
+        self.inbox
+            .drain(&mut self.group, &mut self.metrics, &mut self.link);
+        let bridge = self
+            .bridge_stats
+            .as_ref()
+            .and_then(|p| std::fs::read_to_string(p).ok())
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
         self.status_line
             .finish(Instant::now(), &mut self.metrics.window);
         let restarts = self
@@ -768,7 +1044,8 @@ impl<'a> Session<'a> {
         self.goals.collisions = self.metrics.collisions;
         self.goals.finish(Instant::now());
         let events = std::mem::take(&mut self.group.events);
-        let dropped_messages = self.inbox.dropped_report();
+        let dropped_messages = self.inbox.dropped_report(&self.group);
+        let members: Vec<String> = self.group.members.iter().map(|m| m.name.into()).collect();
         let Self {
             cfg,
             opts,
@@ -791,6 +1068,7 @@ impl<'a> Session<'a> {
             status_line,
             first_goal,
             plan_camera,
+            link,
             ..
         } = self;
         let start_rad = group.launch.start_rad.clone();
@@ -830,6 +1108,18 @@ impl<'a> Session<'a> {
         };
         let mut report = report::build(outcome, &metrics, &goals);
         report.recording = recording;
+        report.host = opts.host_role();
+        report.members = members;
+        report.bridge = bridge;
+        report.link_faults = link.map_or(vec![], |l| l.reports(metrics.collisions));
+        match control_host {
+            Some(Ok(r)) => report.control_host = Some(crate::hosts::control_summary(&r)),
+            Some(Err(e)) => {
+                tracing::warn!("{e}");
+                report.control_host = Some(serde_json::json!({ "error": e }));
+            }
+            None => {}
+        }
         report.seconds_past_warn = status_line.warned_seconds;
         report.check_failed = crate::status::check(
             report.deadline_miss_rate,
@@ -838,6 +1128,7 @@ impl<'a> Session<'a> {
         );
         report.missed = match &scenario {
             _ if report.failure.is_some() || opts.bare => None,
+            _ if report.host == Some(Host::Control) => None,
             Scenario::Named(_) if !report.goal_reached => {
                 Some(format!("the goal was not reached ({})", report.ended))
             }

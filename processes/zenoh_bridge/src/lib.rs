@@ -9,14 +9,18 @@
 //! NaN, counts in range): what [`accept`] checks. Anything else is counted
 //! by reason and dropped, never published.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::OnceLock;
 use vm_msgs::{
-    service, ControllerStatus, Invalid, JointCommand, JointState, Observation, RunId, SceneGoal,
-    PROTOCOL_VERSION,
+    service, ControllerStatus, Invalid, JointCommand, JointState, Message, Observation,
+    ObstacleView, RunId, SceneGoal, PROTOCOL_VERSION,
 };
-use vm_record::Recorded;
+pub use vm_node::link::LinkState;
 
 /// A message type that may cross between hosts.
-pub trait Crossing: Recorded {
+pub trait Crossing: Message {
+    /// Its iceoryx2 service.
+    const SERVICE: &'static str;
     /// The event its receivers wait on, if any (notified after each
     /// message published on arrival).
     const EVENT: Option<&'static str>;
@@ -25,6 +29,7 @@ pub trait Crossing: Recorded {
 }
 
 impl Crossing for JointState {
+    const SERVICE: &'static str = service::JOINT_STATE;
     const EVENT: Option<&'static str> = Some(service::event::JOINT_STATE);
     fn check(&self, _: usize) -> Result<(), Invalid> {
         self.validate()
@@ -32,6 +37,7 @@ impl Crossing for JointState {
 }
 
 impl Crossing for Observation {
+    const SERVICE: &'static str = service::OBSERVATION;
     const EVENT: Option<&'static str> = Some(service::event::OBSERVATION);
     fn check(&self, _: usize) -> Result<(), Invalid> {
         self.validate()
@@ -39,6 +45,7 @@ impl Crossing for Observation {
 }
 
 impl Crossing for JointCommand {
+    const SERVICE: &'static str = service::JOINT_COMMAND;
     const EVENT: Option<&'static str> = Some(service::event::JOINT_COMMAND);
     fn check(&self, n_joints: usize) -> Result<(), Invalid> {
         self.validate(n_joints)
@@ -46,6 +53,7 @@ impl Crossing for JointCommand {
 }
 
 impl Crossing for SceneGoal {
+    const SERVICE: &'static str = service::SCENE_GOAL;
     const EVENT: Option<&'static str> = None;
     fn check(&self, _: usize) -> Result<(), Invalid> {
         self.validate()
@@ -53,6 +61,15 @@ impl Crossing for SceneGoal {
 }
 
 impl Crossing for ControllerStatus {
+    const SERVICE: &'static str = service::CONTROLLER_STATUS;
+    const EVENT: Option<&'static str> = None;
+    fn check(&self, _: usize) -> Result<(), Invalid> {
+        self.validate()
+    }
+}
+
+impl Crossing for ObstacleView {
+    const SERVICE: &'static str = service::OBSTACLE_VIEW;
     const EVENT: Option<&'static str> = None;
     fn check(&self, _: usize) -> Result<(), Invalid> {
         self.validate()
@@ -60,13 +77,14 @@ impl Crossing for ControllerStatus {
 }
 
 /// The services that may cross (never camera frames: a frame is 256 KiB a
-/// camera a cycle).
-pub const CROSSING: [&str; 5] = [
-    JointState::TOPIC,
-    Observation::TOPIC,
-    JointCommand::TOPIC,
-    SceneGoal::TOPIC,
-    ControllerStatus::TOPIC,
+/// camera a cycle; a controller on another host gets obstacle views).
+pub const CROSSING: [&str; 6] = [
+    JointState::SERVICE,
+    Observation::SERVICE,
+    JointCommand::SERVICE,
+    SceneGoal::SERVICE,
+    ControllerStatus::SERVICE,
+    ObstacleView::SERVICE,
 ];
 
 /// Why an arriving message was not taken.
@@ -133,17 +151,101 @@ pub fn key(prefix: &str, run: RunId, service: &str) -> String {
     format!("{}/{run}/{service}", prefix.trim_end_matches('/'))
 }
 
-/// What one route moved, for the stats.
-#[derive(Debug, Default, Clone, serde::Serialize)]
+/// What one route moved, for the stats: counters its thread bumps without
+/// a lock, read by the stats writer.
+#[derive(Debug, Default)]
 pub struct Counts {
+    moved: AtomicU64,
+    rejected: [AtomicU64; 4],
+    failed: AtomicU64,
+    cut: AtomicU64,
+    first_rejection: OnceLock<String>,
+}
+
+impl Counts {
+    /// One message sent on.
+    pub fn moved(&self) {
+        self.moved.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// One send that failed.
+    pub fn failed(&self) {
+        self.failed.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// One message dropped because the link is cut ([`Link`]).
+    pub fn cut(&self) {
+        self.cut.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// One arrival rejected; true for the first (the caller logs it).
+    pub fn rejected(&self, why: &Reject) -> bool {
+        self.rejected[why.index()].fetch_add(1, Ordering::Relaxed);
+        self.first_rejection.get().is_none() && self.first_rejection.set(why.to_string()).is_ok()
+    }
+
+    /// The figures so far.
+    pub fn snapshot(&self) -> CountsReport {
+        CountsReport {
+            moved: self.moved.load(Ordering::Relaxed),
+            rejected: std::array::from_fn(|i| self.rejected[i].load(Ordering::Relaxed)),
+            failed: self.failed.load(Ordering::Relaxed),
+            cut: self.cut.load(Ordering::Relaxed),
+            first_rejection: self.first_rejection.get().cloned(),
+        }
+    }
+}
+
+/// What one route moved, as the stats file has it.
+#[derive(Debug, Default, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CountsReport {
     /// Messages sent on (to Zenoh, or to iceoryx2 on arrival).
     pub moved: u64,
     /// Arrivals dropped, by reason ([`Reject::NAMES`]).
     pub rejected: [u64; 4],
     /// Sends that failed (a full iceoryx2 pool, a closed Zenoh session).
     pub failed: u64,
+    /// Messages dropped while the link was cut (`--control`).
+    #[serde(default)]
+    pub cut: u64,
     /// The first rejection's reason, for the log and the report.
     pub first_rejection: Option<String>,
+}
+
+/// The link as the bridge's control file sets it (`--control`): up, cut
+/// (nothing crosses either way) or up with an added delay on arrivals. The
+/// supervisor's `cut:link` and `delay:link` faults write the file.
+#[derive(Debug, Default)]
+pub struct Link {
+    /// u64::MAX: cut; otherwise the delay added to each arrival, ns.
+    state: AtomicU64,
+}
+
+impl Link {
+    /// Sets the state.
+    pub fn set(&self, s: LinkState) {
+        let v = match s {
+            LinkState::Up => 0,
+            LinkState::Cut => u64::MAX,
+            LinkState::Delay(us) => us.saturating_mul(1000).min(u64::MAX - 1),
+        };
+        self.state.store(v, Ordering::Relaxed);
+    }
+
+    /// Whether nothing crosses.
+    #[inline]
+    pub fn is_cut(&self) -> bool {
+        self.state.load(Ordering::Relaxed) == u64::MAX
+    }
+
+    /// The delay added to arrivals, ns (0 when up or cut).
+    #[inline]
+    pub fn delay_ns(&self) -> u64 {
+        match self.state.load(Ordering::Relaxed) {
+            u64::MAX => 0,
+            d => d,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -160,7 +262,7 @@ mod tests {
         c
     }
 
-    fn cdr<T: Recorded>(m: &T) -> Vec<u8> {
+    fn cdr<T: Message>(m: &T) -> Vec<u8> {
         let mut out = Vec::new();
         vm_record::encode(m, &mut out);
         out
@@ -229,6 +331,55 @@ mod tests {
         g.goal_m[0] = f64::INFINITY;
         assert!(matches!(
             accept::<SceneGoal>(&cdr(&g), RUN, 4),
+            Err(Reject::Invalid(_))
+        ));
+    }
+
+    #[test]
+    fn the_link_is_up_cut_or_delayed() {
+        assert_eq!(LinkState::parse("up\n"), Ok(LinkState::Up));
+        assert_eq!(LinkState::parse(" cut "), Ok(LinkState::Cut));
+        assert_eq!(LinkState::parse("delay 5000"), Ok(LinkState::Delay(5000)));
+        for bad in [
+            "",
+            "down",
+            "delay",
+            "delay -1",
+            "delay 5ms",
+            "delay 99999999999",
+        ] {
+            assert!(LinkState::parse(bad).is_err(), "{bad:?}");
+        }
+        for s in [LinkState::Up, LinkState::Cut, LinkState::Delay(7)] {
+            assert_eq!(LinkState::parse(&s.text()), Ok(s));
+        }
+        let l = Link::default();
+        assert!(!l.is_cut() && l.delay_ns() == 0);
+        l.set(LinkState::Delay(5000));
+        assert_eq!(l.delay_ns(), 5_000_000);
+        l.set(LinkState::Cut);
+        assert!(l.is_cut() && l.delay_ns() == 0);
+    }
+
+    #[test]
+    fn an_obstacle_view_crosses_and_a_bad_count_does_not() {
+        let mut f: vm_msgs::CameraFrame = unsafe { core::mem::zeroed() };
+        f.camera = 2;
+        f.pixels[9] = vm_msgs::pixel::OBSTACLE;
+        f.pixels[100] = vm_msgs::pixel::OBSTACLE;
+        f.pixels[101] = vm_msgs::pixel::ARM;
+        let v = ObstacleView::of_frame(Header::new(RUN, Sender::Bridge, 3, 4), &f);
+        assert_eq!(v.count, 2);
+        let got: ObstacleView = accept(&cdr(&v), RUN, 4).unwrap();
+        let mut px = vec![7u8; vm_msgs::FRAME_PIXELS];
+        got.unpack_into(&mut px);
+        let set: Vec<usize> = (0..px.len()).filter(|&i| px[i] != 0).collect();
+        assert_eq!(set, [9, 100]);
+        assert!(px.iter().all(|&p| p == 0 || p == vm_msgs::pixel::OBSTACLE));
+        let mut bad = v;
+        bad.count = 3;
+        assert!(matches!(
+            accept::<ObstacleView>(&cdr(&bad), RUN, 4),
             Err(Reject::Invalid(_))
         ));
     }

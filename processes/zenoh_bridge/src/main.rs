@@ -10,6 +10,14 @@
 //! ([`zenoh_bridge::accept`]: size, protocol, run, fields) and what fails is
 //! counted and dropped. Counts go to a stats file once a second.
 //!
+//! `--views` answers a controller on the other host that asks for frames
+//! (its status's `frames_wanted`) with each camera's obstacle region as an
+//! [`vm_msgs::ObstacleView`], one bit a pixel, made from the newest frame.
+//! `--control FILE` is read every few milliseconds: `up`, `cut` (nothing
+//! crosses) or `delay <µs>` (arrivals are published that much later); the
+//! supervisor's link faults write it. Under a supervisor the bridge sends
+//! heartbeats as [`vm_msgs::Sender::Bridge`].
+//!
 //! On the hot path: iceoryx2's receive and send do not allocate; Zenoh's put
 //! takes its payload as a `ZBytes`, which here is a copy into a new buffer
 //! (the public API has no way to lend one without Zenoh's shared memory),
@@ -18,15 +26,18 @@
 use clap::Parser;
 use serde::Serialize;
 use std::collections::BTreeMap;
+use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use vm_ipc::{Ipc, ParentWatch, Termination};
-use vm_msgs::{ControllerStatus, JointCommand, JointState, Observation, RunId, SceneGoal};
-use vm_record::Recorded;
+use vm_msgs::{
+    service, CameraFrame, ControllerStatus, Header, JointCommand, JointState, Observation,
+    ObstacleView, RunId, SceneGoal, Sender,
+};
 use zenoh::Wait;
-use zenoh_bridge::{accept, key, Counts, Crossing, Reject, CROSSING};
+use zenoh_bridge::{accept, key, Counts, CountsReport, Crossing, Link, LinkState, CROSSING};
 
 /// Carries iceoryx2 services of a run between hosts over Zenoh.
 #[derive(Parser, Debug)]
@@ -59,6 +70,14 @@ struct Args {
     /// Where to write the counts, once a second and at the end (JSON).
     #[arg(long)]
     stats: Option<PathBuf>,
+    /// Answer a controller on the other host that asks for frames with
+    /// the obstacle views of this host's cameras.
+    #[arg(long)]
+    views: bool,
+    /// A file that sets the link: `up`, `cut` or `delay <µs>` (read every
+    /// few milliseconds; absent: up).
+    #[arg(long)]
+    control: Option<PathBuf>,
     /// Run without a supervisor.
     #[arg(long)]
     standalone: bool,
@@ -93,13 +112,24 @@ fn crossing(s: &str) -> Result<String, String> {
 }
 
 /// A route's figures, shared with the stats writer.
-type Shared = Arc<Mutex<Counts>>;
+type Shared = Arc<Counts>;
 
 #[derive(Serialize)]
 struct Stats {
-    outgoing: BTreeMap<String, Counts>,
-    incoming: BTreeMap<String, Counts>,
+    outgoing: BTreeMap<String, CountsReport>,
+    incoming: BTreeMap<String, CountsReport>,
+    /// The link as the control file last set it.
+    link: String,
     seconds: f64,
+}
+
+/// What a route thread shares: the counts, the link, the stop flag.
+#[derive(Clone)]
+struct Ctx {
+    run: RunId,
+    counts: Shared,
+    link: Arc<Link>,
+    stop: Arc<AtomicBool>,
 }
 
 fn zenoh_config(args: &Args) -> anyhow::Result<zenoh::Config> {
@@ -117,6 +147,12 @@ fn zenoh_config(args: &Args) -> anyhow::Result<zenoh::Config> {
         if args.scout { "true" } else { "false" },
     )
     .map_err(|e| bad("scouting", e))?;
+    if std::env::var_os("VM_ZENOH_LOWLATENCY").is_some() {
+        c.insert_json5("transport/unicast/lowlatency", "true")
+            .map_err(|e| bad("lowlatency", e))?;
+        c.insert_json5("transport/unicast/qos/enabled", "false")
+            .map_err(|e| bad("qos", e))?;
+    }
     Ok(c)
 }
 
@@ -125,11 +161,9 @@ fn outgoing<T: Crossing>(
     ipc: &Ipc,
     session: &zenoh::Session,
     key: String,
-    run: RunId,
-    counts: Shared,
-    stop: Arc<AtomicBool>,
+    cx: Ctx,
 ) -> anyhow::Result<()> {
-    let sub = ipc.subscriber::<T>(T::TOPIC)?;
+    let sub = ipc.subscriber::<T>(T::SERVICE)?;
     let wake = match T::EVENT {
         Some(e) => Some(ipc.listener(e)?),
         None => None,
@@ -140,9 +174,9 @@ fn outgoing<T: Crossing>(
         .priority(zenoh::qos::Priority::RealTime)
         .express(true)
         .wait()
-        .map_err(|e| anyhow::anyhow!("zenoh publisher for {}: {e}", T::TOPIC))?;
+        .map_err(|e| anyhow::anyhow!("zenoh publisher for {}: {e}", T::SERVICE))?;
     let mut buf = Vec::with_capacity(4 + core::mem::size_of::<T>());
-    while !stop.load(Ordering::Relaxed) {
+    while !cx.stop.load(Ordering::Relaxed) {
         let until = vm_ipc::now_ns() + 10_000_000;
         match &wake {
             Some(l) => {
@@ -154,32 +188,33 @@ fn outgoing<T: Crossing>(
             let m = *s.payload();
             drop(s);
             // Only this run's messages leave the host.
-            if m.header().origin(run).is_err() {
+            if m.header().origin(cx.run).is_err() {
+                continue;
+            }
+            if cx.link.is_cut() {
+                cx.counts.cut();
                 continue;
             }
             vm_record::encode(&m, &mut buf);
-            let sent = publisher.put(buf.as_slice()).wait().is_ok();
-            let mut c = counts.lock().unwrap_or_else(|p| p.into_inner());
-            match sent {
-                true => c.moved += 1,
-                false => c.failed += 1,
+            match publisher.put(buf.as_slice()).wait() {
+                Ok(()) => cx.counts.moved(),
+                Err(_) => cx.counts.failed(),
             }
         }
     }
     Ok(())
 }
 
-/// Publishes `T` from Zenoh on iceoryx2 until `stop`.
+/// Publishes `T` from Zenoh on iceoryx2 until `stop`; with a delay set,
+/// each arrival waits that long in a queue first.
 fn incoming<T: Crossing>(
     ipc: &Ipc,
     session: &zenoh::Session,
     key: String,
-    run: RunId,
     n_joints: usize,
-    counts: Shared,
-    stop: Arc<AtomicBool>,
+    cx: Ctx,
 ) -> anyhow::Result<()> {
-    let publisher = ipc.publisher::<T>(T::TOPIC)?;
+    let publisher = ipc.publisher::<T>(T::SERVICE)?;
     let notify = match T::EVENT {
         Some(e) => Some(ipc.notifier(e)?),
         None => None,
@@ -187,32 +222,52 @@ fn incoming<T: Crossing>(
     let sub = session
         .declare_subscriber(key)
         .wait()
-        .map_err(|e| anyhow::anyhow!("zenoh subscriber for {}: {e}", T::TOPIC))?;
-    while !stop.load(Ordering::Relaxed) {
-        let sample = match sub.recv_timeout(Duration::from_millis(10)) {
+        .map_err(|e| anyhow::anyhow!("zenoh subscriber for {}: {e}", T::SERVICE))?;
+    // Delayed arrivals: (when due, the message), oldest first; the queue
+    // keeps its capacity, so a steady delay allocates nothing.
+    let mut delayed: VecDeque<(u64, T)> = VecDeque::with_capacity(64);
+    let publish = |m: T| {
+        if vm_ipc::send(&publisher, m) {
+            cx.counts.moved();
+            if let Some(n) = &notify {
+                let _ = n.notify();
+            }
+        } else {
+            cx.counts.failed();
+        }
+    };
+    while !cx.stop.load(Ordering::Relaxed) {
+        let now = vm_ipc::now_ns();
+        while delayed.front().is_some_and(|(due, _)| *due <= now) {
+            let (_, m) = delayed.pop_front().expect("just seen");
+            match cx.link.is_cut() {
+                true => cx.counts.cut(),
+                false => publish(m),
+            }
+        }
+        let wait = delayed
+            .front()
+            .map_or(Duration::from_millis(10), |(due, _)| {
+                Duration::from_nanos(due.saturating_sub(now)).min(Duration::from_millis(10))
+            });
+        let sample = match sub.recv_timeout(wait) {
             Ok(Some(s)) => s,
             Ok(None) => continue,
             Err(_) => break,
         };
+        if cx.link.is_cut() {
+            cx.counts.cut();
+            continue;
+        }
         let payload = sample.payload().to_bytes();
-        let got: Result<T, Reject> = accept(&payload, run, n_joints);
-        let mut c = counts.lock().unwrap_or_else(|p| p.into_inner());
-        match got {
-            Ok(m) => {
-                if vm_ipc::send(&publisher, m) {
-                    c.moved += 1;
-                    if let Some(n) = &notify {
-                        let _ = n.notify();
-                    }
-                } else {
-                    c.failed += 1;
-                }
-            }
+        match accept::<T>(&payload, cx.run, n_joints) {
+            Ok(m) => match cx.link.delay_ns() {
+                0 if delayed.is_empty() => publish(m),
+                d => delayed.push_back((vm_ipc::now_ns() + d, m)),
+            },
             Err(r) => {
-                c.rejected[r.index()] += 1;
-                if c.first_rejection.is_none() {
-                    tracing::warn!("{}: dropped an arrival: {r}", T::TOPIC);
-                    c.first_rejection = Some(r.to_string());
+                if cx.counts.rejected(&r) {
+                    tracing::warn!("{}: dropped an arrival: {r}", T::SERVICE);
                 }
             }
         }
@@ -220,51 +275,154 @@ fn incoming<T: Crossing>(
     Ok(())
 }
 
-/// Starts the route of `service` in direction `out` on a thread of its own.
-#[allow(clippy::too_many_arguments)]
+/// How often the views thread looks for frames and requests.
+const VIEWS_POLL: Duration = Duration::from_millis(1);
+/// How long a request that is still open waits before the views go again
+/// (one set crossing was lost, or came before the controller could take
+/// it).
+const VIEWS_AGAIN: Duration = Duration::from_millis(50);
+
+/// Answers the controller's frame requests (`ControllerStatus::
+/// frames_wanted`, as it arrives on this host) with each camera's newest
+/// frame as an obstacle view, until `stop`. Holds one frame sample a
+/// camera (the newest), so the frames are never copied but when sent.
+fn views(ipc: &Ipc, session: &zenoh::Session, key: String, cx: Ctx) -> anyhow::Result<()> {
+    let frames: [vm_ipc::Sub<CameraFrame>; 3] = [
+        ipc.subscriber(service::CAMERA_FRAME[0])?,
+        ipc.subscriber(service::CAMERA_FRAME[1])?,
+        ipc.subscriber(service::CAMERA_FRAME[2])?,
+    ];
+    let statuses = ipc.subscriber::<ControllerStatus>(service::CONTROLLER_STATUS)?;
+    let publisher = session
+        .declare_publisher(key)
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("zenoh publisher for {}: {e}", service::OBSTACLE_VIEW))?;
+    let mut newest: [Option<_>; 3] = [None, None, None];
+    let mut view: Box<ObstacleView> = Box::new(empty_view());
+    let mut buf = Vec::with_capacity(4 + core::mem::size_of::<ObstacleView>());
+    let mut last_sent: Option<Instant> = None;
+    while !cx.stop.load(Ordering::Relaxed) {
+        std::thread::sleep(VIEWS_POLL);
+        for (c, sub) in frames.iter().enumerate() {
+            while let Ok(Some(s)) = sub.receive() {
+                let f = s.payload();
+                let own = f.header.origin(cx.run).is_ok() && f.validate().is_ok();
+                if own && f.camera as usize == c + 1 {
+                    newest[c] = Some(s);
+                }
+            }
+        }
+        let mut wanted = false;
+        while let Ok(Some(s)) = statuses.receive() {
+            if s.header.check_origin(cx.run, Sender::Controller).is_ok() {
+                wanted = s.frames_wanted == 1;
+            }
+        }
+        let due = last_sent.is_none_or(|t| t.elapsed() >= VIEWS_AGAIN);
+        if !wanted || !due {
+            continue;
+        }
+        if cx.link.is_cut() {
+            cx.counts.cut();
+            continue;
+        }
+        for s in newest.iter().flatten() {
+            let f = s.payload();
+            *view = ObstacleView::of_frame(
+                Header::new(cx.run, Sender::Bridge, f.header.seq, vm_ipc::now_ns()),
+                f,
+            );
+            vm_record::encode(view.as_ref(), &mut buf);
+            match publisher.put(buf.as_slice()).wait() {
+                Ok(()) => cx.counts.moved(),
+                Err(_) => cx.counts.failed(),
+            }
+        }
+        tracing::debug!(
+            "views of ticks {:?} sent",
+            newest
+                .each_ref()
+                .map(|s| s.as_ref().map(|s| s.payload().header.seq))
+        );
+        last_sent = Some(Instant::now());
+    }
+    Ok(())
+}
+
+/// An all-zero view (every field is an integer or a byte array).
+fn empty_view() -> ObstacleView {
+    // SAFETY: `ObstacleView` is `#[repr(C)]` integers and bytes only.
+    unsafe { core::mem::zeroed() }
+}
+
+/// Starts the route of `service` in direction `out` on a thread of its own
+/// (`service` None: the views).
 fn route(
-    service: &str,
+    service: Option<&str>,
     out: bool,
     session: &zenoh::Session,
     prefix: &str,
-    run: RunId,
     n_joints: usize,
-    counts: Shared,
-    stop: Arc<AtomicBool>,
+    cx: Ctx,
 ) -> std::io::Result<std::thread::JoinHandle<anyhow::Result<()>>> {
-    let (session, k, name) = (
-        session.clone(),
-        key(prefix, run, service),
-        service.to_string(),
-    );
-    let thread_name = format!(
-        "{}-{}",
-        if out { "out" } else { "in" },
-        name.rsplit('/').next().unwrap_or("")
-    );
+    let name = service.unwrap_or(service::OBSTACLE_VIEW).to_string();
+    let (session, k) = (session.clone(), key(prefix, cx.run, &name));
+    let thread_name = match service {
+        None => "views".to_string(),
+        Some(_) => format!(
+            "{}-{}",
+            if out { "out" } else { "in" },
+            name.rsplit('/').next().unwrap_or("")
+        ),
+    };
+    let views = service.is_none();
     std::thread::Builder::new()
         .name(thread_name)
         .spawn(move || {
             // Each thread has its own node: iceoryx2's ports stay on the thread
             // that made them.
             let ipc = Ipc::from_env("zenoh_bridge")?;
+            if views {
+                return self::views(&ipc, &session, k, cx);
+            }
             macro_rules! go {
                 ($t:ty) => {
                     match out {
-                        true => outgoing::<$t>(&ipc, &session, k, run, counts, stop),
-                        false => incoming::<$t>(&ipc, &session, k, run, n_joints, counts, stop),
+                        true => outgoing::<$t>(&ipc, &session, k, cx),
+                        false => incoming::<$t>(&ipc, &session, k, n_joints, cx),
                     }
                 };
             }
             match name.as_str() {
-                s if s == JointState::TOPIC => go!(JointState),
-                s if s == Observation::TOPIC => go!(Observation),
-                s if s == JointCommand::TOPIC => go!(JointCommand),
-                s if s == SceneGoal::TOPIC => go!(SceneGoal),
-                s if s == ControllerStatus::TOPIC => go!(ControllerStatus),
+                s if s == JointState::SERVICE => go!(JointState),
+                s if s == Observation::SERVICE => go!(Observation),
+                s if s == JointCommand::SERVICE => go!(JointCommand),
+                s if s == SceneGoal::SERVICE => go!(SceneGoal),
+                s if s == ControllerStatus::SERVICE => go!(ControllerStatus),
+                s if s == ObstacleView::SERVICE => go!(ObstacleView),
                 s => anyhow::bail!("{s} does not cross"),
             }
         })
+}
+
+/// Reads the control file into `link` when it changed; says what it set.
+fn read_control(path: &Option<PathBuf>, link: &Link, last: &mut Option<String>) {
+    let Some(path) = path else { return };
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return;
+    };
+    if last.as_deref() == Some(text.as_str()) {
+        return;
+    }
+    match LinkState::parse(&text) {
+        Ok(s) => {
+            link.set(s);
+            tracing::info!("link: {}", s.text().trim());
+        }
+        Err(e) => tracing::warn!("{}: {e}; the link stays as it was", path.display()),
+    }
+    *last = Some(text);
 }
 
 fn write_stats(path: &Option<PathBuf>, stats: &Stats) {
@@ -277,75 +435,118 @@ fn write_stats(path: &Option<PathBuf>, stats: &Stats) {
     }
 }
 
+/// How often the main thread beats, reads the control file and checks
+/// its routes.
+const TICK: Duration = Duration::from_millis(5);
+
 fn main() {
     vm_node::main("zenoh_bridge", |args: Args| {
         let run = vm_node::member_run_id("zenoh_bridge", args.standalone)?;
         let doc = vm_node::load_document(&args.config)?;
         vm_node::load_group(&doc)?;
         let n_joints = vm_node::config_part(doc.n_joints())?;
-        if args.outgoing.is_empty() && args.incoming.is_empty() {
-            return Err(vm_node::BadInput("nothing to carry: give --out or --in".into()).into());
+        if args.outgoing.is_empty() && args.incoming.is_empty() && !args.views {
+            let e = "nothing to carry: give --out, --in or --views";
+            return Err(vm_node::BadInput(e.into()).into());
         }
         if let Some(s) = args.outgoing.iter().find(|s| args.incoming.contains(s)) {
             return Err(vm_node::BadInput(format!("{s} both --out and --in")).into());
         }
+        if args.views && args.incoming.iter().any(|s| s == service::OBSTACLE_VIEW) {
+            let e = format!(
+                "--views sends {} out: not also --in",
+                service::OBSTACLE_VIEW
+            );
+            return Err(vm_node::BadInput(e).into());
+        }
         let term = Termination::install();
         let mut parent = ParentWatch::new();
+        // Before Zenoh starts its threads, which inherit it.
+        if std::env::var_os("VM_BRIDGE_NORMAL").is_none() {
+            vm_ipc::enter_realtime_inherited();
+        }
+        vm_ipc::exact_timers();
         let session = zenoh::open(zenoh_config(&args)?)
             .wait()
             .map_err(|e| anyhow::anyhow!("zenoh session: {e}"))?;
         let stop = Arc::new(AtomicBool::new(false));
+        let link = Arc::new(Link::default());
+        let mut last_control = None;
+        read_control(&args.control, &link, &mut last_control);
         let mut threads = Vec::new();
         let mut shared: Vec<(bool, String, Shared)> = Vec::new();
-        for (out, list) in [(true, &args.outgoing), (false, &args.incoming)] {
-            for s in list {
-                let counts = Shared::default();
-                shared.push((out, s.clone(), counts.clone()));
-                threads.push(
-                    route(
-                        s,
-                        out,
-                        &session,
-                        &args.key_prefix,
-                        run,
-                        n_joints,
-                        counts,
-                        stop.clone(),
-                    )
+        let mut routes: Vec<(bool, Option<&str>)> = Vec::new();
+        routes.extend(args.outgoing.iter().map(|s| (true, Some(s.as_str()))));
+        routes.extend(args.incoming.iter().map(|s| (false, Some(s.as_str()))));
+        if args.views {
+            routes.push((true, None));
+        }
+        for (out, s) in routes {
+            let cx = Ctx {
+                run,
+                counts: Shared::default(),
+                link: link.clone(),
+                stop: stop.clone(),
+            };
+            let name = s.unwrap_or(service::OBSTACLE_VIEW).to_string();
+            shared.push((out, name, cx.counts.clone()));
+            threads.push(
+                route(s, out, &session, &args.key_prefix, n_joints, cx)
                     .map_err(|e| anyhow::anyhow!("route thread: {e}"))?,
-                );
-            }
+            );
         }
         tracing::info!(
-            "bridging run {run}: out {:?}, in {:?}; listening on {:?}, connecting to {:?}",
+            "bridging run {run}: out {:?}, in {:?}{}; listening on {:?}, connecting to {:?}",
             args.outgoing,
             args.incoming,
+            if args.views { ", views out" } else { "" },
             args.listen,
             args.connect
         );
+        // Under a supervisor: ready, then alive every few milliseconds.
+        let ipc = Ipc::from_env("zenoh_bridge")?;
+        let mut hb = (!args.standalone)
+            .then(|| vm_ipc::Heartbeater::new(&ipc, run, Sender::Bridge))
+            .transpose()?;
         let t0 = Instant::now();
         let stats = |t0: Instant| {
             let mut s = Stats {
                 outgoing: BTreeMap::new(),
                 incoming: BTreeMap::new(),
+                link: match (link.is_cut(), link.delay_ns()) {
+                    (true, _) => "cut".into(),
+                    (false, 0) => "up".into(),
+                    (false, d) => format!("delay {} µs", d / 1000),
+                },
                 seconds: t0.elapsed().as_secs_f64(),
             };
             for (out, name, c) in &shared {
-                let c = c.lock().unwrap_or_else(|p| p.into_inner()).clone();
                 match out {
-                    true => s.outgoing.insert(name.clone(), c),
-                    false => s.incoming.insert(name.clone(), c),
+                    true => s.outgoing.insert(name.clone(), c.snapshot()),
+                    false => s.incoming.insert(name.clone(), c.snapshot()),
                 };
             }
             s
         };
         write_stats(&args.stats, &stats(t0));
+        if let Some(hb) = hb.as_mut() {
+            hb.beat(0, 0);
+        }
+        let mut last_stats = Instant::now();
         while !(term.requested() || parent.orphaned()) {
             if threads.iter().any(|t| t.is_finished()) {
                 break;
             }
-            std::thread::sleep(Duration::from_millis(200));
-            write_stats(&args.stats, &stats(t0));
+            std::thread::sleep(TICK);
+            read_control(&args.control, &link, &mut last_control);
+            if let Some(hb) = hb.as_mut() {
+                hb.cycle();
+                hb.beat(0, 0);
+            }
+            if last_stats.elapsed() >= Duration::from_secs(1) {
+                write_stats(&args.stats, &stats(t0));
+                last_stats = Instant::now();
+            }
         }
         stop.store(true, Ordering::Relaxed);
         let mut failed = None;
@@ -357,6 +558,7 @@ fn main() {
             }
         }
         write_stats(&args.stats, &stats(t0));
+        drop(hb);
         let _ = session.close().wait();
         match failed {
             Some(e) => Err(e),

@@ -21,10 +21,12 @@
 
 pub mod check;
 mod group;
+mod hosts;
 #[allow(missing_docs)] // the fields are the file's keys, documented there
 pub mod raw;
 
 pub use group::{CycleCpu, GroupConfig, Thresholds};
+pub use hosts::{HostsConfig, MEMBER_NAMES};
 use raw::RawConfig;
 
 /// Why a configuration could not be loaded.
@@ -128,6 +130,11 @@ impl Document {
         })
     }
 
+    /// The two-host split (`[hosts]`; its defaults when absent).
+    pub fn hosts(&self) -> Result<HostsConfig, ConfigError> {
+        self.section(|r| HostsConfig::validate(&r.hosts))
+    }
+
     /// The process group's settings.
     pub fn group(&self) -> Result<GroupConfig, ConfigError> {
         self.section(|r| GroupConfig::validate(&r.group))
@@ -219,6 +226,46 @@ mod tests {
             ConfigError::Invalid { field, .. } => field,
             other => panic!("expected a validation error, got {other}"),
         }
+    }
+
+    fn hosts_error(text: &str) -> (String, String) {
+        let doc = Document::from_toml_str(text, "t.toml").unwrap();
+        match doc.hosts().unwrap_err() {
+            ConfigError::Invalid { field, message, .. } => (field, message),
+            other => panic!("expected a validation error, got {other}"),
+        }
+    }
+
+    #[test]
+    fn the_hosts_split_is_checked() {
+        let doc = Document::from_toml_str(DEFAULT, "default.toml").unwrap();
+        let h = doc.hosts().unwrap();
+        assert_eq!(h.control, ["controller"]);
+        assert_eq!(h.cell.len(), 5);
+        // Without the section: the same split.
+        let cut = DEFAULT.split("\n[hosts]").next().unwrap();
+        let d = Document::from_toml_str(cut, "t.toml")
+            .unwrap()
+            .hosts()
+            .unwrap();
+        assert_eq!((d.cell, d.control), (h.cell.clone(), h.control.clone()));
+        let moved = with(
+            "control = [\"controller\"]",
+            "control = [\"controller\", \"tracker\"]",
+        );
+        assert_eq!(hosts_error(&moved).0, "hosts");
+        let moved = with(
+            "cell = [\"servo\", \"camera1\", \"camera2\", \"camera3\", \"tracker\"]",
+            "cell = [\"servo\", \"camera1\", \"camera2\", \"camera3\", \"controller\"]",
+        );
+        let moved = moved.replacen("control = [\"controller\"]", "control = [\"tracker\"]", 1);
+        let (field, why) = hosts_error(&moved);
+        assert_eq!(field, "hosts.control");
+        assert!(why.contains("frames never cross"), "{why}");
+        let typo = with("control = [\"controller\"]", "control = [\"contoller\"]");
+        assert!(hosts_error(&typo).1.contains("no member"));
+        let bad = with("connect = \"tcp/127.0.0.1:7447\"", "connect = \"7447\"");
+        assert_eq!(hosts_error(&bad).0, "hosts.connect");
     }
 
     #[test]

@@ -20,6 +20,35 @@ pub struct RawConfig {
     pub scenarios: Vec<RawScenario>,
     #[serde(default)]
     pub group: RawGroup,
+    #[serde(default)]
+    pub hosts: RawHosts,
+}
+
+/// `[hosts]`: the two-host split (`supervisor run --host`, `--split`).
+#[derive(Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields, default)]
+pub struct RawHosts {
+    pub cell: Vec<String>,
+    pub control: Vec<String>,
+    pub listen: String,
+    pub connect: String,
+    pub scout: bool,
+    pub command_max_age_us: u64,
+}
+
+impl Default for RawHosts {
+    fn default() -> Self {
+        Self {
+            cell: ["servo", "camera1", "camera2", "camera3", "tracker"]
+                .map(String::from)
+                .to_vec(),
+            control: vec!["controller".into()],
+            listen: "tcp/0.0.0.0:7447".into(),
+            connect: "tcp/127.0.0.1:7447".into(),
+            scout: false,
+            command_max_age_us: 20_000,
+        }
+    }
 }
 
 /// The real-time process group. Every key has the default written in

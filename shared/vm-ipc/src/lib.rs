@@ -33,8 +33,9 @@ pub use ports::{
     ENV_IOX2_CONFIG, ENV_PREFIX, ENV_ROOT,
 };
 pub use process::{
-    child_pre_exec, cpus_allowed, enter_cycle_cpu, enter_realtime, exact_timers, keep_freed_memory,
-    pin_to, realtime_allowed, ParentWatch, Termination, ENV_CYCLE_CPU, ENV_RT_PRIORITY,
+    child_pre_exec, cpus_allowed, enter_cycle_cpu, enter_realtime, enter_realtime_inherited,
+    exact_timers, keep_freed_memory, pin_to, realtime_allowed, ParentWatch, Termination,
+    ENV_CYCLE_CPU, ENV_RT_PRIORITY,
 };
 pub use run::{
     alive_nodes, cleanup_dead_nodes, draw_run_id, parse_run_id, remove_global_segment,

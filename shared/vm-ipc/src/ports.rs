@@ -74,6 +74,14 @@ impl Qos {
         publishers: 2,
         subscribers: 5,
     };
+    /// Obstacle views: three at once (one a camera) when a controller on
+    /// another host asks for frames.
+    pub const VIEW: Self = Self {
+        buffer: 4,
+        deep: 8,
+        publishers: 2,
+        subscribers: 4,
+    };
     /// Reports and heartbeats the supervisor drains every few milliseconds.
     pub const REPORT: Self = Self {
         buffer: 1024,
@@ -89,6 +97,7 @@ pub fn qos_of(service: &str) -> Qos {
     match service {
         CYCLE_REPORT | TRACKER_REPORT | HEARTBEAT | CONTROLLER_STATUS => Qos::REPORT,
         s if CAMERA_FRAME.contains(&s) => Qos::FRAME,
+        OBSTACLE_VIEW => Qos::VIEW,
         _ => Qos::CYCLE,
     }
 }

@@ -166,6 +166,21 @@ pub fn enter_cycle_cpu() -> Option<Result<usize, (usize, std::io::Error)>> {
 /// scene, loading maps) does not hold a core against the running members.
 /// Returns whether it now runs real-time.
 pub fn enter_realtime() -> bool {
+    // Reset on fork: threads started later (a planner) run normally.
+    set_fifo(libc::SCHED_FIFO | libc::SCHED_RESET_ON_FORK)
+}
+
+/// As [`enter_realtime`], but the threads the caller starts afterwards
+/// inherit the policy: for a process whose work is done by a library's
+/// threads (the bridge's Zenoh runtime), which would otherwise wait behind
+/// every normal task on their CPU.
+pub fn enter_realtime_inherited() -> bool {
+    set_fifo(libc::SCHED_FIFO)
+}
+
+/// `policy` at the priority the supervisor named ([`ENV_RT_PRIORITY`]), if
+/// it named one.
+fn set_fifo(policy: libc::c_int) -> bool {
     let prio: i32 = std::env::var(ENV_RT_PRIORITY)
         .ok()
         .and_then(|v| v.parse().ok())
@@ -177,8 +192,7 @@ pub fn enter_realtime() -> bool {
         sched_priority: prio,
     };
     // SAFETY: plain syscall on the calling thread.
-    // Reset on fork: threads started later (a planner) run normally.
-    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO | libc::SCHED_RESET_ON_FORK, &p) == 0 }
+    unsafe { libc::sched_setscheduler(0, policy, &p) == 0 }
 }
 
 /// Lets the calling thread's timers (its sleeps and waits with a deadline)

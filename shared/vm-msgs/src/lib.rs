@@ -39,8 +39,9 @@ pub use trace::{CycleReport, Trace, TrackerReport};
 /// Version 2 added [`Header::run_id`]; 4 added
 /// [`CycleReport::tick_late_ns`]; 5 added what a replay needs
 /// ([`ControllerStatus::joint_state_seq`], [`ControllerStatus::routes_taken`],
-/// [`ReplayCue`]).
-pub const PROTOCOL_VERSION: u32 = 5;
+/// [`ReplayCue`]); 6 added what crosses between hosts
+/// ([`ControllerStatus::frames_wanted`], [`ObstacleView`], [`Sender::Bridge`]).
+pub const PROTOCOL_VERSION: u32 = 6;
 
 pub use vm_cell::FRAME_SIDE_PX;
 
@@ -127,6 +128,11 @@ pub mod service {
     /// `supervisor replay` → `som_controller --replay`: when the recorded
     /// run took each planned route.
     pub const REPLAY_CUE: &str = "visuomotor/v1/replay_cue";
+    /// The cell host's `zenoh_bridge --views` → a controller on another
+    /// host (`som_controller --views`): the obstacle region each camera
+    /// saw, sent when the controller's status asks for frames (which never
+    /// cross).
+    pub const OBSTACLE_VIEW: &str = "visuomotor/v1/obstacle_view";
 }
 
 /// Who sent a message.
@@ -149,6 +155,8 @@ pub enum Sender {
     Supervisor = 7,
     /// A scenario or goal input.
     Scenario = 8,
+    /// `zenoh_bridge` (its heartbeats, and the obstacle views it makes).
+    Bridge = 9,
 }
 
 impl Sender {
@@ -163,6 +171,7 @@ impl Sender {
             6 => Self::Controller,
             7 => Self::Supervisor,
             8 => Self::Scenario,
+            9 => Self::Bridge,
             _ => return None,
         })
     }
@@ -326,6 +335,7 @@ macro_rules! message {
 }
 
 message!(
+    ObstacleView,
     JointState,
     CameraFrame,
     Observation,
@@ -449,6 +459,97 @@ pub struct FrameTruth {
     pub end_effector_whole: u32,
     /// 1 when the target marker is drawn whole.
     pub target_whole: u32,
+}
+
+/// The bytes of an [`ObstacleView`]'s bit mask.
+pub const OBSTACLE_VIEW_BYTES: usize = FRAME_PIXELS / 8;
+
+/// Where one camera's frame showed the obstacle ([`pixel::OBSTACLE`]), one
+/// bit a pixel: what a controller on another host plans around, in place
+/// of the 256 KiB frame (`service::OBSTACLE_VIEW`).
+#[derive(Clone, Copy, ZeroCopySend)]
+#[type_name("VmObstacleViewV1")]
+#[repr(C)]
+pub struct ObstacleView {
+    /// Common header (sender [`Sender::Bridge`]); `seq` is the tick of the
+    /// frame it was taken from.
+    pub header: Header,
+    /// The frame's `JointState` send stamp, ns.
+    pub state_sent_ns: u64,
+    /// Camera number, 1–3.
+    pub camera: u32,
+    /// Pixels set in `bits`.
+    pub count: u32,
+    /// Bit `i % 8` of byte `i / 8` is pixel `i` (row-major, top-left
+    /// first): set where the frame had the obstacle's code.
+    pub bits: [u8; OBSTACLE_VIEW_BYTES],
+}
+
+impl core::fmt::Debug for ObstacleView {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("ObstacleView")
+            .field("header", &self.header)
+            .field("camera", &self.camera)
+            .field("count", &self.count)
+            .finish_non_exhaustive()
+    }
+}
+
+impl ObstacleView {
+    /// The view of `frame`'s obstacle pixels (`header` is the caller's).
+    pub fn of_frame(header: Header, frame: &CameraFrame) -> Self {
+        let mut v = Self {
+            header,
+            state_sent_ns: frame.state_sent_ns,
+            camera: frame.camera,
+            count: 0,
+            bits: [0; OBSTACLE_VIEW_BYTES],
+        };
+        v.count = pack_obstacle(&frame.pixels, &mut v.bits);
+        v
+    }
+
+    /// Writes the view into `pixels` as a frame of obstacle codes on a
+    /// background of zeros (what the planner reads a frame for).
+    pub fn unpack_into(&self, pixels: &mut [u8]) {
+        for (byte, out) in self.bits.iter().zip(pixels.chunks_exact_mut(8)) {
+            for (k, p) in out.iter_mut().enumerate() {
+                *p = if byte >> k & 1 == 1 {
+                    pixel::OBSTACLE
+                } else {
+                    0
+                };
+            }
+        }
+    }
+
+    /// Checks the header, the camera number and the count against the bits.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        check_header(&self.header)?;
+        if !(1..=NUM_CAMERAS as u32).contains(&self.camera) {
+            return Err(Invalid::Count("camera", self.camera));
+        }
+        let set: u32 = self.bits.iter().map(|b| b.count_ones()).sum();
+        if set != self.count {
+            return Err(Invalid::Count("count", self.count));
+        }
+        Ok(())
+    }
+}
+
+/// Packs where `pixels` has the obstacle's code into `bits`; returns how
+/// many.
+fn pack_obstacle(pixels: &[u8; FRAME_PIXELS], bits: &mut [u8; OBSTACLE_VIEW_BYTES]) -> u32 {
+    let mut count = 0;
+    for (b, px) in bits.iter_mut().zip(pixels.chunks_exact(8)) {
+        let mut v = 0u8;
+        for (k, &p) in px.iter().enumerate() {
+            v |= ((p == pixel::OBSTACLE) as u8) << k;
+        }
+        count += v.count_ones();
+        *b = v;
+    }
+    count
 }
 
 /// One camera image, rendered straight into the loaned sample.
@@ -652,7 +753,7 @@ pub mod hold_reason {
 /// The controller's state each cycle, to the supervisor: named fields, one
 /// meaning each.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmControllerStatusV3")]
+#[type_name("VmControllerStatusV4")]
 #[repr(C)]
 pub struct ControllerStatus {
     /// Common header; `seq` is the tick answered.
@@ -685,6 +786,11 @@ pub struct ControllerStatus {
     pub hold: u32,
     /// Cameras stale this cycle, bit `c` for camera `c + 1`.
     pub stale_cameras: u32,
+    /// 1 while a route request waits for the cameras' frames (a
+    /// controller on another host gets them as [`ObstacleView`]s).
+    pub frames_wanted: u32,
+    /// Padding, 0.
+    pub reserved: u32,
 }
 
 impl ControllerStatus {
@@ -704,6 +810,8 @@ impl ControllerStatus {
             map,
             hold: hold_reason::NONE,
             stale_cameras: 0,
+            frames_wanted: 0,
+            reserved: 0,
         }
     }
 
@@ -722,6 +830,9 @@ impl ControllerStatus {
         }
         if self.stale_cameras >= 1 << NUM_CAMERAS {
             return Err(Invalid::Count("stale_cameras", self.stale_cameras));
+        }
+        if self.frames_wanted > 1 {
+            return Err(Invalid::Count("frames_wanted", self.frames_wanted));
         }
         if self.error_px.is_infinite() || self.error_px < 0.0 {
             return Err(Invalid::NotFinite("error_px", 0));
@@ -859,11 +970,12 @@ const _: () = assert!(core::mem::size_of::<Observation>() == 40 + 144 + 6 * 24 +
 const _: () = assert!(core::mem::size_of::<JointCommand>() == 40 + 144 + 64 + 8);
 const _: () = assert!(core::mem::size_of::<SceneGoal>() == 40 + 24 + 8);
 const _: () = assert!(core::mem::size_of::<Heartbeat>() == 40 + 16 + 24);
-const _: () = assert!(core::mem::size_of::<ControllerStatus>() == 40 + 8 * 8 + 16);
+const _: () = assert!(core::mem::size_of::<ControllerStatus>() == 40 + 8 * 8 + 24);
+const _: () = assert!(core::mem::size_of::<ObstacleView>() == 40 + 8 + 8 + FRAME_PIXELS / 8);
 const _: () = assert!(core::mem::size_of::<ReplayCue>() == 40 + 8 + 8);
 const _: () = assert!(core::mem::size_of::<Trace>() == 18 * 8);
 const _: () =
-    assert!(core::mem::size_of::<CycleReport>() == 40 + 144 + 2 * 64 + 8 + 24 + 24 + 16 + 8);
+    assert!(core::mem::size_of::<CycleReport>() == 40 + 144 + 2 * 64 + 8 + 24 + 24 + 16 + 8 + 8);
 const _: () = assert!(core::mem::size_of::<TrackerReport>() == 40 + 48 + 8);
 
 #[cfg(test)]
@@ -878,10 +990,11 @@ mod tests {
         assert_eq!(core::mem::size_of::<JointCommand>(), 256);
         assert_eq!(core::mem::size_of::<SceneGoal>(), 72);
         assert_eq!(core::mem::size_of::<Heartbeat>(), 80);
-        assert_eq!(core::mem::size_of::<ControllerStatus>(), 120);
+        assert_eq!(core::mem::size_of::<ControllerStatus>(), 128);
         assert_eq!(core::mem::size_of::<ReplayCue>(), 56);
         assert_eq!(core::mem::size_of::<Trace>(), 144);
-        assert_eq!(core::mem::size_of::<CycleReport>(), 392);
+        assert_eq!(core::mem::size_of::<CycleReport>(), 400);
+        assert_eq!(core::mem::size_of::<ObstacleView>(), 32_824);
         assert_eq!(core::mem::size_of::<TrackerReport>(), 96);
     }
 
@@ -975,6 +1088,7 @@ mod tests {
             Sender::Controller,
             Sender::Supervisor,
             Sender::Scenario,
+            Sender::Bridge,
         ] {
             assert_eq!(Sender::from_u32(s as u32), Some(s));
         }

@@ -42,7 +42,7 @@ pub struct Trace {
 /// One finished cycle, from `servo_sim` to the supervisor: the stamps, the
 /// ground truth and the counters.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmCycleReportV4")]
+#[type_name("VmCycleReportV5")]
 #[repr(C)]
 pub struct CycleReport {
     /// Common header; `seq` is the tick.
@@ -75,6 +75,12 @@ pub struct CycleReport {
     /// machine's share of the cycle (its timer and scheduler), which the
     /// chain's deadline does not move for.
     pub tick_late_ns: u64,
+    /// The cycle missed, and the servo acted instead on a command that came
+    /// late, computed from the state this many ticks before (0: none; see
+    /// `servo_sim --command-max-age-us`).
+    pub late_command_age: u32,
+    /// Padding, 0.
+    pub reserved: u32,
 }
 
 impl CycleReport {

@@ -36,6 +36,8 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod link;
+
 use vm_ipc::{
     parse_run_id, Heartbeater, Ipc, Listen, ParentWatch, Termination, ENV_PERIOD_US, ENV_RUN_ID,
 };
@@ -99,10 +101,11 @@ pub fn load_group(doc: &vm_config::Document) -> anyhow::Result<vm_config::GroupC
 }
 
 /// Logging to stderr, filtered by `RUST_LOG` (default: info, and Zenoh's
-/// own crates, in the bridge, only from warnings up).
+/// own crates, in the bridge, only errors: their warnings are a peer not
+/// there yet, which they retry, and the bridge says when a route stalls).
 pub fn init_logging() {
-    const DEFAULT: &str = "info,zenoh=warn,zenoh_transport=warn,zenoh_link_tcp=warn,\
-        zenoh_link_unixsock_stream=warn,zenoh_runtime=warn";
+    const DEFAULT: &str = "info,zenoh=error,zenoh_transport=error,zenoh_link_tcp=error,\
+        zenoh_link_unixsock_stream=error,zenoh_runtime=error,zenoh_config=error";
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT));
     let _ = tracing_subscriber::fmt()

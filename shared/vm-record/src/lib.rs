@@ -96,7 +96,7 @@ pub const FRAME_SCHEMA: &str = "sensor_msgs/msg/CompressedImage";
 const CDR_LE: [u8; 4] = [0, 1, 0, 0];
 
 /// A message's CDR: the encapsulation header and the message's bytes.
-pub fn encode<T: Recorded>(msg: &T, out: &mut Vec<u8>) {
+pub fn encode<T: vm_msgs::Message>(msg: &T, out: &mut Vec<u8>) {
     out.clear();
     out.extend_from_slice(&CDR_LE);
     // SAFETY: `T` is `#[repr(C)]`, `Copy`, and made of integers and floats
@@ -110,7 +110,7 @@ pub fn encode<T: Recorded>(msg: &T, out: &mut Vec<u8>) {
 
 /// The message in a CDR payload written by [`encode`]; `None` when the
 /// payload is not one (wrong size or encapsulation).
-pub fn decode<T: Recorded>(payload: &[u8]) -> Option<T> {
+pub fn decode<T: vm_msgs::Message>(payload: &[u8]) -> Option<T> {
     let body = payload.strip_prefix(&CDR_LE)?;
     if body.len() != core::mem::size_of::<T>() {
         return None;
@@ -529,11 +529,11 @@ mod tests {
         check::<JointCommand>(fields!(JointCommand; header, trace, joint_rad, n_joints, map));
         check::<ControllerStatus>(fields!(ControllerStatus; header, error_px, last_plan_ms,
             changeover_jump_rad, map_switches, learn_moves, learn_target, joint_state_seq,
-            routes_taken, state, map, hold, stale_cameras));
+            routes_taken, state, map, hold, stale_cameras, frames_wanted, reserved));
         check::<SceneGoal>(fields!(SceneGoal; header, goal_m, goal_id));
         check::<CycleReport>(fields!(CycleReport; header, trace, joint_rad, command_rad,
             min_clearance_m, goal_m, goal_id, rejected_commands, deadline_misses, collision,
-            missed, n_joints, map, tick_late_ns));
+            missed, n_joints, map, tick_late_ns, late_command_age, reserved));
         check::<TrackerReport>(fields!(TrackerReport; header, error_px, partial, stale_mask));
         // The nested ones, through a message that holds them.
         let (h, _) = schema::layout::offsets(&format!(

@@ -115,6 +115,8 @@ pub const CONTROLLER_STATUS: &str = def!(
     "uint32 map\n",
     "uint32 hold\n",
     "uint32 stale_cameras\n",
+    "uint32 frames_wanted\n",
+    "uint32 reserved\n",
     sep!(),
     header!(),
 );
@@ -146,6 +148,8 @@ pub const CYCLE_REPORT: &str = def!(
     "uint32 n_joints\n",
     "uint32 map\n",
     "uint64 tick_late_ns\n",
+    "uint32 late_command_age\n",
+    "uint32 reserved\n",
     sep!(),
     header!(),
     sep!(),
