@@ -7,6 +7,7 @@ mod control;
 mod faults;
 mod graph;
 mod group;
+mod hosts;
 mod learning;
 mod planning;
 mod record;
