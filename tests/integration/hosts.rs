@@ -175,3 +175,45 @@ fn a_control_host_needs_the_cells_run_id() {
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     run.assert_clean();
 }
+
+#[test]
+fn a_killed_bridge_is_restarted_and_the_link_comes_back() {
+    let (code, out, r, run) = split_two_map("kbr", &["--inject", "kill:bridge@moving+0.2s"]);
+    assert_eq!(code, 0, "{out}");
+    assert_eq!(r["ended"], "goal reached", "{}", context(&r));
+    assert_eq!(r["collisions"], 0, "{r}");
+    assert_eq!(r["restarts"]["bridge"], 1, "{r}");
+    let f = &r["faults"][0];
+    assert!(f["restarted_after_ms"].as_f64().is_some(), "{f}");
+    // Back once the control host's bridge has reconnected (it retries
+    // every 20 ms at first, at most every 200 ms).
+    let back = f["recovered_after_ms"]
+        .as_f64()
+        .expect("the loop closed again");
+    assert!(
+        back < 2_000.0,
+        "the loop closed again {back} ms after the kill: {f}"
+    );
+    assert_both_clean(&run);
+}
+
+#[test]
+fn the_control_hosts_supervisor_restarts_its_controller() {
+    // The cell's supervisor hands a fault on the controller to the control
+    // host's, which runs it.
+    let (code, out, r, run) = split_two_map("kctl", &["--inject", "kill:controller@moving+0.2s"]);
+    assert_eq!(code, 0, "{out}");
+    assert_eq!(r["ended"], "goal reached", "{}", context(&r));
+    assert_eq!(r["collisions"], 0, "{r}");
+    let c = &r["control_host"];
+    assert_eq!(c["restarts"]["controller"], 1, "{r}");
+    assert_eq!(
+        c["faults"][0]["fault"], "kill:controller@moving+0.2s",
+        "{r}"
+    );
+    assert!(
+        c["faults"][0]["restarted_after_ms"].as_f64().is_some(),
+        "{r}"
+    );
+    assert_both_clean(&run);
+}

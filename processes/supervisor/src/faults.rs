@@ -90,9 +90,10 @@ impl std::str::FromStr for Fault {
             "term" => FaultAction::Term,
             _ => return Err(bad()),
         };
-        if !MEMBERS.iter().any(|m| m.0 == process) && process != "recorder" {
+        let bridge = crate::hosts::BRIDGE.0;
+        if !MEMBERS.iter().any(|m| m.0 == process) && process != "recorder" && process != bridge {
             return Err(format!(
-                "{text:?}: unknown process {process:?}; the members are {}, and the recorder (with --record)",
+                "{text:?}: unknown process {process:?}; the members are {}, the recorder (with --record) and on two hosts the bridge",
                 MEMBERS.map(|m| m.0).join(", ")
             ));
         }

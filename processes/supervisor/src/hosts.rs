@@ -402,6 +402,7 @@ pub fn control_summary(r: &serde_json::Value) -> serde_json::Value {
         "failure",
         "restarts",
         "events",
+        "faults",
         "heartbeat_gap_ms",
         "dropped_messages",
         "bridge",

@@ -60,11 +60,11 @@ fn main() {
             Cmd::Replay(args) => return replay(&args),
         };
         let (mut opts, report, check) = args.options()?;
-        opts.check_hosts()?;
         let doc = vm_node::load_document(&opts.config_path)?;
         if opts.host.is_some() || opts.split {
             opts.hosts = Some(vm_node::config_part(doc.hosts())?);
         }
+        opts.check_hosts()?;
         let mut cfg = vm_node::config_part(vm_sim::Config::from_document(&doc))?;
         cfg.group = vm_node::load_group(&doc)?;
         let r = supervisor::supervise(cfg, &opts, &term)?;

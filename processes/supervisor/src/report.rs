@@ -423,6 +423,19 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
     if let Some(line) = hosts_line(r) {
         println!("{line}");
     }
+    let control_faults = r.control_host.as_ref().and_then(|c| c["faults"].as_array());
+    for f in control_faults.into_iter().flatten() {
+        let ms = |k: &str| {
+            f[k].as_f64()
+                .map_or("-".to_string(), |v| format!("{v:.0} ms"))
+        };
+        println!(
+            "fault {} (control host): detected after {}, restarted after {}",
+            f["fault"].as_str().unwrap_or("?"),
+            ms("detected_after_ms"),
+            ms("restarted_after_ms")
+        );
+    }
     for f in &r.link_faults {
         let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1} ms"));
         println!(

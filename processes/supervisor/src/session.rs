@@ -117,10 +117,49 @@ impl RunOptions {
                 "link faults (cut:link, delay:link) need two hosts: --split or --host cell",
             );
         }
-        if host == Some(Host::Control) && !self.inject.is_empty() {
-            return bad("--inject goes to the cell's supervisor, which leads the run");
+        // Each fault goes to the supervisor of the member's host: under
+        // --split the control host's are handed to it.
+        let names: Vec<&str> = match (&self.hosts, host) {
+            (Some(h), Some(Host::Control)) => crate::hosts::members(host, h),
+            (Some(h), Some(Host::Cell)) if self.split => {
+                let mut m = crate::hosts::members(host, h);
+                m.extend(crate::hosts::members(Some(Host::Control), h));
+                m
+            }
+            (Some(h), _) => crate::hosts::members(host, h),
+            (None, _) => crate::group::MEMBERS.to_vec(),
+        }
+        .into_iter()
+        .map(|m| m.0)
+        .chain(["recorder"])
+        .collect();
+        if let Some(f) = self
+            .inject
+            .iter()
+            .find(|f| !names.contains(&f.process.as_str()))
+        {
+            let e = format!(
+                "--inject {}: {} does not run here; this supervisor runs {}",
+                f.spec(),
+                f.process,
+                names.join(", ")
+            );
+            return Err(BadInput(e));
         }
         Ok(())
+    }
+
+    /// Under `--split`: the faults on the control host's members (the rest
+    /// are the cell's).
+    fn split_faults(&self) -> (Vec<Fault>, Vec<Fault>) {
+        let control: Vec<&str> = match (&self.hosts, self.split) {
+            (Some(h), true) => h.control.iter().map(String::as_str).collect(),
+            _ => vec![],
+        };
+        self.inject
+            .iter()
+            .cloned()
+            .partition(|f| !control.contains(&f.process.as_str()))
     }
 
     /// The host this supervisor runs (`--split`: the cell).
@@ -199,6 +238,9 @@ impl RunOptions {
         }
         if let Some(p) = self.idle_poll {
             a.extend(["--idle-poll".into(), p.to_string()]);
+        }
+        for f in self.split_faults().1 {
+            a.extend(["--inject".into(), f.spec()]);
         }
         for (flag, on) in [
             ("--allow-other-cell", self.allow_other_cell),
@@ -675,9 +717,9 @@ impl<'a> Session<'a> {
         let timeout_s = opts.run_timeout_s(learning, learn_targets, cfg.group.period_us);
 
         let (on_recorder, on_members): (Vec<Fault>, Vec<Fault>) = opts
-            .inject
-            .iter()
-            .cloned()
+            .split_faults()
+            .0
+            .into_iter()
             .partition(|f| f.process == "recorder");
         let kill_recorder_at_s = match on_recorder.as_slice() {
             [] => None,

@@ -26,7 +26,6 @@
 use clap::Parser;
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -142,17 +141,19 @@ fn zenoh_config(args: &Args) -> anyhow::Result<zenoh::Config> {
         .map_err(|e| bad("--listen", e))?;
     c.insert_json5("connect/endpoints", &json(&args.connect))
         .map_err(|e| bad("--connect", e))?;
+    // Zenoh retries a connect after 1 s at first, then slower: a link
+    // back after a restart of the other bridge would stay down that long.
+    // Every 20 ms at first, at most every 200 ms.
+    c.insert_json5(
+        "connect/retry",
+        r#"{ period_init_ms: 20, period_max_ms: 200, period_increase_factor: 2 }"#,
+    )
+    .map_err(|e| bad("connect/retry", e))?;
     c.insert_json5(
         "scouting/multicast/enabled",
         if args.scout { "true" } else { "false" },
     )
     .map_err(|e| bad("scouting", e))?;
-    if std::env::var_os("VM_ZENOH_LOWLATENCY").is_some() {
-        c.insert_json5("transport/unicast/lowlatency", "true")
-            .map_err(|e| bad("lowlatency", e))?;
-        c.insert_json5("transport/unicast/qos/enabled", "false")
-            .map_err(|e| bad("qos", e))?;
-    }
     Ok(c)
 }
 
@@ -205,73 +206,91 @@ fn outgoing<T: Crossing>(
     Ok(())
 }
 
-/// Publishes `T` from Zenoh on iceoryx2 until `stop`; with a delay set,
-/// each arrival waits that long in a queue first.
-fn incoming<T: Crossing>(
-    ipc: &Ipc,
+/// What a delayed arrival waits in: (when due, the message).
+const DELAY_QUEUE: usize = 4096;
+
+/// Publishes `T` from Zenoh on iceoryx2 until `stop`. Each arrival is
+/// checked and published in Zenoh's own callback, on the thread that read
+/// it from the link (a thread-safe iceoryx2 node's ports: no hand-over to
+/// another thread, whose wake-up would add to every crossing). With a delay
+/// set, the arrival goes instead to this thread's queue, which publishes it
+/// when due (and keeps the order: while anything waits there, every
+/// arrival queues behind it).
+fn incoming<T: Crossing + Send + Sync>(
     session: &zenoh::Session,
     key: String,
     n_joints: usize,
     cx: Ctx,
 ) -> anyhow::Result<()> {
-    let publisher = ipc.publisher::<T>(T::SERVICE)?;
+    let ipc = vm_ipc::SharedIpc::shared_from_env("zenoh_bridge")?;
+    let publisher = Arc::new(ipc.publisher::<T>(T::SERVICE)?);
     let notify = match T::EVENT {
-        Some(e) => Some(ipc.notifier(e)?),
+        Some(e) => Some(Arc::new(ipc.notifier(e)?)),
         None => None,
     };
-    let sub = session
-        .declare_subscriber(key)
-        .wait()
-        .map_err(|e| anyhow::anyhow!("zenoh subscriber for {}: {e}", T::SERVICE))?;
-    // Delayed arrivals: (when due, the message), oldest first; the queue
-    // keeps its capacity, so a steady delay allocates nothing.
-    let mut delayed: VecDeque<(u64, T)> = VecDeque::with_capacity(64);
-    let publish = |m: T| {
-        if vm_ipc::send(&publisher, m) {
-            cx.counts.moved();
-            if let Some(n) = &notify {
-                let _ = n.notify();
+    let publish = {
+        let (publisher, notify, counts) = (publisher.clone(), notify.clone(), cx.counts.clone());
+        move |m: T| {
+            if vm_ipc::send(&publisher, m) {
+                counts.moved();
+                if let Some(n) = &notify {
+                    let _ = n.notify();
+                }
+            } else {
+                counts.failed();
             }
-        } else {
-            cx.counts.failed();
         }
     };
-    while !cx.stop.load(Ordering::Relaxed) {
-        let now = vm_ipc::now_ns();
-        while delayed.front().is_some_and(|(due, _)| *due <= now) {
-            let (_, m) = delayed.pop_front().expect("just seen");
-            match cx.link.is_cut() {
-                true => cx.counts.cut(),
-                false => publish(m),
+    let (queue, delayed) = crossbeam_channel::bounded::<(u64, T)>(DELAY_QUEUE);
+    let waiting = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let on_arrival = {
+        let (cx, publish, waiting) = (cx.clone(), publish.clone(), waiting.clone());
+        move |sample: zenoh::sample::Sample| {
+            if cx.link.is_cut() {
+                cx.counts.cut();
+                return;
             }
-        }
-        let wait = delayed
-            .front()
-            .map_or(Duration::from_millis(10), |(due, _)| {
-                Duration::from_nanos(due.saturating_sub(now)).min(Duration::from_millis(10))
-            });
-        let sample = match sub.recv_timeout(wait) {
-            Ok(Some(s)) => s,
-            Ok(None) => continue,
-            Err(_) => break,
-        };
-        if cx.link.is_cut() {
-            cx.counts.cut();
-            continue;
-        }
-        let payload = sample.payload().to_bytes();
-        match accept::<T>(&payload, cx.run, n_joints) {
-            Ok(m) => match cx.link.delay_ns() {
-                0 if delayed.is_empty() => publish(m),
-                d => delayed.push_back((vm_ipc::now_ns() + d, m)),
-            },
-            Err(r) => {
-                if cx.counts.rejected(&r) {
-                    tracing::warn!("{}: dropped an arrival: {r}", T::SERVICE);
+            let payload = sample.payload().to_bytes();
+            match accept::<T>(&payload, cx.run, n_joints) {
+                Ok(m) => match cx.link.delay_ns() {
+                    0 if waiting.load(Ordering::Acquire) == 0 => publish(m),
+                    d => {
+                        waiting.fetch_add(1, Ordering::AcqRel);
+                        if queue.try_send((vm_ipc::now_ns() + d, m)).is_err() {
+                            waiting.fetch_sub(1, Ordering::AcqRel);
+                            cx.counts.failed();
+                        }
+                    }
+                },
+                Err(r) => {
+                    if cx.counts.rejected(&r) {
+                        tracing::warn!("{}: dropped an arrival: {r}", T::SERVICE);
+                    }
                 }
             }
         }
+    };
+    let sub = session
+        .declare_subscriber(key)
+        .callback(on_arrival)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("zenoh subscriber for {}: {e}", T::SERVICE))?;
+    while !cx.stop.load(Ordering::Relaxed) {
+        let Ok((due, m)) = delayed.recv_timeout(Duration::from_millis(10)) else {
+            continue;
+        };
+        let now = vm_ipc::now_ns();
+        if due > now {
+            std::thread::sleep(Duration::from_nanos(due - now));
+        }
+        match cx.link.is_cut() {
+            true => cx.counts.cut(),
+            false => publish(m),
+        }
+        waiting.fetch_sub(1, Ordering::AcqRel);
     }
+    // No callback after this: the ports it holds go with this thread.
+    let _ = sub.undeclare().wait();
     Ok(())
 }
 
@@ -381,16 +400,17 @@ fn route(
         .name(thread_name)
         .spawn(move || {
             // Each thread has its own node: iceoryx2's ports stay on the thread
-            // that made them.
-            let ipc = Ipc::from_env("zenoh_bridge")?;
+            // that made them (an incoming route's, thread-safe, are used on
+            // Zenoh's).
+            let ipc = || Ipc::from_env("zenoh_bridge");
             if views {
-                return self::views(&ipc, &session, k, cx);
+                return self::views(&ipc()?, &session, k, cx);
             }
             macro_rules! go {
                 ($t:ty) => {
                     match out {
-                        true => outgoing::<$t>(&ipc, &session, k, cx),
-                        false => incoming::<$t>(&ipc, &session, k, n_joints, cx),
+                        true => outgoing::<$t>(&ipc()?, &session, k, cx),
+                        false => incoming::<$t>(&session, k, n_joints, cx),
                     }
                 };
             }
@@ -462,9 +482,7 @@ fn main() {
         let term = Termination::install();
         let mut parent = ParentWatch::new();
         // Before Zenoh starts its threads, which inherit it.
-        if std::env::var_os("VM_BRIDGE_NORMAL").is_none() {
-            vm_ipc::enter_realtime_inherited();
-        }
+        vm_ipc::enter_realtime_inherited();
         vm_ipc::exact_timers();
         let session = zenoh::open(zenoh_config(&args)?)
             .wait()

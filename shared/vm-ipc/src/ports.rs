@@ -15,14 +15,18 @@ pub const ENV_ROOT: &str = "VM_IPC_ROOT";
 /// Default prefix when the environment names none.
 pub const DEFAULT_PREFIX: &str = "vm_";
 
-/// A publisher of message `T`.
-pub type Pub<T> = Publisher<ipc::Service, T, ()>;
+/// A publisher of message `T` (of a node of service type `S`).
+pub type Pub<T, S = ipc::Service> = Publisher<S, T, ()>;
 /// A subscriber of message `T`.
-pub type Sub<T> = Subscriber<ipc::Service, T, ()>;
+pub type Sub<T, S = ipc::Service> = Subscriber<S, T, ()>;
 /// An event notifier.
-pub type Notify = Notifier<ipc::Service>;
+pub type Notify<S = ipc::Service> = Notifier<S>;
 /// An event listener.
-pub type Listen = Listener<ipc::Service>;
+pub type Listen<S = ipc::Service> = Listener<S>;
+/// A node whose ports may move between threads and be shared (iceoryx2's
+/// `ipc_threadsafe`: the same services, each port behind a mutex): for a
+/// port used from a library's callback, on a thread that is not ours.
+pub type SharedIpc = Ipc<ipc_threadsafe::Service>;
 /// iceoryx2's config (prefix, root path, …).
 pub type IceoryxConfig = Config;
 
@@ -103,8 +107,23 @@ pub fn qos_of(service: &str) -> Qos {
 }
 
 /// A process's iceoryx2 node, with the run's prefix and root path.
-pub struct Ipc {
-    node: Node<ipc::Service>,
+pub struct Ipc<S: iceoryx2::service::Service = ipc::Service> {
+    node: Node<S>,
+}
+
+fn make_node<S: iceoryx2::service::Service>(
+    name: &str,
+    config: &Config,
+) -> Result<Node<S>, IpcError> {
+    let node_name = NodeName::new(name)
+        .map_err(|e| IpcError::Name(format!("bad node name {name:?}: {e:?}")))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(config)
+        // Termination is ours to handle (see `Termination`).
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<S>()
+        .map_err(ice("create node"))
 }
 
 /// The iceoryx2 config of a run: `prefix` for every file it creates, `root`
@@ -140,20 +159,25 @@ impl Ipc {
 
     /// The node `name` with an explicit config.
     pub fn with_config(name: &str, config: &Config) -> Result<Self, IpcError> {
-        let node_name = NodeName::new(name)
-            .map_err(|e| IpcError::Name(format!("bad node name {name:?}: {e:?}")))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .config(config)
-            // Termination is ours to handle (see `Termination`).
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(ice("create node"))?;
-        Ok(Self { node })
+        Ok(Self {
+            node: make_node(name, config)?,
+        })
     }
+}
 
+impl SharedIpc {
+    /// The thread-safe node `name` of this process, configured from the
+    /// environment.
+    pub fn shared_from_env(name: &str) -> Result<Self, IpcError> {
+        Ok(Self {
+            node: make_node(name, &env_config()?)?,
+        })
+    }
+}
+
+impl<S: iceoryx2::service::Service> Ipc<S> {
     /// The node.
-    pub fn node(&self) -> &Node<ipc::Service> {
+    pub fn node(&self) -> &Node<S> {
         &self.node
     }
 
@@ -164,10 +188,8 @@ impl Ipc {
     fn pubsub<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
         &self,
         name: &str,
-    ) -> Result<
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
-        IpcError,
-    > {
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>, IpcError>
+    {
         let q = qos_of(name);
         self.node
             .service_builder(&Self::service_name(name)?)
@@ -186,7 +208,7 @@ impl Ipc {
     pub fn publisher<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
         &self,
         name: &str,
-    ) -> Result<Pub<T>, IpcError> {
+    ) -> Result<Pub<T, S>, IpcError> {
         self.pubsub::<T>(name)?
             .publisher_builder()
             .max_loaned_samples(1)
@@ -198,7 +220,7 @@ impl Ipc {
     pub fn subscriber<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
         &self,
         name: &str,
-    ) -> Result<Sub<T>, IpcError> {
+    ) -> Result<Sub<T, S>, IpcError> {
         self.subscriber_holding(name, qos_of(name).buffer)
     }
 
@@ -208,7 +230,7 @@ impl Ipc {
     pub fn deep_subscriber<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
         &self,
         name: &str,
-    ) -> Result<Sub<T>, IpcError> {
+    ) -> Result<Sub<T, S>, IpcError> {
         self.subscriber_holding(name, qos_of(name).deep)
     }
 
@@ -216,7 +238,7 @@ impl Ipc {
         &self,
         name: &str,
         buffer: usize,
-    ) -> Result<Sub<T>, IpcError> {
+    ) -> Result<Sub<T, S>, IpcError> {
         self.pubsub::<T>(name)?
             .subscriber_builder()
             .buffer_size(buffer)
@@ -227,7 +249,7 @@ impl Ipc {
     fn event(
         &self,
         name: &str,
-    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, IpcError> {
         self.node
             .service_builder(&Self::service_name(name)?)
             .event()
@@ -240,7 +262,7 @@ impl Ipc {
     }
 
     /// A notifier on event service `name`.
-    pub fn notifier(&self, name: &str) -> Result<Notify, IpcError> {
+    pub fn notifier(&self, name: &str) -> Result<Notify<S>, IpcError> {
         self.event(name)?
             .notifier_builder()
             .create()
@@ -248,7 +270,7 @@ impl Ipc {
     }
 
     /// A listener on event service `name`.
-    pub fn listener(&self, name: &str) -> Result<Listen, IpcError> {
+    pub fn listener(&self, name: &str) -> Result<Listen<S>, IpcError> {
         self.event(name)?
             .listener_builder()
             .create()
@@ -283,7 +305,10 @@ pub fn latest_from<T: Message>(
 }
 
 /// Publishes one value (a copy into a loaned sample).
-pub fn send<T: Copy + core::fmt::Debug + ZeroCopySend>(p: &Pub<T>, value: T) -> bool {
+pub fn send<T: Copy + core::fmt::Debug + ZeroCopySend, S: iceoryx2::service::Service>(
+    p: &Pub<T, S>,
+    value: T,
+) -> bool {
     match p.loan_uninit() {
         Ok(s) => s.write_payload(value).send().is_ok(),
         Err(_) => false,
