@@ -111,6 +111,14 @@ fn a_cut_link_holds_the_arm_and_the_goal_is_reached_once_it_is_back() {
     assert_eq!(r["collisions"], 0, "{r}");
     let f = &r["link_faults"][0];
     assert_eq!(f["fault"], "cut:link@moving+0.2s+200ms", "{r}");
+    // Where the machine lets the supervisor make a network namespace the
+    // link is TCP over a veth pair, which the cut takes down; else the
+    // bridges cut it.
+    let by = f["by"].as_str().unwrap();
+    match r["link_endpoint"].as_str().unwrap().starts_with("tcp/") {
+        true => assert_eq!(by, "the veth pair", "{r}"),
+        false => assert_eq!(by, "the bridge", "{r}"),
+    }
     // The cut takes when the bridge next reads its control file (every
     // 5 ms); the servo holds at the first deadline after that, at its own
     // tick: how late that tick woke is the machine's, a period at most
@@ -178,7 +186,20 @@ fn a_control_host_needs_the_cells_run_id() {
 
 #[test]
 fn a_killed_bridge_is_restarted_and_the_link_comes_back() {
-    let (code, out, r, run) = split_two_map("kbr", &["--inject", "kill:bridge@moving+0.2s"]);
+    // On a Unix socket (the link where no network namespace can be made).
+    let sock = std::env::temp_dir().join(format!("vm-link-{}-kbr.sock", std::process::id()));
+    let ep = format!("unixsock-stream/{}", sock.display());
+    let (code, out, r, run) = split_two_map(
+        "kbr",
+        &[
+            "--inject",
+            "kill:bridge@moving+0.2s",
+            "--link-endpoint",
+            &ep,
+        ],
+    );
+    let _ = std::fs::remove_file(&sock);
+    assert_eq!(r["link_endpoint"], ep.as_str(), "{r}");
     assert_eq!(code, 0, "{out}");
     assert_eq!(r["ended"], "goal reached", "{}", context(&r));
     assert_eq!(r["collisions"], 0, "{r}");

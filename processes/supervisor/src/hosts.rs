@@ -195,6 +195,9 @@ impl std::str::FromStr for LinkFault {
 pub struct LinkFaultReport {
     /// As given.
     pub fault: String,
+    /// What made it: the veth pair (down), `tc netem`, or the bridge
+    /// (its control file).
+    pub by: &'static str,
     /// When the link was cut or delayed, s after the group was up.
     pub injected_s: Option<f64>,
     /// When a cut link was restored, s after the group was up.
@@ -255,13 +258,45 @@ impl LinkFaults {
         }
     }
 
+    /// Sets the link: on the veth pair of `netns` if there is one (a delay
+    /// by `tc netem`, where the kernel has it), else through the cell
+    /// bridge's control file. Says how.
+    fn apply(&self, state: LinkState, netns: Option<&Netns>) -> Result<&'static str, String> {
+        let by_file = || {
+            state
+                .write(&self.control)
+                .map(|()| "the bridge")
+                .map_err(|e| format!("writing {}: {e}", self.control.display()))
+        };
+        match (netns, state) {
+            (None, _) => by_file(),
+            (Some(n), LinkState::Up) => n.cut(false).map(|()| "the veth pair"),
+            (Some(n), LinkState::Cut) => n.cut(true).map(|()| "the veth pair"),
+            (Some(n), LinkState::Delay(us)) => match n.delay(us) {
+                Ok(()) => Ok("tc netem"),
+                Err(e) => {
+                    tracing::info!("no netem ({e}): the bridge delays instead");
+                    by_file()
+                }
+            },
+        }
+    }
+
     /// One pass, `since` s after the start; `following`: the controller
-    /// follows a route; `collisions`: so far.
-    pub fn step(&mut self, since: f64, following: bool, collisions: u64, t0_elapsed: f64) {
+    /// follows a route; `collisions`: so far; `netns`: the split's link.
+    pub fn step(
+        &mut self,
+        since: f64,
+        following: bool,
+        collisions: u64,
+        t0_elapsed: f64,
+        netns: Option<&Netns>,
+    ) {
         if self.moving_since.is_none() && following {
             self.moving_since = Some(since);
         }
-        for p in &mut self.pending {
+        for k in 0..self.pending.len() {
+            let p = &self.pending[k];
             if p.injected.is_none() {
                 let due = match (p.fault.moving, self.moving_since) {
                     (false, _) => since >= p.fault.at_s,
@@ -275,10 +310,16 @@ impl LinkFaults {
                     LinkAction::Cut(_) => LinkState::Cut,
                     LinkAction::Delay(us) => LinkState::Delay(us),
                 };
-                if let Err(e) = state.write(&self.control) {
-                    tracing::warn!("{}: writing {}: {e}", p.fault.spec, self.control.display());
-                }
-                tracing::info!("link: {} at {since:.2} s", p.fault.spec);
+                let by = match self.apply(state, netns) {
+                    Ok(by) => by,
+                    Err(e) => {
+                        tracing::warn!("{}: {e}", p.fault.spec);
+                        "nothing (it failed)"
+                    }
+                };
+                tracing::info!("link: {} at {since:.2} s, by {by}", p.fault.spec);
+                let p = &mut self.pending[k];
+                p.report.by = by;
                 p.injected = Some((Instant::now(), vm_ipc::now_ns(), collisions));
                 p.report.injected_s = Some(t0_elapsed);
                 continue;
@@ -287,10 +328,11 @@ impl LinkFaults {
                 (p.fault.action, p.injected, p.restored)
             {
                 if at.elapsed() >= Duration::from_secs_f64(for_s) {
-                    if let Err(e) = LinkState::Up.write(&self.control) {
+                    if let Err(e) = self.apply(LinkState::Up, netns) {
                         tracing::warn!("restoring the link: {e}");
                     }
                     tracing::info!("link: restored after {:.0} ms", for_s * 1e3);
+                    let p = &mut self.pending[k];
                     p.restored = Some((Instant::now(), vm_ipc::now_ns()));
                     p.report.restored_s = Some(t0_elapsed);
                 }
@@ -340,6 +382,130 @@ impl LinkFaults {
     }
 }
 
+/// The link of `--split` where this machine allows it: the control host's
+/// supervisor in a network namespace of its own, joined to this one by a
+/// veth pair with a /30 of its own, so that the bridges talk TCP over a
+/// real interface, which a fault takes down (`ip link set … down`) or
+/// slows (`tc qdisc … netem delay`). Removed on drop (the namespace takes
+/// its end of the pair with it).
+#[derive(Debug)]
+pub struct Netns {
+    /// The namespace (`ip netns`).
+    pub name: String,
+    /// This side's interface.
+    pub host_if: String,
+    /// The cell's address (this side).
+    pub cell_ip: String,
+    /// The control host's address (in the namespace).
+    pub control_ip: String,
+    netem: std::cell::Cell<bool>,
+}
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    run_tool("ip", args)
+}
+
+fn run_tool(tool: &str, args: &[&str]) -> Result<(), String> {
+    let out = std::process::Command::new(tool)
+        .args(args)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .map_err(|e| format!("{tool}: {e}"))?;
+    match out.status.success() {
+        true => Ok(()),
+        false => Err(format!(
+            "{tool} {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        )),
+    }
+}
+
+impl Netns {
+    /// Makes the namespace and the pair for a run tagged `tag` (unique on
+    /// this machine while it runs: the supervisor's pid), or says why not.
+    pub fn create(tag: u32) -> Result<Self, String> {
+        // 10.213.0.0/16 in /30s: 16,384 runs side by side.
+        let k = tag % 16_384;
+        let base = (k * 4) as u16;
+        let (hi, lo) = (base >> 8, base & 0xff);
+        let n = Self {
+            name: format!("vm-split-{tag}"),
+            host_if: format!("vmc{tag}"),
+            cell_ip: format!("10.213.{hi}.{}", lo + 1),
+            control_ip: format!("10.213.{hi}.{}", lo + 2),
+            netem: std::cell::Cell::new(false),
+        };
+        let peer = format!("vmk{tag}");
+        let made = (|| {
+            ip(&["netns", "add", &n.name])?;
+            ip(&[
+                "link", "add", &n.host_if, "type", "veth", "peer", "name", &peer,
+            ])?;
+            ip(&["link", "set", &peer, "netns", &n.name])?;
+            ip(&[
+                "addr",
+                "add",
+                &format!("{}/30", n.cell_ip),
+                "dev",
+                &n.host_if,
+            ])?;
+            ip(&["link", "set", &n.host_if, "up"])?;
+            let inside = |args: &[&str]| {
+                let mut a = vec!["netns", "exec", &n.name, "ip"];
+                a.extend_from_slice(args);
+                ip(&a)
+            };
+            inside(&["addr", "add", &format!("{}/30", n.control_ip), "dev", &peer])?;
+            inside(&["link", "set", &peer, "up"])?;
+            inside(&["link", "set", "lo", "up"])
+        })();
+        match made {
+            Ok(()) => Ok(n),
+            Err(e) => Err(e), // `n` drops: what was made goes
+        }
+    }
+
+    /// The command that runs `program` in the namespace.
+    pub fn exec_prefix(&self) -> [String; 3] {
+        ["netns".into(), "exec".into(), self.name.clone()]
+    }
+
+    /// Takes the link down (`true`) or up again.
+    pub fn cut(&self, down: bool) -> Result<(), String> {
+        ip(&[
+            "link",
+            "set",
+            &self.host_if,
+            if down { "down" } else { "up" },
+        ])
+    }
+
+    /// Adds `us` of delay to what leaves the cell's side (0: none).
+    pub fn delay(&self, us: u64) -> Result<(), String> {
+        let dev = self.host_if.as_str();
+        if us == 0 {
+            self.netem.set(false);
+            return run_tool("tc", &["qdisc", "del", "dev", dev, "root"]);
+        }
+        let verb = if self.netem.get() { "change" } else { "add" };
+        let d = format!("{us}us");
+        run_tool(
+            "tc",
+            &["qdisc", verb, "dev", dev, "root", "netem", "delay", &d],
+        )?;
+        self.netem.set(true);
+        Ok(())
+    }
+}
+
+impl Drop for Netns {
+    fn drop(&mut self) {
+        let _ = ip(&["link", "del", &self.host_if]);
+        let _ = ip(&["netns", "del", &self.name]);
+    }
+}
+
 /// The control host's supervisor, started by the cell's for `--split`.
 pub struct Follower {
     child: std::process::Child,
@@ -351,10 +517,22 @@ impl Follower {
     /// Starts `supervisor run --host control` with `args`, allowed on
     /// `cpus` (this process has left the cycle CPU by now; the other
     /// supervisor picks its own).
-    pub fn start(args: &[String], report: PathBuf, cpus: &[usize]) -> anyhow::Result<Self> {
+    pub fn start(
+        args: &[String],
+        report: PathBuf,
+        cpus: &[usize],
+        netns: Option<&Netns>,
+    ) -> anyhow::Result<Self> {
         use std::os::unix::process::CommandExt;
         let exe = std::env::current_exe()?;
-        let mut cmd = std::process::Command::new(&exe);
+        let mut cmd = match netns {
+            Some(n) => {
+                let mut c = std::process::Command::new("ip");
+                c.args(n.exec_prefix()).arg(&exe);
+                c
+            }
+            None => std::process::Command::new(&exe),
+        };
         cmd.args(args)
             .args(["--report".to_string(), report.display().to_string()])
             .stdin(std::process::Stdio::null());

@@ -158,6 +158,11 @@ pub struct RunReport {
     pub host: Option<crate::hosts::Host>,
     /// The members this supervisor ran.
     pub members: Vec<String>,
+    /// On two hosts: the bridges' endpoint (under `--split` TCP over a
+    /// veth pair into the control host's network namespace, or a Unix
+    /// socket where none could be made).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub link_endpoint: Option<String>,
     /// On two hosts: the bridge's counts (its stats file at the end).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bridge: Option<serde_json::Value>,
@@ -319,6 +324,7 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         missed: None,
         host: None,
         members: vec![],
+        link_endpoint: None,
         bridge: None,
         link_faults: vec![],
         control_host: None,
@@ -366,6 +372,9 @@ fn hosts_line(r: &RunReport) -> Option<String> {
         r.members.join(", "),
         restarts(&r.restarts)
     );
+    if let Some(e) = &r.link_endpoint {
+        line = format!("{line}; linked on {e}");
+    }
     if let Some(c) = &r.control_host {
         let members: Vec<&str> = c["members"]
             .as_array()
@@ -439,8 +448,9 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
     for f in &r.link_faults {
         let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1} ms"));
         println!(
-            "fault {}: first miss after {} ({} µs past its deadline), {} cycles missed ({} acted on a late command), closed in time again {} after the restore; {} collisions",
+            "fault {} (by {}): first miss after {} ({} µs past its deadline), {} cycles missed ({} acted on a late command), closed in time again {} after the restore; {} collisions",
             f.fault,
+            f.by,
             ms(f.held_after_ms),
             f.hold_past_deadline_us
                 .map_or("-".to_string(), |v| format!("{v:.0}")),

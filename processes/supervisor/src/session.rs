@@ -171,10 +171,19 @@ impl RunOptions {
     }
 
     /// The bridge's endpoint on `host`: `--link-endpoint`, else for
-    /// `--split` a Unix socket in the run's directory, else `[hosts]`'s.
-    pub fn endpoint(&self, host: Host, hosts: &vm_config::HostsConfig) -> String {
+    /// `--split` TCP over the veth pair of `netns` or a Unix socket in the
+    /// run's directory, else `[hosts]`'s.
+    pub fn endpoint(
+        &self,
+        host: Host,
+        hosts: &vm_config::HostsConfig,
+        netns: Option<&crate::hosts::Netns>,
+    ) -> String {
         if let Some(e) = &self.link_endpoint {
             return e.clone();
+        }
+        if let (true, Some(n)) = (self.split, netns) {
+            return format!("tcp/{}:7447", n.cell_ip);
         }
         match (self.split, host) {
             (true, _) => format!(
@@ -192,8 +201,7 @@ impl RunOptions {
     }
 
     /// The control host's supervisor's arguments under `--split`.
-    pub fn follower_args(&self, run: RunId, timeout_s: f64) -> Vec<String> {
-        let hosts = self.hosts.as_ref().expect("split has [hosts]");
+    pub fn follower_args(&self, run: RunId, timeout_s: f64, endpoint: &str) -> Vec<String> {
         let mut a: Vec<String> = [
             "run",
             "--host",
@@ -213,7 +221,7 @@ impl RunOptions {
             "--ipc-prefix",
             &self.follower_prefix(),
             "--link-endpoint",
-            &self.endpoint(Host::Cell, hosts),
+            endpoint,
             "--timeout-s",
             &format!("{}", timeout_s + 60.0),
             "--no-figures",
@@ -451,6 +459,11 @@ pub struct Session<'a> {
     bridge_stats: Option<PathBuf>,
     /// The control host's supervisor (`--split`).
     follower: Option<Follower>,
+    /// Its network namespace and the veth pair to it (`--split`, where
+    /// this machine allows; dropped last).
+    netns: Option<crate::hosts::Netns>,
+    /// The bridges' endpoint (on two hosts).
+    link_endpoint: String,
 }
 
 /// The environment every member gets: the run's prefix, root, run id and
@@ -635,13 +648,30 @@ impl<'a> Session<'a> {
         }
         let link_control = iox2_dir.join("link.control");
         let bridge_stats = iox2_dir.join("bridge.json");
+        // --split: the control host in a network namespace where this
+        // machine allows it (root, `ip`), else on a Unix socket here.
+        let netns = match (opts.split, opts.link_endpoint.is_some()) {
+            (true, false) => match crate::hosts::Netns::create(std::process::id()) {
+                Ok(n) => Some(n),
+                Err(e) => {
+                    if opts.verbose {
+                        eprintln!("note: no network namespace for the control host ({e}); its link is a Unix socket");
+                    }
+                    tracing::info!("no network namespace for the control host: {e}");
+                    None
+                }
+            },
+            _ => None,
+        };
+        let mut link_endpoint = String::new();
         let bridge = match (host, &opts.hosts) {
             (Some(h), Some(hosts)) => {
                 crate::hosts::LinkState::Up
                     .write(&link_control)
                     .map_err(|e| anyhow::anyhow!("writing {}: {e}", link_control.display()))?;
+                link_endpoint = opts.endpoint(h, hosts, netns.as_ref());
                 let ends = LinkEnds {
-                    endpoint: opts.endpoint(h, hosts),
+                    endpoint: link_endpoint.clone(),
                     scout: hosts.scout,
                 };
                 crate::hosts::bridge_args(h, &ends, &link_control, &bridge_stats)
@@ -764,6 +794,8 @@ impl<'a> Session<'a> {
                 .then(|| LinkFaults::new(&opts.link_faults, link_control)),
             bridge_stats: host.map(|_| bridge_stats),
             follower: None,
+            netns,
+            link_endpoint,
         })
     }
 
@@ -773,7 +805,9 @@ impl<'a> Session<'a> {
         if !self.opts.split {
             return Ok(());
         }
-        let args = self.opts.follower_args(self.run_id, self.timeout_s);
+        let args = self
+            .opts
+            .follower_args(self.run_id, self.timeout_s, &self.link_endpoint);
         let report = iox2_dir(&self.opts.ipc_prefix).join("control-report.json");
         if self.opts.verbose {
             eprintln!(
@@ -781,7 +815,13 @@ impl<'a> Session<'a> {
                 self.opts.follower_prefix()
             );
         }
-        self.follower = Some(Follower::start(&args, report, cpus)?);
+        if let (true, Some(n)) = (self.opts.verbose, &self.netns) {
+            eprintln!(
+                "split: the control host in network namespace {} ({} ↔ {})",
+                n.name, n.cell_ip, n.control_ip
+            );
+        }
+        self.follower = Some(Follower::start(&args, report, cpus, self.netns.as_ref())?);
         Ok(())
     }
 
@@ -970,7 +1010,13 @@ impl<'a> Session<'a> {
                 .step(since, following, &mut self.group, &mut self.metrics);
             let elapsed = self.group.elapsed_s();
             if let Some(l) = self.link.as_mut() {
-                l.step(since, following, self.metrics.collisions, elapsed);
+                l.step(
+                    since,
+                    following,
+                    self.metrics.collisions,
+                    elapsed,
+                    self.netns.as_ref(),
+                );
             }
             if let Some(f) = self.follower.as_mut() {
                 if let Some(st) = f.exited() {
@@ -1111,6 +1157,7 @@ impl<'a> Session<'a> {
             first_goal,
             plan_camera,
             link,
+            link_endpoint,
             ..
         } = self;
         let start_rad = group.launch.start_rad.clone();
@@ -1153,6 +1200,7 @@ impl<'a> Session<'a> {
         report.host = opts.host_role();
         report.members = members;
         report.bridge = bridge;
+        report.link_endpoint = (!link_endpoint.is_empty()).then_some(link_endpoint);
         report.link_faults = link.map_or(vec![], |l| l.reports(metrics.collisions));
         match control_host {
             Some(Ok(r)) => report.control_host = Some(crate::hosts::control_summary(&r)),
