@@ -105,7 +105,12 @@ fn a_split_group_reaches_the_goal_and_reports_both_hosts() {
 
 #[test]
 fn a_cut_link_holds_the_arm_and_the_goal_is_reached_once_it_is_back() {
-    let (code, out, r, run) = split_two_map("cut", &["--inject", "cut:link@moving+0.2s+200ms"]);
+    // In a network namespace where the machine allows it (the cut then
+    // takes the veth pair down), else on a Unix socket.
+    let (code, out, r, run) = split_two_map(
+        "cut",
+        &["--netns", "--inject", "cut:link@moving+0.2s+200ms"],
+    );
     assert_eq!(code, 0, "{out}");
     assert_eq!(r["ended"], "goal reached", "{}", context(&r));
     assert_eq!(r["collisions"], 0, "{r}");

@@ -201,6 +201,13 @@ pub struct RunArgs {
     /// Unix socket unless --link-endpoint names another endpoint).
     #[arg(long)]
     split: bool,
+    /// With --split: the control host in a network namespace of its own,
+    /// joined to this one by a veth pair, the bridges on TCP over it (link
+    /// faults then take the pair down, or delay it by tc netem where the
+    /// kernel has it). Needs root and `ip`; otherwise, and by default, the
+    /// hosts share a Unix socket.
+    #[arg(long, requires = "split")]
+    netns: bool,
     /// The run id the cell's supervisor printed (`--host control`).
     #[arg(long, value_parser = run_id)]
     run_id: Option<vm_msgs::RunId>,
@@ -305,6 +312,7 @@ impl RunArgs {
                 .collect(),
             host: self.host,
             split: self.split,
+            netns: self.netns,
             hosts: None,
             run_id: self.run_id,
             link_endpoint: self.link_endpoint,

@@ -90,6 +90,9 @@ pub struct RunOptions {
     pub host: Option<Host>,
     /// Run both hosts here (`--split`).
     pub split: bool,
+    /// Under `--split`, the control host in a network namespace joined by
+    /// a veth pair (`--netns`).
+    pub netns: bool,
     /// The config's `[hosts]` (read for `--host` and `--split`).
     pub hosts: Option<vm_config::HostsConfig>,
     /// The run id, when another supervisor leads (`--run-id`).
@@ -171,8 +174,8 @@ impl RunOptions {
     }
 
     /// The bridge's endpoint on `host`: `--link-endpoint`, else for
-    /// `--split` TCP over the veth pair of `netns` or a Unix socket in the
-    /// run's directory, else `[hosts]`'s.
+    /// `--split` TCP over the veth pair of `netns` (`--netns`) or a Unix
+    /// socket in the run's directory, else `[hosts]`'s.
     pub fn endpoint(
         &self,
         host: Host,
@@ -648,9 +651,9 @@ impl<'a> Session<'a> {
         }
         let link_control = iox2_dir.join("link.control");
         let bridge_stats = iox2_dir.join("bridge.json");
-        // --split: the control host in a network namespace where this
-        // machine allows it (root, `ip`), else on a Unix socket here.
-        let netns = match (opts.split, opts.link_endpoint.is_some()) {
+        // --split --netns: the control host in a network namespace where
+        // this machine allows it (root, `ip`), else on a Unix socket here.
+        let netns = match (opts.split && opts.netns, opts.link_endpoint.is_some()) {
             (true, false) => match crate::hosts::Netns::create(std::process::id()) {
                 Ok(n) => Some(n),
                 Err(e) => {
