@@ -187,8 +187,8 @@ pub struct RunArgs {
     /// Repeatable; each appears in the report with its detection,
     /// restart and recovery times. On two hosts the link takes
     /// cut:link@SECONDS+MILLISms (nothing crosses for that long) and
-    /// delay:link@SECONDS+MILLISms (from then on, the controller's
-    /// messages reach the cell that much later).
+    /// delay:link@SECONDS+MILLISms (from then on, one direction that much
+    /// slower).
     #[arg(long, value_parser = inject)]
     inject: Vec<Injected>,
     /// Run one host of a group split over two (see the config's

@@ -122,13 +122,14 @@ pub fn bridge_args(host: Host, ends: &LinkEnds, control: &Path, stats: &Path) ->
 pub enum LinkAction {
     /// Nothing crosses for this long, s.
     Cut(f64),
-    /// Arrivals on the cell come this much later, µs, from then on.
+    /// One direction this much slower, µs, from then on (the cell's
+    /// arrivals through its bridge, or what leaves it through `tc netem`).
     Delay(u64),
 }
 
 /// A fault on the link between the hosts: `cut:link@2s+200ms` (cut at 2 s
-/// for 200 ms), `delay:link@moving+0.5s+5ms` (from then on, 5 ms more from
-/// the controller to the cell).
+/// for 200 ms), `delay:link@moving+0.5s+5ms` (from then on, 5 ms more one
+/// way).
 #[derive(Clone, Debug, PartialEq)]
 pub struct LinkFault {
     /// What it does.
