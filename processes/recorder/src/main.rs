@@ -327,7 +327,11 @@ fn write_to_disk(
                 }
             }
             Block::Data(_) => {}
-            Block::Stats(text) => write_stats_text(&stats_path, &text),
+            Block::Stats(text) => {
+                if let Some(p) = &stats_path {
+                    vm_node::write_stats_file(p, &text)
+                }
+            }
         }
     }
 }
@@ -450,37 +454,9 @@ fn channel_topic(i: usize) -> &'static str {
 
 fn write_stats(path: &Option<PathBuf>, stats: &Stats) {
     if let Ok(text) = serde_json::to_string_pretty(stats) {
-        write_stats_text(path, &text);
-    }
-}
-
-/// Rewrites the stats file: in place, as one page of JSON padded with
-/// spaces, so that a full disk (often the recording's own) still takes it,
-/// its block allocated when the recorder started; and a page is written
-/// whole or not at all, so the supervisor never reads half of one. Longer
-/// stats replace the file by a rename.
-fn write_stats_text(path: &Option<PathBuf>, text: &str) {
-    use std::os::unix::fs::FileExt;
-    const PAGE: usize = 4096;
-    let Some(path) = path else { return };
-    if text.len() < PAGE {
-        let mut page = [b' '; PAGE];
-        page[..text.len()].copy_from_slice(text.as_bytes());
-        page[PAGE - 1] = b'\n';
-        let file = std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(path);
-        if file.and_then(|f| f.write_all_at(&page, 0)).is_ok() {
-            return;
+        if let Some(p) = path {
+            vm_node::write_stats_file(p, &text);
         }
-    }
-    let tmp = path.with_extension("json.tmp");
-    if std::fs::write(&tmp, text).is_ok() {
-        let _ = std::fs::rename(&tmp, path);
-    } else {
-        let _ = std::fs::remove_file(&tmp);
     }
 }
 

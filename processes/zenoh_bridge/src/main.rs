@@ -446,12 +446,8 @@ fn read_control(path: &Option<PathBuf>, link: &Link, last: &mut Option<String>) 
 }
 
 fn write_stats(path: &Option<PathBuf>, stats: &Stats) {
-    let Some(path) = path else { return };
-    let tmp = path.with_extension("json.tmp");
-    if let Ok(text) = serde_json::to_string_pretty(stats) {
-        if std::fs::write(&tmp, text).is_ok() {
-            let _ = std::fs::rename(&tmp, path);
-        }
+    if let (Some(path), Ok(text)) = (path, serde_json::to_string_pretty(stats)) {
+        vm_node::write_stats_file(path, &text);
     }
 }
 

@@ -242,6 +242,43 @@ pub fn run(mut node: Node, stage: &mut impl Stage) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Rewrites a member's stats file (the recorder's, the bridge's): in
+/// place, as one page of JSON padded with spaces, so that a full disk
+/// (often the recording's own) still takes it, its block allocated when the
+/// file was first written; and a page is written whole or not at all, so
+/// the supervisor never reads half of one. Longer stats replace the file by
+/// a rename (a page written after them cuts the file to the page).
+pub fn write_stats_file(path: &std::path::Path, text: &str) {
+    use std::os::unix::fs::FileExt;
+    const PAGE: usize = 4096;
+    if text.len() < PAGE {
+        let mut page = [b' '; PAGE];
+        page[..text.len()].copy_from_slice(text.as_bytes());
+        page[PAGE - 1] = b'\n';
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path);
+        let written = file.and_then(|f| {
+            f.write_all_at(&page, 0)?;
+            if f.metadata()?.len() > PAGE as u64 {
+                f.set_len(PAGE as u64)?;
+            }
+            Ok(())
+        });
+        if written.is_ok() {
+            return;
+        }
+    }
+    let tmp = path.with_extension("json.tmp");
+    if std::fs::write(&tmp, text).is_ok() {
+        let _ = std::fs::rename(&tmp, path);
+    } else {
+        let _ = std::fs::remove_file(&tmp);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -259,6 +296,18 @@ mod tests {
             "a bad id is never standalone"
         );
         std::env::remove_var(ENV_RUN_ID);
+    }
+
+    #[test]
+    fn a_stats_file_reads_back_as_its_last_text() {
+        let path = std::env::temp_dir().join(format!("vm-stats-{}.json", std::process::id()));
+        let long = format!("{{\"x\": \"{}\"}}", "a".repeat(5000));
+        for text in ["{\"a\": 1}", long.as_str(), "{\"b\": 2}"] {
+            write_stats_file(&path, text);
+            let back = std::fs::read_to_string(&path).unwrap();
+            assert_eq!(back.trim_end(), text);
+        }
+        let _ = std::fs::remove_file(&path);
     }
 
     #[test]
