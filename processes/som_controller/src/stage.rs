@@ -374,8 +374,7 @@ impl Views {
     fn new(sub: Sub<ObstacleView>) -> Self {
         Self {
             sub,
-            // SAFETY: `ObstacleView` is integers and bytes only.
-            got: std::array::from_fn(|_| Box::new(unsafe { core::mem::zeroed() })),
+            got: std::array::from_fn(|_| Box::new(ObstacleView::empty())),
             fresh: [false; NUM_CAMERAS],
             ever: [false; NUM_CAMERAS],
             since: None,

@@ -714,9 +714,9 @@ impl<'a> Session<'a> {
             env.push((vm_ipc::ENV_CYCLE_CPU.to_string(), c.to_string()));
         }
         let node = Ipc::with_config("supervisor", &ipc_config)?;
-        let names = match &opts.hosts {
-            Some(h) => crate::hosts::members(host, h),
-            None => crate::group::MEMBERS.to_vec(),
+        let names = match (&opts.hosts, host) {
+            (Some(h), Some(_)) => crate::hosts::members(host, h),
+            _ => crate::group::MEMBERS.to_vec(),
         };
         let inbox = Inbox::open(&node, run_id, &opts.ipc_prefix, names.len())?;
         let goal_pub = node.publisher::<SceneGoal>(service::SCENE_GOAL)?;

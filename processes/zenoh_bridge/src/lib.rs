@@ -337,22 +337,7 @@ mod tests {
 
     #[test]
     fn the_link_is_up_cut_or_delayed() {
-        assert_eq!(LinkState::parse("up\n"), Ok(LinkState::Up));
-        assert_eq!(LinkState::parse(" cut "), Ok(LinkState::Cut));
-        assert_eq!(LinkState::parse("delay 5000"), Ok(LinkState::Delay(5000)));
-        for bad in [
-            "",
-            "down",
-            "delay",
-            "delay -1",
-            "delay 5ms",
-            "delay 99999999999",
-        ] {
-            assert!(LinkState::parse(bad).is_err(), "{bad:?}");
-        }
-        for s in [LinkState::Up, LinkState::Cut, LinkState::Delay(7)] {
-            assert_eq!(LinkState::parse(&s.text()), Ok(s));
-        }
+        // The control file's text: vm_node::link's tests.
         let l = Link::default();
         assert!(!l.is_cut() && l.delay_ns() == 0);
         l.set(LinkState::Delay(5000));

@@ -318,7 +318,7 @@ fn views(ipc: &Ipc, session: &zenoh::Session, key: String, cx: Ctx) -> anyhow::R
         .wait()
         .map_err(|e| anyhow::anyhow!("zenoh publisher for {}: {e}", service::OBSTACLE_VIEW))?;
     let mut newest: [Option<_>; 3] = [None, None, None];
-    let mut view: Box<ObstacleView> = Box::new(empty_view());
+    let mut view: Box<ObstacleView> = Box::new(ObstacleView::empty());
     let mut buf = Vec::with_capacity(4 + core::mem::size_of::<ObstacleView>());
     let mut last_sent: Option<Instant> = None;
     while !cx.stop.load(Ordering::Relaxed) {
@@ -367,12 +367,6 @@ fn views(ipc: &Ipc, session: &zenoh::Session, key: String, cx: Ctx) -> anyhow::R
         last_sent = Some(Instant::now());
     }
     Ok(())
-}
-
-/// An all-zero view (every field is an integer or a byte array).
-fn empty_view() -> ObstacleView {
-    // SAFETY: `ObstacleView` is `#[repr(C)]` integers and bytes only.
-    unsafe { core::mem::zeroed() }
 }
 
 /// Starts the route of `service` in direction `out` on a thread of its own

@@ -496,6 +496,12 @@ impl core::fmt::Debug for ObstacleView {
 }
 
 impl ObstacleView {
+    /// An all-zero view (a buffer to copy into).
+    pub fn empty() -> Self {
+        // SAFETY: `ObstacleView` is `#[repr(C)]` integers and bytes only.
+        unsafe { core::mem::zeroed() }
+    }
+
     /// The view of `frame`'s obstacle pixels (`header` is the caller's).
     pub fn of_frame(header: Header, frame: &CameraFrame) -> Self {
         let mut v = Self {
