@@ -412,6 +412,19 @@ fn the_two_map_scenario_through_the_group_reaches_the_goal_without_collision() {
     assert!(t["count"].as_u64().unwrap() > 100);
     assert!(t["mean"].as_f64().unwrap() <= 0.02, "tracker error {t}");
     assert!(t["max"].as_f64().unwrap() <= 0.05, "tracker error {t}");
+    // Frames are rendered ahead (group.render_ahead) but for the ticks
+    // whose state changed after it was published (a command that came
+    // late, a new goal) and the first: on an idle machine 99 % of them; a
+    // loaded one misses more commands.
+    let (ahead, at_tick) = (
+        r["frames"]["ahead"].as_u64().unwrap(),
+        r["frames"]["at_tick"].as_u64().unwrap(),
+    );
+    assert!(
+        ahead >= 2 * at_tick && ahead > 100,
+        "frames {}",
+        r["frames"]
+    );
     run.assert_clean();
 }
 
@@ -994,6 +1007,8 @@ fn every_reader_drops_random_and_malformed_messages_without_a_panic() {
             .unwrap(),
         ipc.publisher::<vm_msgs::TrackerReport>(service::TRACKER_REPORT)
             .unwrap(),
+        ipc.publisher::<JointState>(service::JOINT_STATE_AHEAD)
+            .unwrap(),
     );
     let t = Instant::now();
     let mut rounds = 0;
@@ -1006,6 +1021,7 @@ fn every_reader_drops_random_and_malformed_messages_without_a_panic() {
         fuzz(&p.5, run_id, Sender::Controller, &mut rng);
         fuzz(&p.6, run_id, Sender::Servo, &mut rng);
         fuzz(&p.7, run_id, Sender::Tracker, &mut rng);
+        fuzz(&p.8, run_id, Sender::Servo, &mut rng);
         // Frames: 256 KiB each, written in place into the loaned sample.
         for (c, p) in frames.iter().enumerate() {
             let sample = p.loan_uninit().unwrap();

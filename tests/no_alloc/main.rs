@@ -497,8 +497,10 @@ fn the_process_loops_do_not_allocate_with_their_ports() {
             Sender::Servo,
             Box::new(move |node| {
                 let hw = servo_sim::Hardware::new(&world, &group, &start[..n]);
-                let s =
-                    servo_sim::stage::ServoStage::new(node, hw, n, group.period_us, false).unwrap();
+                let s = servo_sim::stage::ServoStage::new(node, hw, n, group.period_us, false)
+                    .unwrap()
+                    .with_ahead(node, group.render_ahead_min_left)
+                    .unwrap();
                 Box::new(move |node, phase, warmed| drive(node, s, phase, warmed, sizes))
             }),
         ));
@@ -619,11 +621,11 @@ fn the_process_loops_do_not_allocate_with_their_ports() {
             allocs, 0,
             "{name}'s loop allocated {allocs} times in {steps} steps"
         );
-        // At most three messages a step (the servo: state, cycle report,
-        // heartbeat), one loan each, and a keep-alive heartbeat now and
-        // then.
+        // At most four messages a step (the servo: state, the next state
+        // ahead, cycle report, heartbeat), one loan each, and a keep-alive
+        // heartbeat now and then.
         assert!(
-            loans <= 3 * steps + steps / 10,
+            loans <= 4 * steps + steps / 10,
             "{name}: {loans} loans in {steps} steps"
         );
         // No port comes or goes while counting, yet a notifier rebuilt its

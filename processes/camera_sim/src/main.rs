@@ -1,7 +1,8 @@
 //! `camera_sim --camera K`: one simulated camera of the cell. Each time the
-//! servo publishes a `JointState` it renders the frame straight into a
-//! loaned shared-memory sample and publishes it with the tick's number
-//! (`stage.rs`).
+//! servo publishes a `JointState` it publishes the frame with the tick's
+//! number, rendered straight into a loaned shared-memory sample: ahead of
+//! the tick when the servo published the tick's state early
+//! (`group.render_ahead`), else at the tick (`stage.rs`).
 
 use camera_sim::stage;
 use clap::Parser;
@@ -40,7 +41,14 @@ fn main() {
         let node = Node::open(run, &format!("camera{k}"), sender)?;
         let mut stage = stage::CameraStage::new(&node, &world, &group, k, args.bare)?;
         vm_node::run(node, &mut stage)?;
-        tracing::debug!(camera = k, fresh_buffers = stage.fresh_buffers(), "stopped");
+        let (ahead, at_tick) = stage.frames_sent();
+        tracing::debug!(
+            camera = k,
+            fresh_buffers = stage.fresh_buffers(),
+            ahead,
+            at_tick,
+            "stopped"
+        );
         Ok(())
     })
 }

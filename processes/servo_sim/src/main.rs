@@ -70,6 +70,9 @@ fn main() {
         let node = Node::open(run, "servo", Sender::Servo)?;
         let mut stage = stage::ServoStage::new(&node, hw, n, group.period_us, args.bare)?
             .with_command_max_age(args.command_max_age_us / group.period_us);
+        if group.render_ahead && !args.bare {
+            stage = stage.with_ahead(&node, group.render_ahead_min_left)?;
+        }
         vm_node::run(node, &mut stage)
     })
 }

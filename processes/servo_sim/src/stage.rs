@@ -6,6 +6,13 @@
 //! deadline miss: the servo holds, or, given a command age
 //! ([`ServoStage::with_command_max_age`]), acts on the newest command that
 //! came late but was computed at most that many ticks ago.
+//!
+//! The next tick's state depends on nothing but the command, so it is
+//! computed when the command comes; with [`ServoStage::with_ahead`] it is
+//! also published then, on [`service::JOINT_STATE_AHEAD`], for the cameras
+//! to render while the cycle idles, if enough of the period is left for
+//! that (else they render at the tick, which costs less in all: one wake-up
+//! a camera instead of two).
 
 use crate::Hardware;
 use vm_ipc::{now_ns, Listen, Notify, Pub, Sub};
@@ -18,6 +25,9 @@ use vm_node::{Node, Stage, Wake};
 pub struct ServoStage {
     hw: Hardware,
     states: Pub<JointState>,
+    /// The next tick's state, published when its command came with at
+    /// least this much of the period left, ns.
+    ahead: Option<(Pub<JointState>, u64)>,
     wake: Notify,
     commands: Sub<JointCommand>,
     command_came: Listen,
@@ -58,6 +68,7 @@ impl ServoStage {
         Ok(Self {
             hw,
             states: ipc.publisher(service::JOINT_STATE)?,
+            ahead: None,
             wake: ipc.notifier(service::event::JOINT_STATE)?,
             commands: ipc.subscriber(service::JOINT_COMMAND)?,
             command_came: ipc.listener(service::event::JOINT_COMMAND)?,
@@ -84,6 +95,15 @@ impl ServoStage {
     pub fn with_command_max_age(mut self, ticks: u64) -> Self {
         self.max_age_ticks = ticks;
         self
+    }
+
+    /// Publishes each next tick's state as soon as it is known (when the
+    /// tick's command came in time with at least `min_left` of the period
+    /// left, a share), for the cameras to render ahead.
+    pub fn with_ahead(mut self, node: &Node, min_left: f64) -> anyhow::Result<Self> {
+        let p = node.ipc.publisher(service::JOINT_STATE_AHEAD)?;
+        self.ahead = Some((p, (min_left * self.period_ns as f64) as u64));
+        Ok(self)
     }
 
     /// Reports the cycle that just closed, with the command that answered
@@ -181,8 +201,21 @@ impl ServoStage {
                 if !self.bare {
                     let t = now_ns();
                     let c = self.last_cmd.expect("just set").0;
-                    self.precomputed = Some(self.hw.tick(Some(&c), true, seq + 1));
+                    let next = self.hw.tick(Some(&c), true, seq + 1);
+                    self.precomputed = Some(next);
                     self.pre_ns = now_ns() - t;
+                    let now = now_ns();
+                    let left = self.deadline.saturating_sub(now);
+                    if let Some((ahead, _)) = self.ahead.as_ref().filter(|a| left >= a.1) {
+                        // What the tick will publish, unless a new goal
+                        // comes first (the cameras then render at the tick).
+                        let mut a = next;
+                        a.header = Header::new(node.run, Sender::Servo, seq + 1, now);
+                        (a.goal_m, a.goal_id) = self.hw.goal();
+                        if vm_ipc::send(ahead, a) {
+                            let _ = self.wake.notify();
+                        }
+                    }
                 }
                 return;
             }

@@ -161,6 +161,10 @@ pub struct RunArgs {
     /// (overrides group.idle_poll).
     #[arg(long)]
     idle_poll: Option<bool>,
+    /// The cameras render the next tick's pose while the cycle idles and
+    /// send it at the tick: true or false (overrides group.render_ahead).
+    #[arg(long)]
+    render_ahead: Option<bool>,
     /// A member silent this long is hung, ms (overrides
     /// group.heartbeat_deadline_ms). On a shared or virtual machine under
     /// load, members can be held up for tens of milliseconds without being
@@ -288,6 +292,7 @@ impl RunArgs {
             period_us: self.period_us,
             cycle_cpu: self.cycle_cpu,
             idle_poll: self.idle_poll,
+            render_ahead: self.render_ahead,
             heartbeat_deadline_ms: self.heartbeat_deadline_ms,
             verbose: !self.quiet,
             figures: (!self.no_figures && !self.bare).then_some(self.figures),

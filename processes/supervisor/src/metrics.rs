@@ -272,8 +272,15 @@ pub struct Metrics {
     pub exec_servo: Latency,
     /// How late the servo woke for each cycle's tick.
     pub tick_late: Latency,
-    /// Camera rendering (each camera's).
+    /// Each camera's work on the cycle, from the tick's state to its send
+    /// (a render, or only the send of a frame rendered ahead).
     pub exec_camera: Latency,
+    /// Each frame's rendering done ahead of its tick.
+    pub exec_camera_ahead: Latency,
+    /// Frames the tracker had in time that were rendered ahead, and at
+    /// their tick.
+    pub frames_ahead: u64,
+    pub frames_at_tick: u64,
     /// Tracker.
     pub exec_tracker: Latency,
     /// Controller.
@@ -489,6 +496,18 @@ impl Metrics {
             }
         }
         self.tracker_partial += r.partial as u64;
+        for c in 0..NUM_CAMERAS {
+            if (r.stale_mask >> c) & 1 == 1 {
+                continue;
+            }
+            match r.ahead_ns[c] {
+                0 => self.frames_at_tick += 1,
+                a => {
+                    self.frames_ahead += 1;
+                    self.exec_camera_ahead.value(a as u64);
+                }
+            }
+        }
         let k = (r.header.seq as usize) % RING;
         if self.change_ring[k].0 == r.header.seq {
             self.judge(r.stale_mask, self.change_ring[k].1);

@@ -267,7 +267,7 @@ impl Feeder {
         f.camera = c as u32 + 1;
         f.width_px = FRAME_SIDE_PX as u32;
         f.height_px = FRAME_SIDE_PX as u32;
-        f.reserved = 0;
+        f.ahead_ns = 0;
         f.state_sent_ns = state_sent_ns;
         f.exec_ns = 0;
         let t = now_ns();

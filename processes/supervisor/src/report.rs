@@ -35,8 +35,15 @@ pub struct RunReport {
     pub tick_late_us: Percentiles,
     /// Per hop (the latest camera for the camera hops).
     pub hops: BTreeMap<String, Percentiles>,
-    /// Per stage's work (each camera's rendering counted under `camera`).
+    /// Per stage's work on the cycle (each camera's counted under
+    /// `camera`, from the tick's state to its frame's send), and
+    /// `camera_ahead`: the frames' rendering done ahead of their tick.
     pub execution_us: BTreeMap<String, Percentiles>,
+    /// Whether the cameras rendered ahead (`group.render_ahead`).
+    pub render_ahead: bool,
+    /// The frames the tracker had in time: rendered ahead and sent at the
+    /// tick, or rendered at the tick (the state had changed, or not ahead).
+    pub frames: FramesRendered,
     /// Restarts per process.
     pub restarts: BTreeMap<String, u32>,
     /// Exits, hangs and restarts, in order.
@@ -220,6 +227,8 @@ pub struct Outcome {
     pub members_on_cycle_cpu: usize,
     /// Whether idle CPUs polled.
     pub idle_poll: bool,
+    /// Whether the cameras rendered ahead.
+    pub render_ahead: bool,
     /// Dead nodes whose resources were removed.
     pub dead_nodes_cleaned: usize,
     /// The injected faults.
@@ -232,6 +241,15 @@ pub struct Outcome {
     pub heartbeat_deadline_ms: f64,
     /// Longest heartbeat gap per member, ms.
     pub heartbeat_gap_ms: BTreeMap<String, f64>,
+}
+
+/// How the frames the tracker had in time were rendered.
+#[derive(Serialize, Debug, Clone, Copy, Default)]
+pub struct FramesRendered {
+    /// Rendered ahead, sent at the tick.
+    pub ahead: u64,
+    /// Rendered at the tick.
+    pub at_tick: u64,
 }
 
 /// The report of a run.
@@ -247,9 +265,10 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         ("camera", &m.exec_camera),
         ("tracker", &m.exec_tracker),
         ("controller", &m.exec_controller),
+        ("camera_ahead", &m.exec_camera_ahead),
     ];
-    let table = |rows: [(&str, &crate::metrics::Latency); 4]| {
-        rows.into_iter()
+    let table = |rows: &[(&str, &crate::metrics::Latency)]| {
+        rows.iter()
             .map(|(k, v)| (k.to_string(), v.percentiles()))
             .collect::<BTreeMap<_, _>>()
     };
@@ -267,8 +286,13 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         longest_miss_run: m.longest_miss_run,
         e2e_latency_us: m.e2e.percentiles(),
         tick_late_us: m.tick_late.percentiles(),
-        hops: table(hops),
-        execution_us: table(execution),
+        hops: table(&hops),
+        execution_us: table(&execution),
+        render_ahead: o.render_ahead,
+        frames: FramesRendered {
+            ahead: m.frames_ahead,
+            at_tick: m.frames_at_tick,
+        },
         restarts: o.restarts,
         events: o.events,
         collisions: m.collisions,
@@ -555,6 +579,16 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
             r.tracker_error_px.count,
             r.changeovers,
             r.max_joint_jump_deg_at_changeover
+        );
+        let (f, ex) = (&r.frames, &r.execution_us);
+        let p50 = |k: &str| ex.get(k).map_or(0.0, |p| p.p50);
+        println!(
+            "frames: {} rendered ahead (p50 {:.1} µs each, off the cycle), {} at their tick; camera work on the cycle p50 {:.1} µs{}",
+            f.ahead,
+            p50("camera_ahead"),
+            f.at_tick,
+            p50("camera"),
+            if r.render_ahead { "" } else { " (render_ahead off)" },
         );
         if let Some(f) = figures {
             println!("figures: {}/camera{{1,2,3}}-run.png", f.display());

@@ -66,6 +66,8 @@ pub struct RunOptions {
     pub cycle_cpu: Option<vm_config::CycleCpu>,
     /// Override of the config's idle polling.
     pub idle_poll: Option<bool>,
+    /// Override of the config's rendering ahead.
+    pub render_ahead: Option<bool>,
     /// Override of the config's heartbeat deadline, ms.
     pub heartbeat_deadline_ms: Option<u64>,
     /// Print progress.
@@ -249,6 +251,9 @@ impl RunOptions {
         }
         if let Some(p) = self.idle_poll {
             a.extend(["--idle-poll".into(), p.to_string()]);
+        }
+        if let Some(r) = self.render_ahead {
+            a.extend(["--render-ahead".into(), r.to_string()]);
         }
         for f in self.split_faults().1 {
             a.extend(["--inject".into(), f.spec()]);
@@ -482,6 +487,9 @@ fn member_env(opts: &RunOptions, run_id: RunId) -> Vec<(String, String)> {
     if let Some(p) = opts.period_us {
         env.push((vm_ipc::ENV_PERIOD_US.to_string(), p.to_string()));
     }
+    if let Some(r) = opts.render_ahead {
+        env.push((vm_ipc::ENV_RENDER_AHEAD.to_string(), r.to_string()));
+    }
     let file = iox2_dir(&opts.ipc_prefix).join("config/iceoryx2.toml");
     env.push((
         vm_ipc::ENV_IOX2_CONFIG.to_string(),
@@ -596,6 +604,9 @@ impl<'a> Session<'a> {
                 return Err(BadInput(format!("--period-us {p}: must be in [100, 100000]")).into());
             }
             cfg.group.period_us = p;
+        }
+        if let Some(r) = opts.render_ahead {
+            cfg.group.render_ahead = r;
         }
         if let Some(d) = opts.heartbeat_deadline_ms {
             if !(5..=60_000).contains(&d) {
@@ -1191,6 +1202,7 @@ impl<'a> Session<'a> {
             cycle_cpu,
             members_on_cycle_cpu,
             idle_poll: idle_poll.is_some(),
+            render_ahead: cfg.group.render_ahead && !opts.bare,
             dead_nodes_cleaned: dead_nodes,
             faults: faults.reports(),
             run_id: run_id.to_string(),

@@ -88,6 +88,8 @@ impl TrackerStage {
                 error_px: [f64::NAN; 2 * NUM_CAMERAS],
                 partial: 0,
                 stale_mask: 0,
+                ahead_ns: [0; NUM_CAMERAS],
+                reserved: 0,
             },
             exec_ns: 0,
         }
@@ -142,6 +144,7 @@ impl TrackerStage {
         k.obs.trace.camera_in_ns[c] = f.header.input_ns;
         k.obs.trace.camera_sent_ns[c] = f.header.stamp_ns;
         k.obs.trace.camera_exec_ns[c] = f.exec_ns;
+        k.report.ahead_ns[c] = f.ahead_ns;
         k.obs.trace.tracker_in_ns = t0;
         if !bare {
             let [ee, tg] = self.trackers[c].find(&f.pixels);

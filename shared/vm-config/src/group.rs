@@ -72,6 +72,15 @@ pub struct GroupConfig {
     /// While the group runs, idle CPUs poll instead of sleeping (a PM QoS
     /// latency of 0, held by the supervisor), where allowed.
     pub idle_poll: bool,
+    /// The cameras render the next tick's pose as soon as the servo knows
+    /// it (its command came), in the cycle's idle time, and send the frame
+    /// at the tick; a frame whose pose or goal changed since is rendered at
+    /// the tick. Frames are the same bit for bit either way.
+    pub render_ahead: bool,
+    /// ... when at least this share of the period is left once the
+    /// command came; with less, the frames' rendering and the cameras'
+    /// second wake-up would crowd the next tick, and they render at it.
+    pub render_ahead_min_left: f64,
     /// A recording keeps the camera frames of every this many cycles (0:
     /// none, and the recorder does not subscribe to them).
     pub record_frame_every: u64,
@@ -208,6 +217,13 @@ fn validate_group(g: &RawGroup) -> VResult<GroupConfig> {
         )? as u64,
         cycle_cpu: cycle_cpu(&g.cycle_cpu)?,
         idle_poll: g.idle_poll,
+        render_ahead: g.render_ahead,
+        render_ahead_min_left: range(
+            "group.render_ahead_min_left",
+            g.render_ahead_min_left,
+            0.0,
+            1.0,
+        )?,
         record_frame_every: range(
             "group.record_frame_every",
             g.record_frame_every as f64,

@@ -39,7 +39,7 @@ pub use process::{
 };
 pub use run::{
     alive_nodes, cleanup_dead_nodes, draw_run_id, parse_run_id, remove_global_segment,
-    remove_run_files, shm_files, ENV_PERIOD_US, ENV_RUN_ID,
+    remove_run_files, shm_files, ENV_PERIOD_US, ENV_RENDER_AHEAD, ENV_RUN_ID,
 };
 pub use wait::{now_ns, sleep_until_ns, wait_event, wait_event_until};
 

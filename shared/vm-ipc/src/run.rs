@@ -102,3 +102,7 @@ pub fn remove_run_files(prefix: &str, root: Option<&str>) {
 
 /// Environment variable overriding `group.period_us` for a run.
 pub const ENV_PERIOD_US: &str = "VM_PERIOD_US";
+
+/// Environment variable overriding `group.render_ahead` for a run
+/// (`true` or `false`).
+pub const ENV_RENDER_AHEAD: &str = "VM_RENDER_AHEAD";

@@ -40,8 +40,10 @@ pub use trace::{CycleReport, Trace, TrackerReport};
 /// [`CycleReport::tick_late_ns`]; 5 added what a replay needs
 /// ([`ControllerStatus::joint_state_seq`], [`ControllerStatus::routes_taken`],
 /// [`ReplayCue`]); 6 added what crosses between hosts
-/// ([`ControllerStatus::frames_wanted`], [`ObstacleView`], [`Sender::Bridge`]).
-pub const PROTOCOL_VERSION: u32 = 6;
+/// ([`ControllerStatus::frames_wanted`], [`ObstacleView`], [`Sender::Bridge`]);
+/// 7 added rendering ahead ([`service::JOINT_STATE_AHEAD`],
+/// [`CameraFrame::ahead_ns`], [`TrackerReport::ahead_ns`]).
+pub const PROTOCOL_VERSION: u32 = 7;
 
 pub use vm_cell::FRAME_SIDE_PX;
 
@@ -93,6 +95,11 @@ pub mod pixel {
 pub mod service {
     /// `servo_sim` → everyone: the arm's state each tick.
     pub const JOINT_STATE: &str = "visuomotor/v1/joint_state";
+    /// `servo_sim` → the cameras: the next tick's state, as soon as the
+    /// servo knows it (its command came), so that they may render it while
+    /// the cycle idles. Its `seq` is the tick it is for; the tick's own
+    /// `JointState` is the one that counts.
+    pub const JOINT_STATE_AHEAD: &str = "visuomotor/v1/joint_state_ahead";
     /// `camera_sim --camera k` → `tracker` (and the controller's planner).
     pub const CAMERA_FRAME: [&str; 3] = [
         "visuomotor/v1/camera_frame/1",
@@ -560,7 +567,7 @@ fn pack_obstacle(pixels: &[u8; FRAME_PIXELS], bits: &mut [u8; OBSTACLE_VIEW_BYTE
 
 /// One camera image, rendered straight into the loaned sample.
 #[derive(Clone, Copy, ZeroCopySend)]
-#[type_name("VmCameraFrameV2")]
+#[type_name("VmCameraFrameV3")]
 #[repr(C)]
 pub struct CameraFrame {
     /// Common header; `seq` is the `JointState` tick it shows, `input_ns`
@@ -568,7 +575,9 @@ pub struct CameraFrame {
     pub header: Header,
     /// The `JointState`'s send stamp, ns (carried on for latency).
     pub state_sent_ns: u64,
-    /// Time spent rendering, ns.
+    /// Time the camera spent on the tick's frame once the tick's
+    /// `JointState` came (rendering, or only sending a frame rendered
+    /// ahead), ns.
     pub exec_ns: u64,
     /// Camera number, 1–3.
     pub camera: u32,
@@ -576,8 +585,9 @@ pub struct CameraFrame {
     pub width_px: u32,
     /// Image height, px ([`FRAME_SIDE_PX`]).
     pub height_px: u32,
-    /// Padding, 0.
-    pub reserved: u32,
+    /// Time spent rendering this frame ahead of its tick, ns (0: rendered
+    /// at the tick; see [`service::JOINT_STATE_AHEAD`]).
+    pub ahead_ns: u32,
     /// Ground truth, for metrics only.
     pub truth: FrameTruth,
     /// 8-bit pixel codes (see [`pixel`]), row-major, top-left first.
@@ -982,7 +992,7 @@ const _: () = assert!(core::mem::size_of::<ReplayCue>() == 40 + 8 + 8);
 const _: () = assert!(core::mem::size_of::<Trace>() == 18 * 8);
 const _: () =
     assert!(core::mem::size_of::<CycleReport>() == 40 + 144 + 2 * 64 + 8 + 24 + 24 + 16 + 8 + 8);
-const _: () = assert!(core::mem::size_of::<TrackerReport>() == 40 + 48 + 8);
+const _: () = assert!(core::mem::size_of::<TrackerReport>() == 40 + 48 + 8 + 16);
 
 #[cfg(test)]
 mod tests {
@@ -1001,7 +1011,7 @@ mod tests {
         assert_eq!(core::mem::size_of::<Trace>(), 144);
         assert_eq!(core::mem::size_of::<CycleReport>(), 400);
         assert_eq!(core::mem::size_of::<ObstacleView>(), 32_824);
-        assert_eq!(core::mem::size_of::<TrackerReport>(), 96);
+        assert_eq!(core::mem::size_of::<TrackerReport>(), 112);
     }
 
     #[test]

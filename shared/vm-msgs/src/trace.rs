@@ -110,7 +110,7 @@ impl CycleReport {
 /// The tracker's error against ground truth for one cycle, to the
 /// supervisor.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("VmTrackerReportV2")]
+#[type_name("VmTrackerReportV3")]
 #[repr(C)]
 pub struct TrackerReport {
     /// Common header; `seq` is the tick.
@@ -122,6 +122,11 @@ pub struct TrackerReport {
     pub partial: u32,
     /// Bit c set: camera c+1 was stale.
     pub stale_mask: u32,
+    /// How long each camera spent rendering its frame ahead of the tick,
+    /// ns (0: rendered at the tick, or stale).
+    pub ahead_ns: [u32; NUM_CAMERAS],
+    /// Padding, 0.
+    pub reserved: u32,
 }
 
 impl TrackerReport {

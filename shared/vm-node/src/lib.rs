@@ -39,7 +39,8 @@
 pub mod link;
 
 use vm_ipc::{
-    parse_run_id, Heartbeater, Ipc, Listen, ParentWatch, Termination, ENV_PERIOD_US, ENV_RUN_ID,
+    parse_run_id, Heartbeater, Ipc, Listen, ParentWatch, Termination, ENV_PERIOD_US,
+    ENV_RENDER_AHEAD, ENV_RUN_ID,
 };
 use vm_msgs::{RunId, Sender};
 
@@ -85,7 +86,8 @@ pub fn config_part<T>(part: Result<T, vm_config::ConfigError>) -> anyhow::Result
 }
 
 /// The group's settings of `doc`. The supervisor may override the cycle
-/// period for a run with the environment variable [`ENV_PERIOD_US`].
+/// period for a run with the environment variable [`ENV_PERIOD_US`], and
+/// whether the cameras render ahead with [`ENV_RENDER_AHEAD`].
 pub fn load_group(doc: &vm_config::Document) -> anyhow::Result<vm_config::GroupConfig> {
     let mut group = config_part(doc.group())?;
     if let Ok(v) = std::env::var(ENV_PERIOD_US) {
@@ -96,6 +98,11 @@ pub fn load_group(doc: &vm_config::Document) -> anyhow::Result<vm_config::GroupC
             return Err(BadInput(format!("{ENV_PERIOD_US}={p}: must be in [100, 100000]")).into());
         }
         group.period_us = p;
+    }
+    if let Ok(v) = std::env::var(ENV_RENDER_AHEAD) {
+        group.render_ahead = v
+            .parse()
+            .map_err(|_| BadInput(format!("{ENV_RENDER_AHEAD}={v:?}: must be true or false")))?;
     }
     Ok(group)
 }

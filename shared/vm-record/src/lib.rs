@@ -534,7 +534,10 @@ mod tests {
         check::<CycleReport>(fields!(CycleReport; header, trace, joint_rad, command_rad,
             min_clearance_m, goal_m, goal_id, rejected_commands, deadline_misses, collision,
             missed, n_joints, map, tick_late_ns, late_command_age, reserved));
-        check::<TrackerReport>(fields!(TrackerReport; header, error_px, partial, stale_mask));
+        check::<TrackerReport>(
+            fields!(TrackerReport; header, error_px, partial, stale_mask,
+            ahead_ns, reserved),
+        );
         // The nested ones, through a message that holds them.
         let (h, _) = schema::layout::offsets(&format!(
             "visuomotor_msgs/MsgHeader h\n{}{}",

@@ -163,6 +163,9 @@ pub const TRACKER_REPORT: &str = def!(
     "float64[6] error_px\n",
     "uint32 partial\n",
     "uint32 stale_mask\n",
+    "# ns each camera spent rendering its frame ahead of the tick (0: at the tick).\n",
+    "uint32[3] ahead_ns\n",
+    "uint32 reserved\n",
     sep!(),
     header!(),
 );

@@ -282,6 +282,10 @@ pub struct BenchGroupArgs {
     /// config's group.idle_poll).
     #[arg(long)]
     pub idle_poll: Option<bool>,
+    /// The cameras render the next pose while the cycle idles: true or
+    /// false (default: the config's group.render_ahead).
+    #[arg(long)]
+    pub render_ahead: Option<bool>,
     /// Also write the JSON here.
     #[arg(long, default_value = "out/bench-group.json")]
     pub out: PathBuf,

@@ -329,6 +329,7 @@ pub fn bench_group(a: BenchGroupArgs) -> anyhow::Result<()> {
         sweep_s,
         cycle_cpu,
         idle_poll,
+        render_ahead,
         out,
     } = a;
     anyhow::ensure!(
@@ -341,6 +342,7 @@ pub fn bench_group(a: BenchGroupArgs) -> anyhow::Result<()> {
         &visuomotor::group_bench::HostOptions {
             cycle_cpu,
             idle_poll,
+            render_ahead,
         },
         period_us,
         duration_s,

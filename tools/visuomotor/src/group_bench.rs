@@ -35,6 +35,10 @@ pub struct Leg {
     pub cycle_cpu: Option<u64>,
     /// Whether idle CPUs polled.
     pub idle_poll: bool,
+    /// Whether the cameras rendered ahead.
+    pub render_ahead: bool,
+    /// Frames rendered ahead and at their tick.
+    pub frames: Value,
     /// How late the servo woke for its ticks, µs percentiles.
     pub tick_late_us: Value,
     /// Runs of consecutive misses, and the longest.
@@ -71,6 +75,8 @@ pub struct HostOptions {
     pub cycle_cpu: Option<String>,
     /// `--idle-poll`.
     pub idle_poll: Option<bool>,
+    /// `--render-ahead`.
+    pub render_ahead: Option<bool>,
 }
 
 /// The `supervisor` binary next to this one (an error saying to build it
@@ -120,6 +126,9 @@ fn run_once(
     if let Some(p) = host.idle_poll {
         cmd.args(["--idle-poll", &p.to_string()]);
     }
+    if let Some(r) = host.render_ahead {
+        cmd.args(["--render-ahead", &r.to_string()]);
+    }
     let status = cmd.status()?;
     anyhow::ensure!(status.success(), "supervisor run failed: {status}");
     let r: Value = serde_json::from_str(&std::fs::read_to_string(&report)?)?;
@@ -137,6 +146,8 @@ fn run_once(
         collisions: r["collisions"].as_u64().unwrap_or(0),
         cycle_cpu: r["cycle_cpu"].as_u64(),
         idle_poll: r["idle_poll"].as_bool().unwrap_or(false),
+        render_ahead: r["render_ahead"].as_bool().unwrap_or(false),
+        frames: r["frames"].clone(),
         tick_late_us: r["tick_late_us"].clone(),
         miss_runs: r["miss_runs"].as_u64().unwrap_or(0),
         longest_miss_run: r["longest_miss_run"].as_u64().unwrap_or(0),
@@ -239,6 +250,24 @@ pub fn table(b: &GroupBench) -> String {
         "deadline misses",
         format!("{}/{}", b.group.deadline_misses, b.group.cycles),
         format!("{}/{}", b.bare.deadline_misses, b.bare.cycles)
+    );
+    let ex = |l: &Leg, k: &str| l.execution_us[k]["p50"].as_f64().unwrap_or(f64::NAN);
+    s += &format!(
+        "{:<24}{:>12.1}{:>12.1}\n",
+        "camera work p50",
+        ex(&b.group, "camera"),
+        ex(&b.bare, "camera")
+    );
+    s += &format!(
+        "frames (group)          {} rendered ahead (p50 {:.1} µs), {} at their tick{}\n",
+        b.group.frames["ahead"].as_u64().unwrap_or(0),
+        ex(&b.group, "camera_ahead"),
+        b.group.frames["at_tick"].as_u64().unwrap_or(0),
+        if b.group.render_ahead {
+            ""
+        } else {
+            " (render_ahead off)"
+        }
     );
     for l in &b.sweep {
         s += &format!(
