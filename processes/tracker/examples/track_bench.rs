@@ -32,20 +32,37 @@ fn main() {
         );
         let mut px = vec![0u8; 512 * 512];
         let mut t = tracker::MarkerTracker::new(params);
+        // The same frames from out of the cache, as the group's tracker
+        // reads them (drawn by another process, long before): without and
+        // with `prefetch` first.
+        let (mut t_cold, mut t_pf) = (t, t);
         let goal = Some(Vec3::new(0.45, 0.05, 0.15));
         let (mut times, mut errs) = (Vec::new(), Vec::new());
+        let (mut cold, mut pf) = (Vec::new(), Vec::new());
         for i in 0..2000 {
             let th = [0.3 + 2e-4 * i as f64, 0.9, 1.2, 0.6];
             let truth = r.render(&th, goal, &mut px);
             let t0 = Instant::now();
             let [ee, _tg] = t.find(&px);
             times.push(t0.elapsed().as_nanos() as f64 / 1e3);
+            vm_bench::evict(&px);
+            let t0 = Instant::now();
+            let a = t_cold.find(&px);
+            cold.push(t0.elapsed().as_nanos() as f64 / 1e3);
+            vm_bench::evict(&px);
+            let t0 = Instant::now();
+            t_pf.prefetch(&px);
+            let b = t_pf.find(&px);
+            pf.push(t0.elapsed().as_nanos() as f64 / 1e3);
+            assert_eq!(a, b, "prefetching changed a sighting");
+            assert_eq!(a, [ee, _tg], "a cold frame gave another sighting");
             if let (Some(uv), 1) = (ee.whole(), truth.end_effector_whole) {
                 let e = truth.end_effector_uv_px;
                 errs.push((uv[0] - e[0]).hypot(uv[1] - e[1]));
             }
         }
         let t = Summary::of(&mut times);
+        let (cold, pf) = (Summary::of(&mut cold), Summary::of(&mut pf));
         let mean = errs.iter().sum::<f64>() / errs.len().max(1) as f64;
         let max = errs.iter().copied().fold(0.0, f64::max);
         println!(
@@ -58,10 +75,16 @@ fn main() {
             max,
             errs.len()
         );
+        println!(
+            "          out of the cache: find p50 {:.2} µs p99 {:.2} µs; prefetch + find p50 {:.2} µs p99 {:.2} µs",
+            cold.p50, cold.p99, pf.p50, pf.p99
+        );
         rows.push(format!(
-            "{{\"camera\": {}, \"find\": {}, \"find_over_scan\": {:.3}, \"error_mean_px\": {:.5}, \"error_max_px\": {:.5}, \"frames_measured\": {}}}",
+            "{{\"camera\": {}, \"find\": {}, \"find_cold\": {}, \"prefetch_find_cold\": {}, \"find_over_scan\": {:.3}, \"error_mean_px\": {:.5}, \"error_max_px\": {:.5}, \"frames_measured\": {}}}",
             k + 1,
             t.json(),
+            cold.json(),
+            pf.json(),
             t.p50 / floors.scan_us,
             mean,
             max,

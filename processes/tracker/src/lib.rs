@@ -488,6 +488,46 @@ impl MarkerTracker {
         }
     }
 
+    /// The window marker `m`, last at `p`, is searched in: its radius (from
+    /// its last area) plus the configured margin for motion; inclusive
+    /// pixel bounds `(x0, y0, x1, y1)`.
+    fn window(&self, m: usize, p: [f64; 2]) -> (usize, usize, usize, usize) {
+        let r = self.radius[m] + self.params.search_radius_px;
+        let x0 = (p[0] - r).max(0.0) as usize;
+        let y0 = (p[1] - r).max(0.0) as usize;
+        let x1 = ((p[0] + r) as usize).min(SIDE - 1);
+        let y1 = ((p[1] + r) as usize).min(SIDE - 1);
+        (x0, y0, x1, y1)
+    }
+
+    /// Asks the CPU to bring the cache lines of the windows the next
+    /// [`Self::find`] will search into its cache, all at once. A frame comes
+    /// from another process, drawn long before, and is not in the cache when
+    /// the tracker reads it; the row-by-row scan waits on one line after
+    /// another, where these requests wait on all of them together (and on
+    /// the next frames' while this one is measured). Changes nothing but
+    /// timing (a no-op off x86-64).
+    pub fn prefetch(&self, pixels: &[u8]) {
+        #[cfg(target_arch = "x86_64")]
+        for m in 0..2 {
+            let Some(p) = self.last[m] else { continue };
+            let (x0, y0, x1, y1) = self.window(m, p);
+            for y in y0..=y1 {
+                let (a, b) = (y * SIDE + x0, y * SIDE + x1);
+                for i in (a..=b).step_by(64).chain([b]) {
+                    // SAFETY: a hint for the address of `pixels[i]`, an
+                    // index of it; prefetching never faults.
+                    unsafe {
+                        use std::arch::x86_64::*;
+                        _mm_prefetch::<_MM_HINT_T0>(pixels.as_ptr().add(i) as *const i8);
+                    }
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = pixels;
+    }
+
     /// Finds `[end effector, target]` in `pixels` (`SIDE²` codes).
     pub fn find(&mut self, pixels: &[u8]) -> [MarkerSighting; 2] {
         let mut out = [MarkerSighting::NONE; 2];
@@ -498,13 +538,7 @@ impl MarkerTracker {
                 lost[m] = true;
                 continue;
             };
-            // The window: the marker's radius (from its last area) plus the
-            // configured margin for motion.
-            let r = self.radius[m] + self.params.search_radius_px;
-            let x0 = (p[0] - r).max(0.0) as usize;
-            let y0 = (p[1] - r).max(0.0) as usize;
-            let x1 = ((p[0] + r) as usize).min(SIDE - 1);
-            let y1 = ((p[1] + r) as usize).min(SIDE - 1);
+            let (x0, y0, x1, y1) = self.window(m, p);
             let mut a = [Acc::default(); 2];
             for y in y0..=y1 {
                 scan_row(pixels, y, x0, x1, &mut a);

@@ -174,8 +174,26 @@ impl Stage for TrackerStage {
     }
 
     fn step(&mut self, node: &mut Node, _event: bool) -> anyhow::Result<()> {
+        // The first waiting frame of each camera (the cameras send on the
+        // same CPU, ahead of this process, so a cycle's three are usually
+        // all here): their windows are asked into the cache together, so
+        // the first frame's scan waits on its lines while the others'
+        // arrive. Then each camera's frames in order, as they came.
+        let mut first: [Option<_>; NUM_CAMERAS] = Default::default();
+        if !self.bare {
+            for (c, slot) in first.iter_mut().enumerate() {
+                if let Ok(Some(sample)) = self.frames[c].receive() {
+                    self.trackers[c].prefetch(&sample.payload().pixels);
+                    *slot = Some(sample);
+                }
+            }
+        }
         for (c, &from) in CAMERAS.iter().enumerate() {
-            while let Ok(Some(sample)) = self.frames[c].receive() {
+            let mut held = first[c].take();
+            while let Some(sample) = held
+                .take()
+                .or_else(|| self.frames[c].receive().ok().flatten())
+            {
                 let f = sample.payload();
                 // Only this run's camera c, checked in place: a frame is
                 // 256 KiB and is never copied.

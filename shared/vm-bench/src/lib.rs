@@ -176,3 +176,26 @@ pub fn scan_top_bits(v: &[u8]) -> u32 {
             .count() as u32
     }
 }
+
+/// Writes `v` back and drops it from every cache level (x86-64's `clflush`
+/// of each line), so the next read of it comes from memory, as a frame
+/// another process drew long before does. Elsewhere it reads through
+/// 8 MiB of other memory instead, which pushes `v` out of most caches.
+pub fn evict(v: &[u8]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        for i in (0..v.len()).step_by(64) {
+            // SAFETY: SSE2 is part of x86-64; the address is inside `v`.
+            unsafe { _mm_clflush(v.as_ptr().add(i)) };
+        }
+        // SAFETY: as above.
+        unsafe { _mm_mfence() };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        thread_local!(static OTHER: Vec<u8> = vec![1; 8 << 20]);
+        let s = OTHER.with(|o| o.iter().step_by(64).map(|&b| b as u64).sum::<u64>());
+        std::hint::black_box((s, v.len()));
+    }
+}
