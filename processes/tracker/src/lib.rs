@@ -48,8 +48,41 @@ struct Acc {
     /// A fully covered pixel touches an obstacle pixel (not only the
     /// other marker).
     obstacle_edge: bool,
-    /// The rim's sums, for the centre of a partly hidden marker.
-    rim: Rim,
+}
+
+/// A region of the frame, inclusive pixel bounds `(x0, y0, x1, y1)`.
+type Rect = (usize, usize, usize, usize);
+
+/// The whole frame.
+const WHOLE: Rect = (0, 0, SIDE - 1, SIDE - 1);
+
+/// The rim sums ([`Rim`]) of marker `m` (0 end effector, 1 target) in
+/// `rect`: its pixels of less than full coverage, in index order, as the
+/// scans that summed the rest visited them. Only a marker whose centre may
+/// come from its rim needs them (one cut by an obstacle or the other
+/// marker), so they are gathered then, by a second look at the region,
+/// instead of in floating point for every rim pixel of every frame.
+fn rim_in(pixels: &[u8], (x0, y0, x1, y1): Rect, m: usize) -> Rim {
+    let mut rim = Rim::default();
+    for y in y0..=y1 {
+        let row = &pixels[y * SIDE..(y + 1) * SIDE];
+        let mut x = x0;
+        while x <= x1 {
+            if x.is_multiple_of(8) && x + 8 <= x1 + 1 {
+                let word = u64::from_ne_bytes(row[x..x + 8].try_into().expect("8 bytes"));
+                if word & TOP_BITS == 0 {
+                    x += 8;
+                    continue;
+                }
+            }
+            let code = row[x];
+            if code >= pixel::END_EFFECTOR_BASE && kind(code) == m && code & 0x3f != 0x3f {
+                rim.add(x as u64, y as u64, code & 0x3f);
+            }
+            x += 1;
+        }
+    }
+    rim
 }
 
 /// Sums over a marker's rim pixels (coverage below full) for a circle fit.
@@ -175,9 +208,6 @@ impl Acc {
         self.xx += c * x * x;
         self.yy += c * y * y;
         self.border |= x == 0 || y == 0 || x == SIDE as u64 - 1 || y == SIDE as u64 - 1;
-        if code & 0x3f != 0x3f {
-            self.rim.add(x, y, code & 0x3f);
-        }
     }
 
     /// [`Acc::add`] and [`Acc::check_cut`] for the fully covered pixels
@@ -261,7 +291,8 @@ impl Acc {
         self.w as f64 / pixel::COVERAGE_LEVELS as f64
     }
 
-    fn sighting(&self, partial_ratio: f64) -> MarkerSighting {
+    /// The sighting of marker `m`, these sums of `rect` of `pixels`.
+    fn sighting(&self, pixels: &[u8], rect: Rect, m: usize, partial_ratio: f64) -> MarkerSighting {
         let area = self.area();
         if area < 1.0 {
             return MarkerSighting::NONE;
@@ -295,7 +326,7 @@ impl Acc {
         // and at least 15 % of the disc shows. A marker cut by the image
         // border stays partial.
         if (partial || self.edges > 0) && !self.border {
-            if let Some((c, r)) = self.rim.fit() {
+            if let Some((c, r)) = rim_in(pixels, rect, m).fit() {
                 let full = std::f64::consts::PI * r * r;
                 if area >= 0.15 * full && area <= 1.1 * full {
                     return MarkerSighting {
@@ -538,14 +569,15 @@ impl MarkerTracker {
                 lost[m] = true;
                 continue;
             };
-            let (x0, y0, x1, y1) = self.window(m, p);
+            let rect = self.window(m, p);
+            let (x0, y0, x1, y1) = rect;
             let mut a = [Acc::default(); 2];
             for y in y0..=y1 {
                 scan_row(pixels, y, x0, x1, &mut a);
             }
             let a = a[m];
             // Trust the window only if the blob does not reach its edge.
-            let s = a.sighting(f64::INFINITY);
+            let s = a.sighting(pixels, rect, m, f64::INFINITY);
             if s.seen == 0 {
                 lost[m] = true;
                 continue;
@@ -557,7 +589,7 @@ impl MarkerTracker {
                 && (c[1] - reach >= y0 as f64 || y0 == 0)
                 && (c[1] + reach <= (y1 + 1) as f64 || y1 == SIDE - 1);
             if inside {
-                out[m] = a.sighting(self.params.partial_ratio);
+                out[m] = a.sighting(pixels, rect, m, self.params.partial_ratio);
                 chosen[m] = a;
                 self.radius[m] = (a.area() / std::f64::consts::PI).sqrt();
                 self.last[m] = Some(out[m].uv_px);
@@ -577,16 +609,18 @@ impl MarkerTracker {
             // stripe per cycle, and measure in the window next cycle.
             let fresh = (0..2).any(|m| lost[m] && self.lost_for[m] < FULL_SCANS);
             let mut a = [Acc::default(); 2];
-            if fresh {
+            let rect = if fresh {
                 scan_all(pixels, &mut a);
+                WHOLE
             } else {
                 let y0 = self.stripe * STRIPE_ROWS;
                 scan_block(pixels, y0 * SIDE, STRIPE_ROWS * SIDE, &mut a);
                 self.stripe = (self.stripe + 1) % (SIDE / STRIPE_ROWS);
-            }
+                (0, y0, SIDE - 1, y0 + STRIPE_ROWS - 1)
+            };
             for m in 0..2 {
                 if lost[m] {
-                    let s = a[m].sighting(self.params.partial_ratio);
+                    let s = a[m].sighting(pixels, rect, m, self.params.partial_ratio);
                     self.last[m] = s.any();
                     self.radius[m] = if s.seen == 1 {
                         (a[m].area() / std::f64::consts::PI).sqrt()
@@ -614,7 +648,7 @@ impl MarkerTracker {
     pub fn find_full(&mut self, pixels: &[u8]) -> [MarkerSighting; 2] {
         let mut a = [Acc::default(); 2];
         scan_all(pixels, &mut a);
-        let mut out = [0, 1].map(|m| a[m].sighting(self.params.partial_ratio));
+        let mut out = [0, 1].map(|m| a[m].sighting(pixels, WHOLE, m, self.params.partial_ratio));
         for (last, s) in self.last.iter_mut().zip(&out) {
             *last = s.any();
         }
@@ -780,27 +814,49 @@ mod run_tests {
     use super::*;
     use vm_world::{Arm, Camera, Scene, Vec3};
 
-    /// [`scan_row`] as it was before runs: every marker pixel on its own.
-    fn scan_row_per_pixel(pixels: &[u8], y: usize, x0: usize, x1: usize, acc: &mut [Acc; 2]) {
+    /// [`scan_row`] as it was before runs: every marker pixel on its own,
+    /// with the rim summed as it goes (as before [`rim_in`]).
+    fn scan_row_per_pixel(
+        pixels: &[u8],
+        y: usize,
+        x0: usize,
+        x1: usize,
+        acc: &mut [Acc; 2],
+        rims: &mut [Rim; 2],
+    ) {
         for x in x0..=x1 {
             let code = pixels[y * SIDE + x];
             if code >= pixel::END_EFFECTOR_BASE {
                 let a = &mut acc[kind(code)];
                 a.add(x, y, code);
                 a.check_cut(pixels, y * SIDE + x, code);
+                if code & 0x3f != 0x3f {
+                    rims[kind(code)].add(x as u64, y as u64, code & 0x3f);
+                }
             }
         }
     }
 
     /// [`scan_block`] as it was: every pixel of the block in turn.
-    fn scan_all_per_pixel(pixels: &[u8], acc: &mut [Acc; 2]) {
+    fn scan_all_per_pixel(pixels: &[u8], acc: &mut [Acc; 2], rims: &mut [Rim; 2]) {
         for (i, &code) in pixels.iter().enumerate() {
             if code >= pixel::END_EFFECTOR_BASE {
                 let a = &mut acc[kind(code)];
                 a.add(i % SIDE, i / SIDE, code);
                 a.check_cut(pixels, i, code);
+                if code & 0x3f != 0x3f {
+                    rims[kind(code)].add((i % SIDE) as u64, (i / SIDE) as u64, code & 0x3f);
+                }
             }
         }
+    }
+
+    fn same_rim(a: &Rim, b: &Rim) -> bool {
+        a.origin == b.origin
+            && a.n.to_bits() == b.n.to_bits()
+            && a.zz.map(f64::to_bits) == b.zz.map(f64::to_bits)
+            && a.zt.map(f64::to_bits) == b.zt.map(f64::to_bits)
+            && a.tt.to_bits() == b.tt.to_bits()
     }
 
     fn same(a: &Acc, b: &Acc) -> bool {
@@ -823,11 +879,6 @@ mod run_tests {
             b.edges,
             b.obstacle_edge,
         ) && a.edge[..a.edges] == b.edge[..b.edges]
-            && a.rim.origin == b.rim.origin
-            && a.rim.n.to_bits() == b.rim.n.to_bits()
-            && a.rim.zz.map(f64::to_bits) == b.rim.zz.map(f64::to_bits)
-            && a.rim.zt.map(f64::to_bits) == b.rim.zt.map(f64::to_bits)
-            && a.rim.tt.to_bits() == b.rim.tt.to_bits()
     }
 
     /// Windows of rendered frames (markers whole, cut by obstacles, by each
@@ -843,7 +894,7 @@ mod run_tests {
             s ^= s << 17;
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
-        let (mut windows, mut cut, mut edged) = (0, 0, 0);
+        let (mut windows, mut cut, mut edged, mut rimmed) = (0, 0, 0, 0);
         for cell in ["default.toml", "cells/two-obstacles.toml"] {
             let cfg = vm_sim::Config::load(format!("{root}{cell}")).expect("config");
             let arm = Arm::new(cfg.arm.clone());
@@ -874,14 +925,16 @@ mod run_tests {
                     let truth = r.render(&th, Some(goal), &mut px);
                     // The whole frame, as a lost marker is searched for.
                     let (mut a, mut b) = ([Acc::default(); 2], [Acc::default(); 2]);
+                    let mut rims = [Rim::default(); 2];
                     scan_all(&px, &mut a);
-                    scan_all_per_pixel(&px, &mut b);
+                    scan_all_per_pixel(&px, &mut b, &mut rims);
                     for m in 0..2 {
                         assert!(
-                            same(&a[m], &b[m]),
+                            same(&a[m], &b[m]) && same_rim(&rim_in(&px, WHOLE, m), &rims[m]),
                             "{cell} camera {}: whole-frame sums of marker {m} differ",
                             k + 1
                         );
+                        rimmed += (rims[m].n > 0.0) as usize;
                     }
                     for c in [truth.end_effector_uv_px, truth.target_uv_px] {
                         if !c[0].is_finite() {
@@ -892,13 +945,15 @@ mod run_tests {
                         let x1 = ((c[0] + 30.0).max(0.0) as usize).min(SIDE - 1);
                         let y1 = ((c[1] + 30.0).max(0.0) as usize).min(SIDE - 1);
                         let (mut a, mut b) = ([Acc::default(); 2], [Acc::default(); 2]);
+                        let mut rims = [Rim::default(); 2];
                         for y in y0..=y1 {
                             scan_row(&px, y, x0, x1, &mut a);
-                            scan_row_per_pixel(&px, y, x0, x1, &mut b);
+                            scan_row_per_pixel(&px, y, x0, x1, &mut b, &mut rims);
                         }
                         for m in 0..2 {
+                            let rim = rim_in(&px, (x0, y0, x1, y1), m);
                             assert!(
-                                same(&a[m], &b[m]),
+                                same(&a[m], &b[m]) && same_rim(&rim, &rims[m]),
                                 "{cell} camera {}: marker {m} sums differ",
                                 k + 1
                             );
@@ -911,8 +966,8 @@ mod run_tests {
             }
         }
         assert!(
-            windows > 500 && cut > 5 && edged > 20,
-            "{windows} windows, {cut} at the border, {edged} with hidden edges"
+            windows > 500 && cut > 5 && edged > 20 && rimmed > 500,
+            "{windows} windows, {cut} at the border, {edged} with hidden edges, {rimmed} rims"
         );
     }
 }
