@@ -972,7 +972,7 @@ fn every_reader_drops_random_and_malformed_messages_without_a_panic() {
     use vm_msgs::{service, JointState, RunId, Sender};
     let maps = crate::shared_map_file();
     let run = Isolated::new("fuzz");
-    let sup = start_idle(&run, &maps, "4");
+    let sup = start_idle(&run, &maps, "6");
     let ipc = vm_ipc::Ipc::with_config("fuzzer", &run.ipc_config()).unwrap();
     let states = ipc.subscriber::<JointState>(service::JOINT_STATE).unwrap();
     let first = first_state(&states);
@@ -1047,7 +1047,34 @@ fn every_reader_drops_random_and_malformed_messages_without_a_panic() {
         rounds += 1;
         std::thread::sleep(Duration::from_millis(2));
     }
-    drop((p, frames, wakes, states, ipc));
+    drop((p, frames, wakes));
+    // And the cycle goes on: the stages that order cycles by stamp (the
+    // cameras, the tracker, the controller) were not held by a forged one
+    // (a random stamp is far ahead of the clock). Every camera's frame
+    // reaches the tracker and the controller answers.
+    let observations = ipc
+        .subscriber::<vm_msgs::Observation>(service::OBSERVATION)
+        .unwrap();
+    let commands = ipc
+        .subscriber::<vm_msgs::JointCommand>(service::JOINT_COMMAND)
+        .unwrap();
+    let (mut fresh, mut answered) = (0, 0);
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_millis(1500) && (fresh < 100 || answered < 100) {
+        while let Ok(Some(o)) = observations.receive() {
+            let ok = o.header.check_origin(run_id, Sender::Tracker).is_ok();
+            fresh += (ok && o.stale == [0; 3]) as u32;
+        }
+        while let Ok(Some(c)) = commands.receive() {
+            answered += c.header.check_origin(run_id, Sender::Controller).is_ok() as u32;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(
+        fresh >= 100 && answered >= 100,
+        "after the fuzz: {fresh} observations with every camera's frame, {answered} commands"
+    );
+    drop((observations, commands, states, ipc));
     let r = run.report_of(sup);
     assert!(rounds > 30, "only {rounds} rounds");
     eprintln!("fuzz: {rounds} rounds; dropped {}", r["dropped_messages"]);

@@ -156,7 +156,12 @@ impl CameraStage {
     fn tick(&mut self, node: &mut Node, js: JointState) {
         let t_in = now_ns();
         let hb = &mut node.hb;
-        if js.validate().is_err() || js.n_joints as usize != self.n {
+        // A state stamped ahead of this host's clock (forged or corrupt)
+        // would make every real one after it look old.
+        if js.validate().is_err()
+            || js.n_joints as usize != self.n
+            || vm_ipc::from_the_future(js.header.stamp_ns, t_in)
+        {
             hb.dropped.invalid();
             return;
         }
@@ -199,7 +204,10 @@ impl CameraStage {
 
     /// The next tick's state: renders it now, to send at the tick.
     fn render_ahead(&mut self, node: &mut Node, a: JointState) {
-        if a.validate().is_err() || a.n_joints as usize != self.n {
+        if a.validate().is_err()
+            || a.n_joints as usize != self.n
+            || vm_ipc::from_the_future(a.header.stamp_ns, now_ns())
+        {
             node.hb.dropped.invalid();
             return;
         }

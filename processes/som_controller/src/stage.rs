@@ -263,7 +263,15 @@ struct CycleIo {
     n: usize,
     seq: u64,
     last_stamp: u64,
+    /// Observations in a row older than `last_stamp`.
+    older_in_a_row: u32,
 }
+
+/// Observations in a row older than the newest taken after which that one
+/// is taken to have been forged or corrupt (its stamp, from the cell's
+/// clock, cannot be checked against this host's when the controller runs
+/// on another) and the controller follows the cycles again: 50 ms at 1 kHz.
+const RESYNC_AFTER_OLDER: u32 = 50;
 
 impl CycleIo {
     fn open(node: &Node, n: usize) -> anyhow::Result<Self> {
@@ -279,6 +287,7 @@ impl CycleIo {
             n,
             seq: 0,
             last_stamp: 0,
+            older_in_a_row: 0,
         })
     }
 
@@ -304,8 +313,15 @@ impl CycleIo {
             return None;
         }
         if obs.trace.state_sent_ns <= self.last_stamp {
-            return None;
+            self.older_in_a_row += 1;
+            if self.older_in_a_row < RESYNC_AFTER_OLDER {
+                return None;
+            }
+            // The newest stamp was not a real cycle's: counted as the
+            // malformed message it was.
+            dropped.invalid();
         }
+        self.older_in_a_row = 0;
         self.seq = obs.header.seq;
         self.last_stamp = obs.trace.state_sent_ns;
         let js = self.joint_state.filter(|js| js.n_joints as usize == self.n);

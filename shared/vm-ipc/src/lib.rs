@@ -41,7 +41,9 @@ pub use run::{
     alive_nodes, cleanup_dead_nodes, draw_run_id, parse_run_id, remove_global_segment,
     remove_run_files, shm_files, ENV_PERIOD_US, ENV_RENDER_AHEAD, ENV_RUN_ID,
 };
-pub use wait::{now_ns, sleep_until_ns, wait_event, wait_event_until};
+pub use wait::{
+    from_the_future, now_ns, sleep_until_ns, wait_event, wait_event_until, FUTURE_SLACK_NS,
+};
 
 #[cfg(test)]
 mod tests {

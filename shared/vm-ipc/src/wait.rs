@@ -88,6 +88,20 @@ pub fn now_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// How far ahead of this host's clock a stamp made on this host may read
+/// and still be taken: none can, as it was made before it was read; the
+/// slack only bounds what a forged one can do (100 ms of cycles ignored).
+pub const FUTURE_SLACK_NS: u64 = 100_000_000;
+
+/// Whether `stamp_ns`, a [`now_ns`] stamp made on this host, lies ahead of
+/// `now` by more than [`FUTURE_SLACK_NS`]: a corrupt or forged message. A
+/// stage that orders its cycles by stamp drops it, else every real cycle
+/// after it would look old.
+#[inline]
+pub fn from_the_future(stamp_ns: u64, now: u64) -> bool {
+    stamp_ns > now.saturating_add(FUTURE_SLACK_NS)
+}
+
 /// Sleeps until `CLOCK_MONOTONIC` reads `deadline_ns` (an absolute deadline,
 /// so lateness does not accumulate); returns at once if it has passed.
 pub fn sleep_until_ns(deadline_ns: u64) {
