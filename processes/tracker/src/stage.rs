@@ -115,8 +115,9 @@ impl TrackerStage {
         self.published_stamp = k.stamp;
     }
 
-    /// Takes camera `c`'s frame `f` into the cycle it belongs to.
-    fn take(&mut self, node: &mut Node, c: usize, f: &CameraFrame) {
+    /// Takes camera `c`'s frame `f`, received at `t_in`, into the cycle it
+    /// belongs to.
+    fn take(&mut self, node: &mut Node, c: usize, f: &CameraFrame, t_in: u64) {
         // Cycles are told apart by the JointState's send stamp, which keeps
         // increasing when a restarted servo counts from 0 again.
         let stamp = f.state_sent_ns;
@@ -145,7 +146,10 @@ impl TrackerStage {
         k.obs.trace.camera_sent_ns[c] = f.header.stamp_ns;
         k.obs.trace.camera_exec_ns[c] = f.exec_ns;
         k.report.ahead_ns[c] = f.ahead_ns;
-        k.obs.trace.tracker_in_ns = t0;
+        // When the frame was received, not when its turn came after the
+        // others': the hop from the camera is the wake-up's, and the
+        // tracker's work on all three is `tracker_exec_ns`.
+        k.obs.trace.tracker_in_ns = t_in;
         if !bare {
             let [ee, tg] = self.trackers[c].find(&f.pixels);
             k.obs.end_effector[c] = ee;
@@ -180,19 +184,20 @@ impl Stage for TrackerStage {
         // the first frame's scan waits on its lines while the others'
         // arrive. Then each camera's frames in order, as they came.
         let mut first: [Option<_>; NUM_CAMERAS] = Default::default();
-        if !self.bare {
-            for (c, slot) in first.iter_mut().enumerate() {
-                if let Ok(Some(sample)) = self.frames[c].receive() {
+        for (c, slot) in first.iter_mut().enumerate() {
+            if let Ok(Some(sample)) = self.frames[c].receive() {
+                if !self.bare {
                     self.trackers[c].prefetch(&sample.payload().pixels);
-                    *slot = Some(sample);
                 }
+                *slot = Some(sample);
             }
         }
+        let t_first = now_ns();
         for (c, &from) in CAMERAS.iter().enumerate() {
-            let mut held = first[c].take();
-            while let Some(sample) = held
+            let mut held = first[c].take().map(|s| (s, t_first));
+            while let Some((sample, t_in)) = held
                 .take()
-                .or_else(|| self.frames[c].receive().ok().flatten())
+                .or_else(|| Some((self.frames[c].receive().ok().flatten()?, now_ns())))
             {
                 let f = sample.payload();
                 // Only this run's camera c, checked in place: a frame is
@@ -201,11 +206,17 @@ impl Stage for TrackerStage {
                     node.hb.dropped.foreign(why);
                     continue;
                 }
-                if f.validate().is_err() || f.camera as usize != c + 1 {
+                // Cycles are ordered by the state's stamp: one ahead of
+                // this host's clock (forged or corrupt) would make every
+                // real frame after it look old.
+                if f.validate().is_err()
+                    || f.camera as usize != c + 1
+                    || vm_ipc::from_the_future(f.state_sent_ns, now_ns())
+                {
                     node.hb.dropped.invalid();
                     continue;
                 }
-                self.take(node, c, f);
+                self.take(node, c, f, t_in);
             }
         }
         let ready = match &self.cur {
