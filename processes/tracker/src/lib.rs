@@ -62,6 +62,9 @@ const WHOLE: Rect = (0, 0, SIDE - 1, SIDE - 1);
 /// come from its rim needs them (one cut by an obstacle or the other
 /// marker), so they are gathered then, by a second look at the region,
 /// instead of in floating point for every rim pixel of every frame.
+///
+/// Its loop is [`scan_row`]'s: one loop for both, taking a closure per
+/// marker pixel, made `find` 15–25 % slower in `track_bench`.
 fn rim_in(pixels: &[u8], (x0, y0, x1, y1): Rect, m: usize) -> Rim {
     let mut rim = Rim::default();
     for y in y0..=y1 {
