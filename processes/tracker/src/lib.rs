@@ -613,11 +613,11 @@ impl MarkerTracker {
             let fresh = (0..2).any(|m| lost[m] && self.lost_for[m] < FULL_SCANS);
             let mut a = [Acc::default(); 2];
             let rect = if fresh {
-                scan_all(pixels, &mut a);
+                scan_all(pixels, &mut a, lost);
                 WHOLE
             } else {
                 let y0 = self.stripe * STRIPE_ROWS;
-                scan_block(pixels, y0 * SIDE, STRIPE_ROWS * SIDE, &mut a);
+                scan_block(pixels, y0 * SIDE, STRIPE_ROWS * SIDE, &mut a, lost);
                 self.stripe = (self.stripe + 1) % (SIDE / STRIPE_ROWS);
                 (0, y0, SIDE - 1, y0 + STRIPE_ROWS - 1)
             };
@@ -650,7 +650,7 @@ impl MarkerTracker {
     /// Finds the markers with a full scan, for a first frame or tests.
     pub fn find_full(&mut self, pixels: &[u8]) -> [MarkerSighting; 2] {
         let mut a = [Acc::default(); 2];
-        scan_all(pixels, &mut a);
+        scan_all(pixels, &mut a, [true; 2]);
         let mut out = [0, 1].map(|m| a[m].sighting(pixels, WHOLE, m, self.params.partial_ratio));
         for (last, s) in self.last.iter_mut().zip(&out) {
             *last = s.any();
@@ -702,7 +702,11 @@ fn unhide_target(out: &mut [MarkerSighting; 2], acc: &[Acc; 2]) {
 /// Accumulates every marker pixel of a run of whole rows starting at pixel
 /// index `start`, 64 pixels at a time: SSE2 finds the marker bytes (top bit
 /// set) of each block, and only those are visited, in index order.
-fn scan_block(pixels: &[u8], start: usize, len: usize, acc: &mut [Acc; 2]) {
+///
+/// Only the markers `want` names are summed (the other's sums stay empty):
+/// a stripe searched for a lost target may hold the followed end effector,
+/// whose pixels would each cost four neighbour loads for nothing.
+fn scan_block(pixels: &[u8], start: usize, len: usize, acc: &mut [Acc; 2], want: [bool; 2]) {
     let block = &pixels[start..start + len];
     let mut chunks = block.chunks_exact(64);
     for (w, chunk) in (&mut chunks).enumerate() {
@@ -712,6 +716,9 @@ fn scan_block(pixels: &[u8], start: usize, len: usize, acc: &mut [Acc; 2]) {
             m &= m - 1;
             let i = start + w * 64 + b;
             let code = pixels[i];
+            if !want[kind(code)] {
+                continue;
+            }
             let a = &mut acc[kind(code)];
             a.add(i % SIDE, i / SIDE, code);
             a.check_cut(pixels, i, code);
@@ -746,8 +753,8 @@ fn top_bits64(chunk: &[u8; 64]) -> u64 {
 }
 
 /// Accumulates every marker pixel of the frame.
-fn scan_all(pixels: &[u8], acc: &mut [Acc; 2]) {
-    scan_block(pixels, 0, SIDE * SIDE, acc);
+fn scan_all(pixels: &[u8], acc: &mut [Acc; 2], want: [bool; 2]) {
+    scan_block(pixels, 0, SIDE * SIDE, acc, want);
 }
 
 /// The process's cycle: its ports, its step and its wake-up, driven by
@@ -929,12 +936,21 @@ mod run_tests {
                     // The whole frame, as a lost marker is searched for.
                     let (mut a, mut b) = ([Acc::default(); 2], [Acc::default(); 2]);
                     let mut rims = [Rim::default(); 2];
-                    scan_all(&px, &mut a);
+                    scan_all(&px, &mut a, [true; 2]);
                     scan_all_per_pixel(&px, &mut b, &mut rims);
                     for m in 0..2 {
                         assert!(
                             same(&a[m], &b[m]) && same_rim(&rim_in(&px, WHOLE, m), &rims[m]),
                             "{cell} camera {}: whole-frame sums of marker {m} differ",
+                            k + 1
+                        );
+                        // One marker alone, as for a lost one: its sums the
+                        // same, the other's untouched.
+                        let mut one = [Acc::default(); 2];
+                        scan_all(&px, &mut one, [m == 0, m == 1]);
+                        assert!(
+                            same(&one[m], &b[m]) && same(&one[1 - m], &Acc::default()),
+                            "{cell} camera {}: marker {m} alone sums otherwise",
                             k + 1
                         );
                         rimmed += (rims[m].n > 0.0) as usize;
