@@ -73,9 +73,10 @@ fn a_recorded_run_reads_back_replays_bit_for_bit_and_a_changed_command_is_caught
     let run = Isolated::new("rec");
     std::fs::create_dir_all(&run.root).unwrap();
     let file = run.root.join("run.mcap");
-    // Every frame, at 100 Hz: the recorder keeps up (a PNG per frame),
-    // even a debug build beside another group test (at 250 Hz one lost
-    // 13 % of the frames there).
+    // Every frame, at 50 Hz: the recorder keeps up (a PNG per frame),
+    // even a debug build beside other group tests and a busy loop on every
+    // core (at 250 Hz one lost 13 % of the frames beside another test; at
+    // 100 Hz, with the busy loops, 3 of 1,129).
     let (code, out, err, r) = run.supervisor(
         &[
             "--scenario",
@@ -87,7 +88,7 @@ fn a_recorded_run_reads_back_replays_bit_for_bit_and_a_changed_command_is_caught
             "--frame-every",
             "1",
             "--period-us",
-            "10000",
+            "20000",
         ],
         Duration::from_secs(120),
     );
