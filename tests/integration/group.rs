@@ -417,12 +417,24 @@ fn the_two_map_scenario_through_the_group_reaches_the_goal_without_collision() {
     // late, a new goal), the first, and those whose command left less
     // than render_ahead_min_left of the period: on an idle machine 99 % of
     // them, on one with a busy loop on every core as few as a fifth
-    // (1,221 ahead and 4,678 at the tick in one soak run). Some are.
+    // (1,221 ahead and 4,678 at the tick in one soak run), and on a host
+    // so slow that the commands come after 0.4 of the period (an e2e p50
+    // of 500-700 us at 1 kHz, seen once) none. Where most came in time,
+    // some are.
     let (ahead, at_tick) = (
         r["frames"]["ahead"].as_u64().unwrap(),
         r["frames"]["at_tick"].as_u64().unwrap(),
     );
-    assert!(ahead > 100, "frames: {ahead} ahead, {at_tick} at the tick");
+    let e2e_p50 = r["e2e_latency_us"]["p50"].as_f64().unwrap();
+    let period = r["period_us"].as_f64().unwrap();
+    if e2e_p50 < 0.3 * period {
+        assert!(
+            ahead > 100,
+            "frames: {ahead} ahead, {at_tick} at the tick, e2e p50 {e2e_p50} us"
+        );
+    } else {
+        eprintln!("e2e p50 {e2e_p50} us: {ahead} frames ahead, {at_tick} at the tick");
+    }
     run.assert_clean();
 }
 
