@@ -155,14 +155,7 @@ impl CameraStage {
     /// state, else renders it now.
     fn tick(&mut self, node: &mut Node, js: JointState) {
         let t_in = now_ns();
-        let hb = &mut node.hb;
-        // A state stamped ahead of this host's clock (forged or corrupt)
-        // would make every real one after it look old.
-        if js.validate().is_err()
-            || js.n_joints as usize != self.n
-            || vm_ipc::from_the_future(js.header.stamp_ns, t_in)
-        {
-            hb.dropped.invalid();
+        if !self.usable(node, &js, t_in) {
             return;
         }
         if js.header.stamp_ns <= self.last_stamp {
@@ -202,13 +195,23 @@ impl CameraStage {
         hb.beat(js.header.seq, t_out - t_in + ahead_ns);
     }
 
+    /// Whether state `js`, received at `now`, is one to draw: valid, for
+    /// this arm, and not stamped ahead of this host's clock (forged or
+    /// corrupt, it would make every real state after it look old). Counts
+    /// it dropped otherwise.
+    fn usable(&self, node: &mut Node, js: &JointState, now: u64) -> bool {
+        let ok = js.validate().is_ok()
+            && js.n_joints as usize == self.n
+            && !vm_ipc::from_the_future(js.header.stamp_ns, now);
+        if !ok {
+            node.hb.dropped.invalid();
+        }
+        ok
+    }
+
     /// The next tick's state: renders it now, to send at the tick.
     fn render_ahead(&mut self, node: &mut Node, a: JointState) {
-        if a.validate().is_err()
-            || a.n_joints as usize != self.n
-            || vm_ipc::from_the_future(a.header.stamp_ns, now_ns())
-        {
-            node.hb.dropped.invalid();
+        if !self.usable(node, &a, now_ns()) {
             return;
         }
         // Computed after the last tick this camera sent (else it is for a

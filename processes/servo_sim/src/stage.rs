@@ -203,8 +203,8 @@ impl ServoStage {
                     let c = self.last_cmd.expect("just set").0;
                     let next = self.hw.tick(Some(&c), true, seq + 1);
                     self.precomputed = Some(next);
-                    self.pre_ns = now_ns() - t;
                     let now = now_ns();
+                    self.pre_ns = now - t;
                     let left = self.deadline.saturating_sub(now);
                     if let Some((ahead, _)) = self.ahead.as_ref().filter(|a| left >= a.1) {
                         // What the tick will publish, unless a new goal
