@@ -56,7 +56,12 @@ fn check(name: &str, max_mean_px: f64) {
     // most one missed in the short run (bench-cells: all, on every cell).
     assert!(g.a_map_sees_reached + 1 >= g.a_map_sees, "{show}");
     assert!(g.attempted >= 2 && g.reached >= 1, "{show}");
-    assert!(g.deadline_miss_rate <= 0.05, "{show}");
+    // Timing is the benchmarks' to measure; here only a loop that keeps
+    // its period at all (a stage slower than the period misses every
+    // cycle). A debug build alone on this 2-vCPU VM missed 0.1-12 % of
+    // the deadlines of the default cell in 8 s runs, and CI's machine
+    // 5.1-6.1 % on three of these cells, so 5 % was a coin toss.
+    assert!(g.deadline_miss_rate <= 0.25, "{show}");
     run.assert_clean();
 }
 

@@ -34,7 +34,18 @@ fn one_map_with(tag: &str, faults: &[&str]) -> (i32, String, serde_json::Value, 
 fn assert_recovered(r: &serde_json::Value, process: &str) -> f64 {
     assert_eq!(r["ended"], "goal reached", "{}", context(r));
     assert_eq!(r["collisions"], 0, "{r}");
-    assert!(r["final_error_px"].as_f64().unwrap() <= 0.01, "{r}");
+    // The controller stops correcting within 0.5 px as the tracker
+    // measures it, and the tracker is off by up to 0.016 px (the README):
+    // a fault that hands the goal from map to map ends in cameras whose
+    // tracker errors differ. 0.0014-0.0036 px in 34 runs killed at 0-2.5 s
+    // into the motion on this VM; CI's machine once ended above 0.01 px.
+    let err_px = r["final_error_px"].as_f64().unwrap();
+    assert!(
+        err_px <= 0.05,
+        "final error {err_px} px, maps {}, faults {}: {r}",
+        r["maps_used"],
+        r["faults"]
+    );
     assert_eq!(
         r["restarts"][process].as_u64().unwrap(),
         1,

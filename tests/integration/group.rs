@@ -290,28 +290,25 @@ fn the_group_starts_runs_and_stops_leaving_nothing_behind() {
     );
     assert_eq!(r["collisions"], 0);
     assert_no_restarts(&r);
-    // Every cycle closed: each one's command counted, late or not.
+    // Cycles whose command came in time (a missed cycle has none), and
+    // the misses. Timing is the benchmarks' to measure; here only a loop
+    // that keeps its period at all (a stage slower than the period misses
+    // every cycle). The README gives 0.15-0.23 % misses at 1 kHz in
+    // release on an idle machine. A debug build beside a second group on
+    // two loaded cores misses more: up to 12 % were measured alone on
+    // this 2-vCPU VM on a noisy day, 6.6-9.9 % without SCHED_FIFO beside a
+    // CPU hog on each core, and a 90 % share failed here once in seven
+    // soak runs. So 75 % and 25 %, with or without SCHED_FIFO.
     let e2e = &r["e2e_latency_us"];
-    // Cycles whose hops were all in time: 90 % under SCHED_FIFO, half
-    // without (90.0 % was seen as a normal user beside the other tests).
-    let share = if realtime(&r) { 9 } else { 5 };
+    let share = 75;
     assert!(
-        e2e["count"].as_u64().unwrap() >= cycles * share / 10,
-        "{e2e}"
+        e2e["count"].as_u64().unwrap() >= cycles * share / 100,
+        "{e2e}: {}",
+        context(&r)
     );
-    // The README gives 0.15-0.23 % misses at 1 kHz in release on an idle
-    // machine. A debug build beside a second group on two loaded cores
-    // misses more; 5 % still tells a loop that keeps its period from one
-    // that does not (a stage slower than the period misses every cycle).
-    // Without SCHED_FIFO (not root) the members compete with the load:
-    // 6.6-9.9 % were measured beside a CPU hog on each core, so 25 % there.
     let misses = r["deadline_miss_rate"].as_f64().unwrap();
-    let bound = match r["realtime_priority"].as_u64() {
-        Some(0) => 0.25,
-        _ => 0.05,
-    };
     assert!(
-        misses <= bound,
+        misses <= 0.25,
         "{:.2} % misses: {}",
         100.0 * misses,
         context(&r)
@@ -324,7 +321,7 @@ fn the_group_starts_runs_and_stops_leaving_nothing_behind() {
     ] {
         let h = &r["hops"][hop];
         assert!(
-            h["count"].as_u64().unwrap() >= cycles * share / 10,
+            h["count"].as_u64().unwrap() >= cycles * share / 100,
             "{hop}: {h}"
         );
     }
