@@ -3,7 +3,7 @@
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
-use vm_msgs::{CycleReport, Dropped, TrackerReport, MAX_JOINTS, NUM_CAMERAS};
+use vm_msgs::{ControllerStatus, CycleReport, Dropped, TrackerReport, MAX_JOINTS, NUM_CAMERAS};
 
 /// The end effector's path for the figures: the joint angles every
 /// `stride` cycles, at most [`Trail::CAP`] of them. When full, every other
@@ -295,6 +295,9 @@ pub struct Metrics {
     pub late_commands: u64,
     /// The oldest late command it acted on, ticks.
     pub late_command_age_max: u32,
+    /// Commands the controller computed from the joint state of a tick
+    /// other than the one its frames show.
+    pub states_of_other_ticks: u64,
     /// Tracker error against ground truth, whole markers, px.
     pub tracker_error_sum: f64,
     /// Number of error samples.
@@ -483,6 +486,13 @@ impl Metrics {
         self.exec_controller.value(t.controller_exec_ns);
         self.window.exec[2].value(t.tracker_exec_ns);
         self.window.exec[3].value(t.controller_exec_ns);
+    }
+
+    /// Takes one controller status.
+    pub fn status(&mut self, s: &ControllerStatus) {
+        if s.joint_state_seq != 0 && s.joint_state_seq != s.header.seq {
+            self.states_of_other_ticks += 1;
+        }
     }
 
     /// Takes one tracker report.

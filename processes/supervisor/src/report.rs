@@ -82,6 +82,10 @@ pub struct RunReport {
     pub late_commands: u64,
     /// The oldest such command, ticks (never more than the age allows).
     pub late_command_age_max_ticks: u32,
+    /// Commands the controller computed from the joint state of a tick
+    /// other than the one its observation's frames show: it keeps the last
+    /// few states to pair them, so only where that tick's state never came.
+    pub states_of_other_ticks: u64,
     /// Wall time of the run (after start-up), s.
     pub wall_s: f64,
     /// Why the run ended (`failed` when the group was stopped by a
@@ -318,6 +322,7 @@ pub fn build(o: Outcome, m: &Metrics, goals: &GoalDriver) -> RunReport {
         rejected_commands: m.rejected_commands,
         late_commands: m.late_commands,
         late_command_age_max_ticks: m.late_command_age_max,
+        states_of_other_ticks: m.states_of_other_ticks,
         wall_s: o.wall_s,
         ended: o.ended,
         failure: o.failure,

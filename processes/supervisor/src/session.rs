@@ -378,7 +378,10 @@ impl Inbox {
         }
         while let Ok(Some(s)) = self.statuses.receive() {
             match s.header.check_origin(self.run, Sender::Controller) {
-                Ok(()) if s.validate().is_ok() => self.status = *s,
+                Ok(()) if s.validate().is_ok() => {
+                    self.status = *s;
+                    metrics.status(&s);
+                }
                 Ok(()) => self.own.invalid(),
                 Err(why) => self.own.foreign(why),
             }

@@ -28,7 +28,7 @@ mod wait;
 
 pub use heartbeat::Heartbeater;
 pub use ports::{
-    camera_event, env_config, latest_from, load_config_file, qos_of, run_config, send,
+    camera_event, each_from, env_config, latest_from, load_config_file, qos_of, run_config, send,
     write_config_file, IceoryxConfig, Ipc, IpcError, Listen, Notify, Pub, Qos, SharedIpc, Sub,
     DEFAULT_PREFIX, ENV_IOX2_CONFIG, ENV_PREFIX, ENV_ROOT,
 };

@@ -234,14 +234,16 @@ impl<S: iceoryx2::service::Service> Ipc<S> {
         self.subscriber_holding(name, qos_of(name).deep)
     }
 
-    fn subscriber_holding<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
+    /// A subscriber on service `name` that holds `buffer` samples (at
+    /// most the service's largest, [`Qos::deep`]).
+    pub fn subscriber_holding<T: Copy + core::fmt::Debug + ZeroCopySend + 'static>(
         &self,
         name: &str,
         buffer: usize,
     ) -> Result<Sub<T, S>, IpcError> {
         self.pubsub::<T>(name)?
             .subscriber_builder()
-            .buffer_size(buffer)
+            .buffer_size(buffer.clamp(1, qos_of(name).deep))
             .create()
             .map_err(ice(name))
     }
@@ -295,13 +297,26 @@ pub fn latest_from<T: Message>(
     dropped: &mut Dropped,
 ) -> Option<T> {
     let mut last = None;
+    each_from(sub, run, from, dropped, |v, _| last = Some(v));
+    last
+}
+
+/// Every sample waiting, oldest first, handed to `each` (with `dropped`,
+/// to count one it refuses) if it is from `from` of run `run`; the others
+/// are dropped and counted in `dropped`.
+pub fn each_from<T: Message>(
+    sub: &Sub<T>,
+    run: RunId,
+    from: Sender,
+    dropped: &mut Dropped,
+    mut each: impl FnMut(T, &mut Dropped),
+) {
     while let Ok(Some(s)) = sub.receive() {
         match s.payload().header().check_origin(run, from) {
-            Ok(()) => last = Some(*s.payload()),
+            Ok(()) => each(*s.payload(), dropped),
             Err(why) => dropped.foreign(why),
         }
     }
-    last
 }
 
 /// Publishes one value (a copy into a loaned sample).
