@@ -60,6 +60,19 @@ fn a_split_group_reaches_the_goal_and_reports_both_hosts() {
     assert_eq!(r["ended"], "goal reached", "{}", context(&r));
     assert_eq!(r["collisions"], 0, "{r}");
     assert!(r["final_error_px"].as_f64().unwrap() <= 0.01, "{r}");
+    // The state crosses the link ahead of the frames that show it; the
+    // controller pairs each observation with its own tick's state. Paired
+    // with the newest, 5-8 % of a loaded debug run's commands were from a
+    // newer tick (0-0.1 % once paired; 2 % leaves room for lost states).
+    let (other, cycles) = (
+        r["states_of_other_ticks"].as_u64().unwrap(),
+        r["cycles"].as_u64().unwrap(),
+    );
+    assert!(
+        other * 50 <= cycles,
+        "{other} of {cycles} commands from another tick's state: {}",
+        context(&r)
+    );
     assert_eq!(r["host"], "cell");
     let cell: Vec<&str> = r["members"]
         .as_array()

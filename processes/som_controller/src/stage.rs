@@ -249,9 +249,9 @@ impl Drop for ChangeLog {
 
 /// The controller's side of the cycle: take the next `Observation` (newer
 /// by its JointState's stamp, as a restarted servo counts from 0), pair it
-/// with the latest `JointState`, and answer with the command. Only this
-/// run's tracker and servo are heard; anything else is dropped and counted
-/// in the heartbeat.
+/// with the `JointState` its frames show ([`KeptStates`]), and answer with
+/// the command. Only this run's tracker and servo are heard; anything else
+/// is dropped and counted in the heartbeat.
 struct CycleIo {
     observations: Sub<Observation>,
     wake: Listen,
@@ -259,12 +259,51 @@ struct CycleIo {
     commands: Pub<JointCommand>,
     done: Notify,
     status: Pub<ControllerStatus>,
+    kept: KeptStates,
+    /// The state the last observation was paired with.
     joint_state: Option<JointState>,
     n: usize,
     seq: u64,
     last_stamp: u64,
     /// Observations in a row older than `last_stamp`.
     older_in_a_row: u32,
+}
+
+/// Joint states kept to pair an observation with: 8 ticks, more than a
+/// frame is late by before the controller's answer is of no use.
+const KEPT_STATES: usize = 8;
+
+/// The arm's last few joint states. An observation is answered with the
+/// state its frames were drawn from (the same tick and stamp), not the
+/// newest: once a cycle runs late the servo has sent the next tick's
+/// state before the controller sees this tick's frames, and a settle test
+/// or a correction step from the newer state and the older image mixes
+/// two poses. On two hosts the state crosses ahead of the frames: 5-8 % of
+/// the commands of a loaded debug run were from a newer state.
+#[derive(Default)]
+struct KeptStates {
+    states: [Option<JointState>; KEPT_STATES],
+    next: usize,
+    newest: Option<JointState>,
+}
+
+impl KeptStates {
+    fn keep(&mut self, js: JointState) {
+        self.states[self.next] = Some(js);
+        self.next = (self.next + 1) % KEPT_STATES;
+        self.newest = Some(js);
+    }
+
+    /// The state of tick `seq` sent at `stamp_ns` (as the observation's
+    /// trace says), or the newest if it never came or has gone.
+    fn for_tick(&self, seq: u64, stamp_ns: u64) -> Option<JointState> {
+        self.states
+            .iter()
+            .flatten()
+            .find(|js| js.header.seq == seq && js.header.stamp_ns == stamp_ns)
+            .copied()
+            .or(self.newest)
+    }
 }
 
 /// Observations in a row older than the newest taken after which that one
@@ -279,10 +318,12 @@ impl CycleIo {
         Ok(Self {
             observations: ipc.subscriber(service::OBSERVATION)?,
             wake: ipc.listener(service::event::OBSERVATION)?,
-            states: ipc.subscriber(service::JOINT_STATE)?,
+            // Every state a late cycle may still need.
+            states: ipc.subscriber_holding(service::JOINT_STATE, KEPT_STATES)?,
             commands: ipc.publisher(service::JOINT_COMMAND)?,
             done: ipc.notifier(service::event::JOINT_COMMAND)?,
             status: ipc.publisher(service::CONTROLLER_STATUS)?,
+            kept: KeptStates::default(),
             joint_state: None,
             n,
             seq: 0,
@@ -302,12 +343,17 @@ impl CycleIo {
         let (run, dropped) = (node.run, &mut node.hb.dropped);
         let obs = vm_ipc::latest_from(&self.observations, run, Sender::Tracker, dropped)?;
         let t_in = now_ns();
-        if let Some(js) = vm_ipc::latest_from(&self.states, run, Sender::Servo, dropped) {
-            match js.validate() {
-                Ok(()) => self.joint_state = Some(js),
+        let kept = &mut self.kept;
+        vm_ipc::each_from(
+            &self.states,
+            run,
+            Sender::Servo,
+            dropped,
+            |js, dropped| match js.validate() {
+                Ok(()) => kept.keep(js),
                 Err(_) => dropped.invalid(),
-            }
-        }
+            },
+        );
         if obs.validate().is_err() {
             dropped.invalid();
             return None;
@@ -324,6 +370,7 @@ impl CycleIo {
         self.older_in_a_row = 0;
         self.seq = obs.header.seq;
         self.last_stamp = obs.trace.state_sent_ns;
+        self.joint_state = self.kept.for_tick(obs.header.seq, obs.trace.state_sent_ns);
         let js = self.joint_state.filter(|js| js.n_joints as usize == self.n);
         Some((obs, t_in, js))
     }
@@ -756,5 +803,48 @@ impl Stage for LearnStage {
         };
         self.io.answer(node, &obs, t_in, joint_rad, s);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(seq: u64, stamp_ns: u64, angle: f64) -> JointState {
+        JointState {
+            header: Header::new(vm_msgs::RunId(1), Sender::Servo, seq, stamp_ns),
+            joint_rad: [angle; vm_msgs::MAX_JOINTS],
+            joint_velocity_radps: [0.0; vm_msgs::MAX_JOINTS],
+            clearance_m: [f64::INFINITY; vm_msgs::MAX_JOINTS],
+            goal_m: [0.0; 3],
+            n_joints: 4,
+            collision: 0,
+            rejected_commands: 0,
+            deadline_misses: 0,
+            goal_id: 0,
+        }
+    }
+
+    #[test]
+    fn an_observation_is_paired_with_the_state_its_frames_show() {
+        let mut k = KeptStates::default();
+        assert!(k.for_tick(1, 1_000).is_none());
+        for t in 1..=5 {
+            k.keep(state(t, t * 1_000, t as f64));
+        }
+        // Frames of tick 3 answered after ticks 4 and 5 were sent.
+        assert_eq!(k.for_tick(3, 3_000).unwrap().joint_rad[0], 3.0);
+        // A restarted servo counts from 0 again: tick 3 of the new one is
+        // not tick 3 of the old one (its stamp is later).
+        k.keep(state(3, 9_000, 30.0));
+        assert_eq!(k.for_tick(3, 9_000).unwrap().joint_rad[0], 30.0);
+        assert_eq!(k.for_tick(3, 3_000).unwrap().joint_rad[0], 3.0);
+        // A tick whose state never came, or has gone: the newest.
+        assert_eq!(k.for_tick(7, 7_000).unwrap().joint_rad[0], 30.0);
+        for t in 10..10 + KEPT_STATES as u64 {
+            k.keep(state(t, t * 1_000, t as f64));
+        }
+        assert_eq!(k.for_tick(1, 1_000).unwrap().joint_rad[0], 17.0);
+        assert_eq!(k.for_tick(10, 10_000).unwrap().joint_rad[0], 10.0);
     }
 }
