@@ -1,7 +1,10 @@
 //! The tracker's stage: gathers each cycle's three frames, finds the
 //! markers in each, and publishes the `Observation`. A camera whose frame
 //! for the cycle has not arrived `frame_deadline_ratio` of the period after
-//! the servo sent the `JointState` is marked stale for that cycle.
+//! the servo sent the `JointState` is marked stale for that cycle. A camera
+//! that has sent nothing for [`WAIT_NO_MORE_AFTER`] cycles is not waited
+//! for ([`Waiting`]): the observation goes out as soon as the others' frames
+//! are in, until the camera is heard from again.
 
 use crate::{MarkerTracker, TrackParams};
 use vm_config::GroupConfig;
@@ -13,6 +16,43 @@ use vm_msgs::{
 use vm_node::{Node, Stage, Wake, KEEP_ALIVE_NS};
 
 const CAMERAS: [Sender; NUM_CAMERAS] = [Sender::Camera1, Sender::Camera2, Sender::Camera3];
+
+/// Cycles in a row published without a camera's frame, after which the
+/// tracker no longer waits for it until its deadline.
+pub const WAIT_NO_MORE_AFTER: u32 = 2;
+
+/// Which cameras a cycle waits for. Waiting for a dead camera until the
+/// frame deadline (0.6 of the period by default) every cycle would leave
+/// the rest of the chain 0.4 of it: a slower machine then misses every
+/// cycle while a camera is down (on this 2-vCPU VM, in debug beside a CPU
+/// hog, a map switch after killing camera 1 took 43 cycles). A camera is
+/// waited for again once any frame of it arrives, in time or late, so one
+/// that is slow but alive is stale for a cycle at most before it is.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Waiting {
+    absent: [u32; NUM_CAMERAS],
+}
+
+impl Waiting {
+    /// Camera `c` sent a frame (for any cycle).
+    pub fn heard(&mut self, c: usize) {
+        self.absent[c] = 0;
+    }
+
+    /// A cycle went out with the frames `have`.
+    pub fn published(&mut self, have: &[bool; NUM_CAMERAS]) {
+        for (a, &h) in self.absent.iter_mut().zip(have) {
+            *a = if h { 0 } else { a.saturating_add(1) };
+        }
+    }
+
+    /// Whether a cycle with the frames `have` needs no more.
+    pub fn complete(&self, have: &[bool; NUM_CAMERAS]) -> bool {
+        have.iter()
+            .zip(&self.absent)
+            .all(|(&h, &a)| h || a >= WAIT_NO_MORE_AFTER)
+    }
+}
 
 /// The cycle being gathered.
 struct Cycle {
@@ -37,6 +77,7 @@ pub struct TrackerStage {
     bare: bool,
     cur: Option<Cycle>,
     published_stamp: u64,
+    waiting: Waiting,
 }
 
 impl TrackerStage {
@@ -63,6 +104,7 @@ impl TrackerStage {
             bare,
             cur: None,
             published_stamp: 0,
+            waiting: Waiting::default(),
         })
     }
 
@@ -110,6 +152,7 @@ impl TrackerStage {
             .filter(|&c| !k.have[c])
             .fold(0, |m, c| m | (1 << c));
         vm_ipc::send(&self.reports, k.report);
+        self.waiting.published(&k.have);
         node.hb.cycle();
         node.hb.beat(k.seq, k.exec_ns);
         self.published_stamp = k.stamp;
@@ -120,6 +163,7 @@ impl TrackerStage {
     fn take(&mut self, node: &mut Node, c: usize, f: &CameraFrame, t_in: u64) {
         // Cycles are told apart by the JointState's send stamp, which keeps
         // increasing when a restarted servo counts from 0 again.
+        self.waiting.heard(c);
         let stamp = f.state_sent_ns;
         if stamp <= self.published_stamp {
             return;
@@ -220,7 +264,7 @@ impl Stage for TrackerStage {
             }
         }
         let ready = match &self.cur {
-            Some(k) => k.have.iter().all(|&h| h) || now_ns() >= k.deadline_ns,
+            Some(k) => self.waiting.complete(&k.have) || now_ns() >= k.deadline_ns,
             None => false,
         };
         if ready {
@@ -228,5 +272,32 @@ impl Stage for TrackerStage {
             self.publish(node, k);
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_camera_that_stopped_sending_is_not_waited_for_until_it_is_heard_again() {
+        let mut w = Waiting::default();
+        let (all, no_1) = ([true; 3], [false, true, true]);
+        assert!(w.complete(&all));
+        assert!(!w.complete(&no_1));
+        // Camera 1 misses one deadline: a glitch, still waited for.
+        w.published(&no_1);
+        assert!(!w.complete(&no_1));
+        // Two in a row: no longer waited for; the others are.
+        w.published(&no_1);
+        assert!(w.complete(&no_1));
+        assert!(!w.complete(&[false, false, true]));
+        // A frame of it, even for a cycle already gone: waited for again.
+        w.heard(0);
+        assert!(!w.complete(&no_1));
+        // In time again: stays waited for.
+        w.published(&all);
+        w.published(&no_1);
+        assert!(!w.complete(&no_1));
     }
 }
