@@ -111,17 +111,19 @@ fn killing_camera_1_keeps_the_goal_and_the_camera_comes_back() {
     // `the_controller_holds_or_switches_maps_when_a_camera_dies`.)
     assert_eq!(f["map_before"], 1, "map 1 was not in use: {f}");
     assert_eq!(f["map_after"], 2, "no switch to map 2: {f}");
+    // The controller's own part: map 2 answers the first observation with
+    // camera 1 stale (the first or second cycle, above), so one of its
+    // first three answers that came in time after the kill (1 in six runs
+    // under load on this VM; one more for a frame of camera 2 late). In the servo's cycles, held ones included, it is
+    // the machine's too: under SCHED_FIFO the groups of tests running
+    // beside this one share its cycle CPU at the same priority, and 3, 7
+    // and 43 cycles were seen in soak runs beside a CPU hog (a group alone
+    // switched in one, the README's fault figures). So the cycles only
+    // within 250 ms, the heartbeat deadline of these tests.
+    let commands = f["map_switch_after_commands"].as_u64().unwrap();
+    assert!(commands <= 3, "map switched at answer {commands}: {f}");
     let switch = f["map_switch_after_cycles"].as_u64().unwrap();
-    // Counted in the servo's cycles, held ones included. Without
-    // SCHED_FIFO a frame of camera 2 can miss its deadline too. Under
-    // SCHED_FIFO the groups of tests running beside this one share its
-    // cycle CPU at the same priority, so their frames can hold up camera
-    // 2's for a few cycles: 3 was seen once in 9 soak runs beside a CPU
-    // hog, and 7 once in 12 (four test groups, two hogs, two vCPUs). Ten
-    // cycles are 10 ms at 1 kHz; a group alone switched in one (the
-    // README's fault figures).
-    let most = 10;
-    assert!(switch <= most, "map switched after {switch} cycles: {f}");
+    assert!(switch <= 250, "map switched after {switch} cycles: {f}");
     // Start-up of a debug build on a loaded machine; 40-53 ms in release.
     let most_ms = if realtime(&r) { 1000.0 } else { 3000.0 };
     assert!(back_ms <= most_ms, "camera 1 back after {back_ms} ms");

@@ -134,6 +134,11 @@ pub struct FaultReport {
     /// Cycles from the injection to the first command from the other map
     /// (the switch after a lost camera, planning included), if any.
     pub map_switch_after_cycles: Option<u64>,
+    /// The same counted in the cycles whose command came in time (the
+    /// first such after the injection is 1): which of the controller's
+    /// answers was the other map's first, whatever the machine's load made
+    /// of the cycles in between.
+    pub map_switch_after_commands: Option<u64>,
     /// The map of the last command before the injection (0: none yet).
     pub map_before: u32,
     /// The map switched to, if there was a switch.
@@ -187,6 +192,7 @@ impl FaultTracker {
                     recovered_after_ms: None,
                     stale_after_cycles: None,
                     map_switch_after_cycles: None,
+                    map_switch_after_commands: None,
                     map_before: 0,
                     map_after: None,
                     servo_pose_jump_deg: None,
@@ -255,6 +261,7 @@ impl FaultTracker {
         metrics.first_pose_after = None;
         metrics.watch_after_ns = vm_ipc::now_ns();
         metrics.first_cycle_after = 0;
+        metrics.commands_after = 0;
         let now = Instant::now();
         p.injected = Some((now, metrics.last_seq, vm_ipc::now_ns()));
         self.last_injected = Some(now);
@@ -303,12 +310,13 @@ impl FaultTracker {
         // map.
         let switch_helps = cam.is_some_and(|c| !map_cameras.iter().all(|mc| mc.contains(&(c - 1))));
         let first = metrics.first_cycle_after.max(cycle);
-        if let (Some((m, map)), None, true) = (
+        if let (Some((m, map, commands)), None, true) = (
             metrics.first_map_change,
             r.map_switch_after_cycles,
             cam.is_none() || switch_helps,
         ) {
             r.map_switch_after_cycles = Some(m.saturating_sub(first) + 1);
+            r.map_switch_after_commands = Some(commands);
             r.map_after = Some(map);
         }
         if let (true, Some(restart)) = (p.fault.process == "servo", r.restarted_after_ms) {

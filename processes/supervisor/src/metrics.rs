@@ -333,8 +333,11 @@ pub struct Metrics {
     /// The maps that commanded, in order, at most [`MAPS_USED`].
     pub maps_used: Vec<u32>,
     /// The first cycle whose command came from another map than the one
-    /// before, since it was last reset, and that map.
-    pub first_map_change: Option<(u64, u32)>,
+    /// before, since it was last reset, that map, and [`Self::commands_after`]
+    /// then.
+    pub first_map_change: Option<(u64, u32, u64)>,
+    /// Cycles since `first_cycle_after` whose command came in time.
+    pub commands_after: u64,
     /// The first cycle each camera was stale in since it was last reset
     /// (0: none).
     pub first_stale_seq: [u64; NUM_CAMERAS],
@@ -410,11 +413,14 @@ impl Metrics {
         {
             self.first_cycle_after = r.header.seq;
         }
+        if self.first_cycle_after != 0 && r.missed == 0 {
+            self.commands_after += 1;
+        }
         // The servo reports only a valid command's map (1 or 2); anything
         // else is taken as none.
         if (1..=2).contains(&r.map) {
             if self.last_map != 0 && r.map != self.last_map && self.first_map_change.is_none() {
-                self.first_map_change = Some((r.header.seq, r.map));
+                self.first_map_change = Some((r.header.seq, r.map, self.commands_after));
             }
             if self.maps_used.last() != Some(&r.map) && self.maps_used.len() < MAPS_USED {
                 self.maps_used.push(r.map);

@@ -500,8 +500,11 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
             f.stale_after_cycles
                 .map_or(String::new(), |c| format!(", stale after {c} cycle(s)")),
             match (f.map_switch_after_cycles, f.map_after) {
-                (Some(c), Some(m)) =>
-                    format!(", map {} to map {m} after {c} cycle(s)", f.map_before),
+                (Some(c), Some(m)) => format!(
+                    ", map {} to map {m} after {c} cycle(s) ({} in time)",
+                    f.map_before,
+                    f.map_switch_after_commands.unwrap_or(0)
+                ),
                 _ => String::new(),
             }
         );
