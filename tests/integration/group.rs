@@ -731,18 +731,22 @@ fn a_hung_member_is_detected_by_its_heartbeat_and_restarted() {
         .iter()
         .find(|e| e["process"] == "tracker" && e["what"] == "hung")
         .unwrap_or_else(|| panic!("no hang detected: {events:?}"));
-    let silent_ms: f64 = hung["detail"]
+    // "silent for S ms, killed; the watch's pass before was G ms earlier"
+    let words: Vec<&str> = hung["detail"]
         .as_str()
         .unwrap()
         .split_whitespace()
-        .nth(2)
-        .unwrap()
-        .parse()
-        .unwrap();
-    // At the deadline, within a few passes of the watch (2 ms apart).
+        .collect();
+    let silent_ms: f64 = words[2].parse().unwrap();
+    let gap_ms: f64 = words[words.len() - 3].parse().unwrap();
+    // At the deadline, within a few passes of the watch (2 ms apart) after
+    // the pass before the verdict, which a machine that holds the
+    // supervisor up (for less than a stall, half the deadline) makes late:
+    // once in a soak run beside a CPU hog the verdict came 118 ms past the
+    // deadline, the members' own longest gaps 33 ms.
     let deadline = r["heartbeat_deadline_ms"].as_f64().unwrap();
     assert!(
-        silent_ms >= deadline && silent_ms <= deadline + 50.0,
+        silent_ms >= deadline && silent_ms <= deadline + gap_ms + 50.0,
         "detected after {silent_ms} ms of silence: {}",
         context(&r)
     );

@@ -317,7 +317,13 @@ impl Group {
                 let silent = m.live.hung(&p, now, awake)?;
                 kill_group(child.id(), libc::SIGKILL);
                 let _ = child.wait();
-                let detail = format!("silent for {} ms, killed", silent.as_millis());
+                // The pass before this one bounds how late the verdict
+                // is: the watch runs every 2 ms unless held up.
+                let detail = format!(
+                    "silent for {} ms, killed; the watch's pass before was {} ms earlier",
+                    silent.as_millis(),
+                    self.watch.last_gap().as_millis()
+                );
                 (EventKind::Hung, detail)
             }
         };

@@ -165,6 +165,8 @@ impl Liveness {
 pub struct Watch {
     last_pass: Option<Instant>,
     awake_since: Instant,
+    /// The time between the last two passes.
+    last_gap: Duration,
 }
 
 impl Watch {
@@ -173,6 +175,7 @@ impl Watch {
         Self {
             last_pass: None,
             awake_since: now,
+            last_gap: Duration::ZERO,
         }
     }
 
@@ -182,6 +185,7 @@ impl Watch {
     pub fn pass(&mut self, p: &Policy, now: Instant) -> Option<Duration> {
         let gap = now.saturating_duration_since(self.last_pass.unwrap_or(now));
         self.last_pass = Some(now);
+        self.last_gap = gap;
         (gap > p.heartbeat_deadline / 2).then(|| {
             self.awake_since = now;
             gap
@@ -191,6 +195,12 @@ impl Watch {
     /// Since when silence counts.
     pub fn awake_since(&self) -> Instant {
         self.awake_since
+    }
+
+    /// The time between the last two passes: how late a verdict of this
+    /// pass may be, the supervisor's hold-ups below a stall included.
+    pub fn last_gap(&self) -> Duration {
+        self.last_gap
     }
 }
 
