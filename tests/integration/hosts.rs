@@ -173,12 +173,15 @@ fn a_delayed_link_is_survived_on_late_commands() {
     let f = &r["link_faults"][0];
     // From then on every command comes after its deadline: each such
     // cycle is a miss, and the servo moves on the late commands (5 or 6
-    // ticks old), never on one older than the age allows.
+    // ticks old), never on one older than the age allows. A tick with no
+    // newer late command (they come in bunches on a loaded machine) is a
+    // miss without one: 667 of 849 misses were acted on once in a soak run
+    // beside a CPU hog, so half, which a servo that ignores them fails.
     let missed = f["missed_cycles"].as_u64().unwrap();
     let late = f["late_cycles"].as_u64().unwrap();
     assert!(missed >= 100, "{f}");
     assert!(
-        late as f64 >= 0.8 * missed as f64,
+        late as f64 >= 0.5 * missed as f64,
         "{late} of {missed} late: {f}"
     );
     let age = r["late_command_age_max_ticks"].as_u64().unwrap();
