@@ -283,15 +283,14 @@ const KEPT_STATES: usize = 8;
 #[derive(Default)]
 struct KeptStates {
     states: [Option<JointState>; KEPT_STATES],
+    /// Where the next state goes; the newest is just before it.
     next: usize,
-    newest: Option<JointState>,
 }
 
 impl KeptStates {
     fn keep(&mut self, js: JointState) {
         self.states[self.next] = Some(js);
         self.next = (self.next + 1) % KEPT_STATES;
-        self.newest = Some(js);
     }
 
     /// The state of tick `seq` sent at `stamp_ns` (as the observation's
@@ -302,7 +301,7 @@ impl KeptStates {
             .flatten()
             .find(|js| js.header.seq == seq && js.header.stamp_ns == stamp_ns)
             .copied()
-            .or(self.newest)
+            .or(self.states[(self.next + KEPT_STATES - 1) % KEPT_STATES])
     }
 }
 

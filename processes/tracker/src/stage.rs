@@ -22,12 +22,12 @@ const CAMERAS: [Sender; NUM_CAMERAS] = [Sender::Camera1, Sender::Camera2, Sender
 pub const WAIT_NO_MORE_AFTER: u32 = 2;
 
 /// Which cameras a cycle waits for. Waiting for a dead camera until the
-/// frame deadline (0.6 of the period by default) every cycle would leave
-/// the rest of the chain 0.4 of it: a slower machine then misses every
-/// cycle while a camera is down (on this 2-vCPU VM, in debug beside a CPU
-/// hog, a map switch after killing camera 1 took 43 cycles). A camera is
-/// waited for again once any frame of it arrives, in time or late, so one
-/// that is slow but alive is stale for a cycle at most before it is.
+/// frame deadline (0.6 of the period by default) every cycle leaves the
+/// rest of the chain 0.4 of it while the camera is down: at a 500 µs
+/// period in debug with camera 1 stopped, e2e p90 was 360 µs waiting and
+/// 302-324 µs not. A camera is waited for again once any frame of it
+/// arrives, in time or late, so one that is slow but alive is stale for a
+/// cycle at most before it is.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct Waiting {
     absent: [u32; NUM_CAMERAS],
