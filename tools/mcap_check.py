@@ -5,13 +5,22 @@ schema, and prints the channels, their message counts and the run's metadata.
 
     pip install mcap mcap-ros2-support
 
-With --json it prints the counts as JSON. Exit 1 when a message does not
+Without them installed it uses the copies in tools/vendor/python (see the
+README there); its output names the reader it used. With --json it prints the counts as JSON. Exit 1 when a message does not
 decode or a count is off.
 """
 import argparse
 import json
+import os
 import sys
 
+try:
+    import mcap
+    import mcap_ros2
+except ImportError:
+    sys.path.append(os.path.join(os.path.dirname(os.path.abspath(__file__)), "vendor", "python"))
+    import mcap
+    import mcap_ros2
 from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -50,6 +59,7 @@ def main():
     counts, schemas, first = {}, {}, {}
     meta, truncated = read(args.file, counts, schemas, first)
     out = {
+        "reader": f"mcap {mcap.__version__} from {os.path.dirname(os.path.dirname(mcap.__file__))}",
         "truncated": truncated,
         "channels": {t: {"schema": schemas[t], "messages": n} for t, n in sorted(counts.items())},
         "metadata_keys": sorted(meta),
@@ -69,6 +79,7 @@ def main():
         for t, c in out["channels"].items():
             print(f"{t:40s} {c['schema']:42s} {c['messages']:8d}")
         print("metadata:", ", ".join(out["metadata_keys"]))
+        print("read with", out["reader"])
         if truncated:
             print(f"truncated ({truncated}): read up to its last whole record")
     return 0

@@ -141,12 +141,11 @@ fn a_recorded_run_reads_back_replays_bit_for_bit_and_a_changed_command_is_caught
     let cmds = rec.counts[JointCommand::TOPIC];
     assert!(cmds > 50, "{cmds} commands");
 
-    // The Python reader, where it is installed (tools/mcap_check.py says
-    // how): it decodes every message through its schema.
-    let py = Command::new("python3")
-        .args(["-c", "import mcap, mcap_ros2"])
-        .status();
-    if py.is_ok_and(|s| s.success()) {
+    // Foxglove's Python reader: the installed one, else the copy in
+    // tools/vendor/python (tools/mcap_check.py picks). It decodes every
+    // message through its schema. Only a machine without python3 skips it.
+    let py = Command::new("python3").arg("--version").output();
+    if py.is_ok_and(|o| o.status.success()) {
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/mcap_check.py");
         let out = Command::new("python3")
             .arg(script)
@@ -160,6 +159,10 @@ fn a_recorded_run_reads_back_replays_bit_for_bit_and_a_changed_command_is_caught
             String::from_utf8_lossy(&out.stderr)
         );
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        eprintln!("checked with {}", v["reader"]);
+        let channels = v["channels"].as_object().map_or(0, |c| c.len());
+        assert_eq!(channels, rec.counts.len(), "{}", v["channels"]);
+        assert!(v["first_joint_state"]["seq"].is_u64(), "{}", v);
         for (topic, n) in &rec.counts {
             assert_eq!(
                 v["channels"][topic]["messages"].as_u64(),
@@ -168,7 +171,7 @@ fn a_recorded_run_reads_back_replays_bit_for_bit_and_a_changed_command_is_caught
             );
         }
     } else {
-        eprintln!("python3 with mcap and mcap-ros2-support is not installed: the Rust reader alone checked the file");
+        eprintln!("python3 is not installed: the Rust reader alone checked the file");
     }
 
     let (code, text) = replay(&file, &run, &["--compare"]);
