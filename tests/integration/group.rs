@@ -142,6 +142,14 @@ impl Isolated {
     /// `supervisor run` with `args` on this run's prefix and root, writing
     /// its report to [`Self::report_path`], quiet, without figures.
     pub fn supervisor_command(&self, args: &[&str]) -> Command {
+        let mut cmd = self.supervisor_command_loud(args);
+        cmd.arg("--quiet");
+        cmd
+    }
+
+    /// [`Self::supervisor_command`] with the status line and the goal lines
+    /// (not `--quiet`).
+    pub fn supervisor_command_loud(&self, args: &[&str]) -> Command {
         let mut cmd = Command::new(bin_dir().join("supervisor"));
         cmd.arg("run")
             .args(args)
@@ -154,7 +162,6 @@ impl Isolated {
             .args([
                 "--report",
                 self.report_path().to_str().unwrap(),
-                "--quiet",
                 "--no-figures",
                 "--heartbeat-deadline-ms",
                 HEARTBEAT_DEADLINE_MS,
@@ -363,6 +370,58 @@ fn the_group_starts_runs_and_stops_leaving_nothing_behind() {
             context(&r)
         );
     }
+    run.assert_clean();
+}
+
+/// `supervisor run … | head`, or a terminal closed under it: its stdout and
+/// stderr go away. Rust's `println!`/`eprintln!` (and tracing's report of a
+/// failed write) panic on the broken pipe, which killed the supervisor at
+/// its next line and left the run's shared memory behind. The run must go
+/// on to its end, its members (which share that stderr) unharmed, and
+/// write its report.
+#[test]
+fn a_run_whose_output_pipes_close_goes_on_to_its_end() {
+    let maps = crate::shared_map_file();
+    let run = Isolated::new("epipe");
+    let mut child = run
+        .supervisor_command_loud(&[
+            "--scenario",
+            "random",
+            "--seed",
+            "3",
+            "--duration-s",
+            "3",
+            "--maps",
+            maps.to_str().unwrap(),
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("supervisor starts");
+    // Closed before the group is up: every line it and its members write
+    // (the status line each second, the goals, the controller's states)
+    // meets a closed pipe.
+    drop(child.stdout.take());
+    drop(child.stderr.take());
+    let t = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if t.elapsed() > Duration::from_secs(60) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("supervisor ran longer than 60 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(status.code(), Some(0), "{status}");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.report_path()).unwrap()).unwrap();
+    let _ = std::fs::remove_file(run.report_path());
+    assert!(r["cycles"].as_u64().unwrap() >= 2000, "{}", context(&r));
+    assert!(r["goals_reached"].as_u64().unwrap() >= 1, "{}", context(&r));
+    assert_no_restarts(&r);
     run.assert_clean();
 }
 

@@ -19,7 +19,7 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
         std::fs::write(path, serde_json::to_string_pretty(&r)?)
             .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
     }
-    println!(
+    vm_node::outln!(
         "replay of {}: {} of {} observations and {} of {} commands as recorded, {} routes taken ({:.1} s){}",
         r.file,
         r.observations_equal,
@@ -39,14 +39,16 @@ fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
         ("controller status", &r.first_status_divergence),
     ] {
         if let Some(d) = d {
-            println!(
+            vm_node::outln!(
                 "first {what} that differs: tick {} (cycle {}): {}",
-                d.tick, d.cycle, d.what
+                d.tick,
+                d.cycle,
+                d.what
             );
         }
     }
     if args.compare && !r.identical() {
-        eprintln!("supervisor: error: the replay differs from the recording");
+        vm_node::errln!("supervisor: error: the replay differs from the recording");
         std::process::exit(DIFFERS);
     }
     Ok(())
@@ -84,7 +86,7 @@ fn main() {
             anyhow::bail!("{why}");
         }
         if check && !r.check_failed.is_empty() {
-            eprintln!(
+            vm_node::errln!(
                 "supervisor: error: the run fails --check: {}",
                 r.check_failed.join("; ")
             );

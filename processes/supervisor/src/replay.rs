@@ -712,7 +712,7 @@ fn feed_into(
         }
         report.routes_taken = last_routes;
         if opts.verbose && Instant::now() >= next_note {
-            eprintln!("replay: {} of {total} cycles", i + 1);
+            vm_node::errln!("replay: {} of {total} cycles", i + 1);
             next_note = Instant::now() + Duration::from_secs(2);
         }
     }

@@ -427,7 +427,7 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
     if r.host == Some(crate::hosts::Host::Control) {
         // The cell's supervisor has the cycles; this host has its members.
         if verbose || r.failure.is_some() {
-            println!(
+            vm_node::outln!(
                 "control host: {} ({:.1} s), members {}, restarts {}",
                 r.ended,
                 r.wall_s,
@@ -438,7 +438,7 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
         return;
     }
     let e = &r.e2e_latency_us;
-    println!(
+    vm_node::outln!(
         "{}{}: {} ({:.1} s), {} cycles at {} µs, {} deadline misses ({:.3} %), e2e p50 {:.0} µs p99 {:.0} µs max {:.0} µs, {} collisions, min clearance {:.1} mm, goal reached: {} ({} goals), final error {:.3} px, restarts {}",
         r.scenario,
         if r.bare { " (bare chain)" } else { "" },
@@ -459,7 +459,7 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
         r.restarts.values().sum::<u32>(),
     );
     if let Some(line) = hosts_line(r) {
-        println!("{line}");
+        vm_node::outln!("{line}");
     }
     let control_faults = r.control_host.as_ref().and_then(|c| c["faults"].as_array());
     for f in control_faults.into_iter().flatten() {
@@ -467,7 +467,7 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
             f[k].as_f64()
                 .map_or("-".to_string(), |v| format!("{v:.0} ms"))
         };
-        println!(
+        vm_node::outln!(
             "fault {} (control host): detected after {}, restarted after {}",
             f["fault"].as_str().unwrap_or("?"),
             ms("detected_after_ms"),
@@ -476,7 +476,7 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
     }
     for f in &r.link_faults {
         let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1} ms"));
-        println!(
+        vm_node::outln!(
             "fault {} (by {}): first miss after {} ({} µs past its deadline), {} cycles missed ({} acted on a late command), closed in time again {} after the restore; {} collisions",
             f.fault,
             f.by,
@@ -491,7 +491,7 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
     }
     for f in &r.faults {
         let ms = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0} ms"));
-        println!(
+        vm_node::outln!(
             "fault {}: detected after {}, restarted after {}, back after {}{}{}",
             f.fault,
             ms(f.detected_after_ms),
@@ -510,7 +510,7 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
         );
     }
     if let Some(rec) = &r.recording {
-        println!("{}", recording_line(rec));
+        vm_node::outln!("{}", recording_line(rec));
     }
     let drops: Vec<String> = r
         .dropped_messages
@@ -519,16 +519,16 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
         .map(|(k, d)| format!("{k} {}/{}/{}", d.other_run, d.wrong_sender, d.malformed))
         .collect();
     if !drops.is_empty() {
-        println!(
+        vm_node::outln!(
             "dropped messages (another run / unexpected sender / malformed): {}",
             drops.join(", ")
         );
     }
     if r.map_switches > 0 {
-        println!("map switches after a lost camera: {}", r.map_switches);
+        vm_node::outln!("map switches after a lost camera: {}", r.map_switches);
     }
     if r.goals_attempted > 1 || r.goals_unreachable + r.goals_timed_out > 0 {
-        println!(
+        vm_node::outln!(
             "goals: {} attempted, {} reached, {} unreachable, {} timed out; of the {} a map can see whole (ground truth, the arm aside), {} reached",
             r.goals_attempted,
             r.goals_reached,
@@ -542,17 +542,17 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
             *why.entry(g.reason.unwrap_or("?")).or_default() += 1;
         }
         for (reason, k) in why {
-            println!("  {k} × {reason}");
+            vm_node::outln!("  {k} × {reason}");
         }
     }
     if r.top_stale_cycles > 0 {
-        println!(
+        vm_node::outln!(
             "camera 3 stale in {} commanded cycles; the command moved in {} of them (largest {:.4}°)",
             r.top_stale_cycles, r.moved_on_stale_top, r.max_motion_on_stale_top_deg
         );
     }
     if let Some(l) = &r.learned {
-        println!(
+        vm_node::outln!(
             "learned online: mean error {:.3} px over {} test targets, {} colliding poses; while learning {} collision ticks ({:.1} per 1,000 targets), min clearance {:.1} mm",
             l["mean_error_px"].as_f64().unwrap_or(f64::NAN),
             l["targets"],
@@ -567,7 +567,7 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
     }
     if verbose {
         let t = &r.tick_late_us;
-        println!(
+        vm_node::outln!(
             "servo woke late by p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs (the machine's share); {} misses in {} run(s), longest {}; cycles on {}, idle CPUs {}",
             t.p50,
             t.p99,
@@ -580,7 +580,7 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
         );
     }
     if verbose && !r.bare {
-        println!(
+        vm_node::outln!(
             "tracker error {:.4} px mean, {:.4} px max over {} markers; changeovers {} (largest jump {:.2}°)",
             r.tracker_error_px.mean,
             r.tracker_error_px.max,
@@ -590,7 +590,7 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
         );
         let (f, ex) = (&r.frames, &r.execution_us);
         let p50 = |k: &str| ex.get(k).map_or(0.0, |p| p.p50);
-        println!(
+        vm_node::outln!(
             "frames: {} rendered ahead (p50 {:.1} µs each, off the cycle), {} at their tick; camera work on the cycle p50 {:.1} µs{}",
             f.ahead,
             p50("camera_ahead"),
@@ -599,7 +599,7 @@ pub fn print_summary(r: &RunReport, verbose: bool, figures: Option<&std::path::P
             if r.render_ahead { "" } else { " (render_ahead off)" },
         );
         if let Some(f) = figures {
-            println!("figures: {}/camera{{1,2,3}}-run.png", f.display());
+            vm_node::outln!("figures: {}/camera{{1,2,3}}-run.png", f.display());
         }
     }
 }

@@ -526,7 +526,7 @@ fn enter_realtime(g: &vm_config::GroupConfig, verbose: bool) -> bool {
     let prio = g.realtime_priority as i32;
     let allowed = prio > 0 && vm_ipc::realtime_allowed(prio);
     if prio > 0 && !allowed && verbose {
-        eprintln!(
+        vm_node::errln!(
             "note: SCHED_FIFO priority {prio} is not allowed here; the members run with normal scheduling"
         );
     }
@@ -578,7 +578,7 @@ fn hold_idle_poll(verbose: bool) -> Option<std::fs::File> {
         Ok(f) => Some(f),
         Err(e) => {
             if verbose {
-                eprintln!("note: idle CPUs sleep during the run (/dev/cpu_dma_latency: {e})");
+                vm_node::errln!("note: idle CPUs sleep during the run (/dev/cpu_dma_latency: {e})");
             }
             None
         }
@@ -672,7 +672,7 @@ impl<'a> Session<'a> {
                 Ok(n) => Some(n),
                 Err(e) => {
                     if opts.verbose {
-                        eprintln!("note: no network namespace for the control host ({e}); its link is a Unix socket");
+                        vm_node::errln!("note: no network namespace for the control host ({e}); its link is a Unix socket");
                     }
                     tracing::info!("no network namespace for the control host: {e}");
                     None
@@ -827,15 +827,17 @@ impl<'a> Session<'a> {
             .follower_args(self.run_id, self.timeout_s, &self.link_endpoint);
         let report = iox2_dir(&self.opts.ipc_prefix).join("control-report.json");
         if self.opts.verbose {
-            eprintln!(
+            vm_node::errln!(
                 "split: the control host's supervisor runs as prefix {}",
                 self.opts.follower_prefix()
             );
         }
         if let (true, Some(n)) = (self.opts.verbose, &self.netns) {
-            eprintln!(
+            vm_node::errln!(
                 "split: the control host in network namespace {} ({} ↔ {})",
-                n.name, n.cell_ip, n.control_ip
+                n.name,
+                n.cell_ip,
+                n.control_ip
             );
         }
         self.follower = Some(Follower::start(&args, report, cpus, self.netns.as_ref())?);
@@ -893,7 +895,7 @@ impl<'a> Session<'a> {
             std::thread::sleep(Duration::from_millis(2));
         }
         if self.opts.verbose {
-            eprintln!("recording to {}", rec.out.display());
+            vm_node::errln!("recording to {}", rec.out.display());
         }
         Ok(())
     }
@@ -934,7 +936,7 @@ impl<'a> Session<'a> {
             let on = self
                 .cycle_cpu
                 .map_or(String::new(), |c| format!("; cycles on CPU {c}"));
-            eprintln!(
+            vm_node::errln!(
                 "group up in {:.2} s: {}{on}",
                 self.group.elapsed_s(),
                 self.group
@@ -944,7 +946,7 @@ impl<'a> Session<'a> {
                     .collect::<Vec<_>>()
                     .join(", ")
             );
-            eprintln!(
+            vm_node::errln!(
                 "iceoryx2's tools see this run from {}: cd there, then `iox2 node list` or `iox2 service list`",
                 iox2_dir(&self.opts.ipc_prefix).display()
             );
@@ -959,7 +961,7 @@ impl<'a> Session<'a> {
         let since = Instant::now();
         let timeout = Duration::from_secs_f64(self.cfg.group.ready_timeout_s + 20.0);
         if self.opts.verbose {
-            eprintln!(
+            vm_node::errln!(
                 "run {}: waiting for the controller on the other host (start it with --host control --run-id {})",
                 self.run_id, self.run_id
             );
@@ -1088,19 +1090,19 @@ impl<'a> Session<'a> {
             vm_ipc::send(&self.goal_pub, goal);
             if let Some(l) = self.learn.as_ref().filter(|_| self.opts.verbose) {
                 if g.id != self.progress && g.id.is_multiple_of(1000) {
-                    eprintln!("learning: target {} of {} at {since:.0} s", g.id, l.len());
+                    vm_node::errln!("learning: target {} of {} at {since:.0} s", g.id, l.len());
                 }
             }
             self.progress = g.id;
         }
         if let (Some((id, err)), true) = (pass.reached, self.opts.verbose) {
-            eprintln!("goal {id} reached at {since:.2} s (image error {err:.3} px)");
+            vm_node::errln!("goal {id} reached at {since:.2} s (image error {err:.3} px)");
         }
         if let Some(r) = &pass.given_up {
             let (what, why) = (r.outcome_phrase(), r.reason.unwrap_or("?"));
             tracing::info!("goal {} {what} after {:.2} s: {why}", r.id, r.for_s);
             if self.opts.verbose {
-                eprintln!("goal {} {what} at {since:.2} s: {why}", r.id);
+                vm_node::errln!("goal {} {what} at {since:.2} s: {why}", r.id);
             }
         }
         pass.ended

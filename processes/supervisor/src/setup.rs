@@ -78,9 +78,9 @@ pub fn ensure_maps(
             }
             Err(e) => return Err(bad(e.to_string())),
         };
-        eprintln!("map file {} {stale}: retraining", path.display());
+        vm_node::errln!("map file {} {stale}: retraining", path.display());
     } else {
-        eprintln!("no map file at {}: training first", path.display());
+        vm_node::errln!("no map file at {}: training first", path.display());
     }
     train_into(cfg, path, seed, verbose)?;
     MapFile::load(path).map_err(|e| bad(e.to_string()))
@@ -88,7 +88,7 @@ pub fn ensure_maps(
 
 /// Trains the maps for `cfg` and writes them to `path`.
 fn train_into(cfg: &Config, path: &Path, seed: u64, verbose: bool) -> anyhow::Result<()> {
-    eprintln!("training {} targets (seed {seed})", cfg.training.targets);
+    vm_node::errln!("training {} targets (seed {seed})", cfg.training.targets);
     let bar = indicatif::ProgressBar::new(cfg.training.targets as u64);
     if !verbose {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
@@ -102,7 +102,7 @@ fn train_into(cfg: &Config, path: &Path, seed: u64, verbose: bool) -> anyhow::Re
     }
     file.save(path)
         .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
-    eprintln!("trained in {:.2} s -> {}", report.wall_s, path.display());
+    vm_node::errln!("trained in {:.2} s -> {}", report.wall_s, path.display());
     Ok(())
 }
 

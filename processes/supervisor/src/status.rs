@@ -111,7 +111,7 @@ impl StatusLine {
             self.warned_seconds += 1;
         }
         if self.print {
-            eprintln!("{line}");
+            vm_node::errln!("{line}");
         } else if warn && self.last_warned.is_none_or(|t| now - t >= WARN_EVERY) {
             self.last_warned = Some(now);
             tracing::warn!("{line}");

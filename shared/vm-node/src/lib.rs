@@ -13,6 +13,10 @@
 //!   step, a keep-alive heartbeat when a stage is quiet, and the stop on
 //!   SIGTERM/SIGINT or when the supervisor is gone.
 //!
+//! - [`outln!`] and [`errln!`]: `println!` and `eprintln!` that do not
+//!   panic when the stream is gone (`supervisor run … | head`, a closed
+//!   terminal); the run goes on, its report is a file.
+//!
 //! A library, not a framework: a stage is a plain struct whose step is
 //! called after each wake-up, and the cycle's logic stays in the process
 //! crates' IPC-free types (`servo_sim::Hardware`, `tracker::MarkerTracker`,
@@ -60,6 +64,27 @@ impl core::fmt::Display for BadInput {
 
 impl std::error::Error for BadInput {}
 
+/// `println!` that drops the line when stdout is gone instead of panicking
+/// (`println!` panics on a write error, such as a closed pipe's `EPIPE`:
+/// Rust ignores `SIGPIPE`). A supervisor whose reader went away keeps
+/// running its group and writes its report; its members stop cleanly.
+#[macro_export]
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use ::std::io::Write as _;
+        let _ = ::std::writeln!(::std::io::stdout(), $($arg)*);
+    }};
+}
+
+/// `eprintln!` that drops the line when stderr is gone (see [`outln!`]).
+#[macro_export]
+macro_rules! errln {
+    ($($arg:tt)*) => {{
+        use ::std::io::Write as _;
+        let _ = ::std::writeln!(::std::io::stderr(), $($arg)*);
+    }};
+}
+
 /// Runs a process's `main` body: prints an error on one line, prefixed by
 /// the program's name, and exits 2 for [`BadInput`], 1 otherwise.
 pub fn run_main(program: &str, body: impl FnOnce() -> anyhow::Result<()>) -> ! {
@@ -67,7 +92,7 @@ pub fn run_main(program: &str, body: impl FnOnce() -> anyhow::Result<()>) -> ! {
         Ok(()) => std::process::exit(0),
         Err(e) => {
             let msg = format!("{e:#}").replace('\n', " ");
-            eprintln!("{program}: error: {msg}");
+            errln!("{program}: error: {msg}");
             let bad = e.chain().any(|c| c.is::<BadInput>());
             std::process::exit(if bad { 2 } else { 1 });
         }
@@ -118,6 +143,9 @@ pub fn init_logging() {
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        // A write error (stderr gone) drops the event; the default reports
+        // it with `eprintln!`, which then panics.
+        .log_internal_errors(false)
         .with_target(false)
         .try_init();
 }
