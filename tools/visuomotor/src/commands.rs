@@ -19,9 +19,9 @@ pub fn main_job(a: RunArgs) -> anyhow::Result<()> {
         && match MapFile::load(&maps) {
             Ok(f) => f
                 .other_cell(&cfg.cell)
-                .inspect(|why| eprintln!("map file {} {why}: retraining", maps.display())),
+                .inspect(|why| vm_node::errln!("map file {} {why}: retraining", maps.display())),
             Err(e @ vm_mapfile::MapFileError::Version { .. }) => {
-                eprintln!("map file {}: {e}: retraining", maps.display());
+                vm_node::errln!("map file {}: {e}: retraining", maps.display());
                 Some(String::new())
             }
             Err(_) => None, // reported below, by the load that counts
@@ -29,7 +29,7 @@ pub fn main_job(a: RunArgs) -> anyhow::Result<()> {
         .is_some()
         && !ALLOW_OTHER_CELL.load(std::sync::atomic::Ordering::Relaxed);
     if !maps.exists() || stale {
-        eprintln!(
+        vm_node::errln!(
             "no map file at {}: training {} targets (seed {seed})",
             maps.display(),
             cfg.training.targets
@@ -47,7 +47,7 @@ pub fn main_job(a: RunArgs) -> anyhow::Result<()> {
         let train_path = out.join("train.json");
         std::fs::write(&train_path, serde_json::to_string_pretty(&report)?)
             .with_context(|| format!("writing {}", train_path.display()))?;
-        println!(
+        vm_node::outln!(
             "trained in {:.2} s wall (learning {:.2} s, sampling {:.2} s on a second thread) -> {}",
             report.wall_s,
             report.learning_s,
@@ -64,7 +64,7 @@ pub fn main_job(a: RunArgs) -> anyhow::Result<()> {
         .with_context(|| format!("writing {}", eval_path.display()))?;
     let cell = visuomotor::setup::build_cell(&cfg);
     let figs = visuomotor::figure::draw_fig3_fig4(&cell, &results, &out.join("figures"), 12)?;
-    println!(
+    vm_node::outln!(
         "eval on {} targets: mean error {:.3} px (median {:.3}, p95 {:.3}), after one feedback step {:.4} px; \
          {} colliding poses, min clearance {:.1} mm; maps agree to {:.2} deg (median); workspace spans {:.0} px",
         report.targets,
@@ -77,7 +77,7 @@ pub fn main_job(a: RunArgs) -> anyhow::Result<()> {
         report.map_agreement_median_deg,
         report.workspace_extent_px
     );
-    println!(
+    vm_node::outln!(
         "wrote {} and {} figures in {}",
         eval_path.display(),
         figs.len(),
@@ -108,10 +108,10 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     file.save(&out)
         .with_context(|| format!("writing {}", out.display()))?;
     if json {
-        println!("{}", serde_json::to_string(&report)?);
+        vm_node::outln!("{}", serde_json::to_string(&report)?);
     } else {
         let last = report.curve.last();
-        println!(
+        vm_node::outln!(
             "trained {} targets ({} neurons per map) in {:.2} s wall (learning {:.2} s, sampling {:.2} s overlapped); last-window error {:.3} px; {} of {} commanded poses collided ({:.1} per 1,000 targets) -> {}",
             report.targets,
             report.neurons,
@@ -175,9 +175,9 @@ pub fn eval(a: EvalArgs) -> anyhow::Result<()> {
         write_dump(&cfg, &file, &results, &path)?;
     }
     if json {
-        println!("{}", serde_json::to_string(&report)?);
+        vm_node::outln!("{}", serde_json::to_string(&report)?);
     } else {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        vm_node::outln!("{}", serde_json::to_string_pretty(&report)?);
     }
     Ok(())
 }
@@ -202,7 +202,7 @@ pub fn figure(a: FigureArgs) -> anyhow::Result<()> {
     let (_, results) = visuomotor::eval::evaluate(&cfg, &file, targets * 20, seed)?;
     let cell = visuomotor::setup::build_cell(&cfg);
     for p in visuomotor::figure::draw_fig3_fig4(&cell, &results, &out, targets)? {
-        println!("{}", p.display());
+        vm_node::outln!("{}", p.display());
     }
     Ok(())
 }
@@ -246,13 +246,13 @@ pub fn plan(a: PlanArgs) -> anyhow::Result<()> {
             if let Some(dir) = figures {
                 let cell = visuomotor::setup::build_cell(&cfg);
                 for p in visuomotor::figure::draw_plan(&cell, &trace, sc.goal_m, &dir, &sc.name)? {
-                    eprintln!("wrote {}", p.display());
+                    vm_node::errln!("wrote {}", p.display());
                 }
             }
             if json {
-                println!("{}", serde_json::to_string(&report)?);
+                vm_node::outln!("{}", serde_json::to_string(&report)?);
             } else {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+                vm_node::outln!("{}", serde_json::to_string_pretty(&report)?);
             }
         }
         (None, Some(n)) => {
@@ -268,17 +268,17 @@ pub fn plan(a: PlanArgs) -> anyhow::Result<()> {
                     let name = format!("random-{}", f.index);
                     for p in visuomotor::figure::draw_plan(&cell, &f.trace, f.goal_m, &dir, &name)?
                     {
-                        eprintln!("wrote {}", p.display());
+                        vm_node::errln!("wrote {}", p.display());
                     }
                 }
                 if failed.is_empty() {
-                    eprintln!("no pair failed: no figures to write");
+                    vm_node::errln!("no pair failed: no figures to write");
                 }
             }
             if json {
-                println!("{}", serde_json::to_string(&report)?);
+                vm_node::outln!("{}", serde_json::to_string(&report)?);
             } else {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+                vm_node::outln!("{}", serde_json::to_string_pretty(&report)?);
             }
         }
         _ => anyhow::bail!("give --scenario NAME or --random N"),
@@ -314,7 +314,7 @@ pub fn bench_plan(a: BenchPlanArgs) -> anyhow::Result<()> {
         tolerance,
         dump.as_deref(),
     )?;
-    println!("{}", serde_json::to_string_pretty(&report)?);
+    vm_node::outln!("{}", serde_json::to_string_pretty(&report)?);
     Ok(())
 }
 
@@ -354,8 +354,8 @@ pub fn bench_group(a: BenchGroupArgs) -> anyhow::Result<()> {
     }
     std::fs::write(&out, serde_json::to_string_pretty(&report)?)
         .with_context(|| format!("writing {}", out.display()))?;
-    print!("{}", visuomotor::group_bench::table(&report));
-    println!("JSON: {}", out.display());
+    vm_node::outln!("{}", visuomotor::group_bench::table(&report).trim_end());
+    vm_node::outln!("JSON: {}", out.display());
     Ok(())
 }
 
@@ -395,21 +395,21 @@ pub fn bench_cells(a: BenchCellsArgs) -> anyhow::Result<()> {
             format!("vmcells{}_", std::process::id()),
         ],
     };
-    println!("machine: {}", visuomotor::cells::machine());
+    vm_node::outln!("machine: {}", visuomotor::cells::machine());
     let mut rows = Vec::new();
     for (i, c) in cells.iter().enumerate() {
-        eprintln!("cell {} of {}: {}", i + 1, cells.len(), c.display());
+        vm_node::errln!("cell {} of {}: {}", i + 1, cells.len(), c.display());
         let row = visuomotor::cells::bench_cell(c, &b)
             .with_context(|| format!("cell {}", c.display()))?;
         rows.push(row);
     }
-    print!("{}", visuomotor::cells::table(&rows));
+    vm_node::outln!("{}", visuomotor::cells::table(&rows).trim_end());
     if let Some(dir) = a.json.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }
     std::fs::write(&a.json, serde_json::to_string_pretty(&rows)?)
         .with_context(|| format!("writing {}", a.json.display()))?;
-    println!("JSON: {}", a.json.display());
+    vm_node::outln!("JSON: {}", a.json.display());
     Ok(())
 }
 
@@ -426,7 +426,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         "--train-runs must be in 1..=100, got {train_runs}"
     );
     let report = visuomotor::bench::run(&cfg, train_runs, seed)?;
-    println!("{}", serde_json::to_string_pretty(&report)?);
+    vm_node::outln!("{}", serde_json::to_string_pretty(&report)?);
     Ok(())
 }
 

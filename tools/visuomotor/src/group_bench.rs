@@ -172,14 +172,14 @@ pub fn run(
     sweep_s: f64,
 ) -> anyhow::Result<GroupBench> {
     let floors = crate::bench::MachineInfo::measure();
-    eprintln!("full group at {period_us} µs for {duration_s} s ...");
+    vm_node::errln!("full group at {period_us} µs for {duration_s} s ...");
     let group = run_once(config, maps, host, false, "random", period_us, duration_s)?;
-    eprintln!("bare hop chain at {period_us} µs for {duration_s} s ...");
+    vm_node::errln!("bare hop chain at {period_us} µs for {duration_s} s ...");
     let bare = run_once(config, maps, host, true, "idle", period_us, duration_s)?;
     let mut sweep = Vec::new();
     let mut fastest = None;
     for &p in sweep_us {
-        eprintln!("full group at {p} µs for {sweep_s} s ...");
+        vm_node::errln!("full group at {p} µs for {sweep_s} s ...");
         let leg = run_once(config, maps, host, false, "random", p, sweep_s)?;
         if leg.deadline_miss_rate <= 1e-3 {
             fastest = Some(fastest.map_or(p, |f: u64| f.min(p)));

@@ -29,7 +29,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("visuomotor: error: {e:#}");
+            vm_node::errln!("visuomotor: error: {e:#}");
             ExitCode::from(2)
         }
     }
