@@ -373,6 +373,69 @@ fn the_group_starts_runs_and_stops_leaving_nothing_behind() {
     run.assert_clean();
 }
 
+/// Ctrl-C, `kill`, and the terminal or SSH session closing (SIGHUP, whose
+/// default action ended the supervisor on the spot, leaving the run's
+/// shared memory and no report): each stops the run as its end would, with
+/// the report naming the signal and nothing left behind.
+#[test]
+fn a_stop_signal_ends_the_run_with_its_report_and_nothing_left() {
+    let maps = crate::shared_map_file();
+    for (sig, name) in [
+        (libc::SIGHUP, "SIGHUP"),
+        (libc::SIGINT, "SIGINT"),
+        (libc::SIGTERM, "SIGTERM"),
+    ] {
+        let run = Isolated::new(&format!("sig{sig}"));
+        let mut child = run
+            .supervisor_command(&[
+                "--scenario",
+                "random",
+                "--duration-s",
+                "60",
+                "--maps",
+                maps.to_str().unwrap(),
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("supervisor starts");
+        std::thread::sleep(Duration::from_secs(4));
+        // SAFETY: plain syscall.
+        unsafe { libc::kill(child.id() as i32, sig) };
+        let t = Instant::now();
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            if t.elapsed() > Duration::from_secs(30) {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("{name}: the supervisor did not stop within 30 s");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        assert_eq!(status.code(), Some(0), "{name}: {status}");
+        let text = std::fs::read_to_string(run.report_path())
+            .unwrap_or_else(|e| panic!("{name}: no report: {e}"));
+        let _ = std::fs::remove_file(run.report_path());
+        let r: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(
+            r["ended"],
+            format!("stopped by signal ({name})"),
+            "{}",
+            context(&r)
+        );
+        // The group was up and cycling when the signal came.
+        assert!(
+            r["cycles"].as_u64().unwrap() >= 500,
+            "{name}: {}",
+            context(&r)
+        );
+        assert_eq!(r["collisions"], 0, "{name}: {}", context(&r));
+        run.assert_clean();
+    }
+}
+
 /// `supervisor run … | head`, or a terminal closed under it: its stdout and
 /// stderr go away. Rust's `println!`/`eprintln!` (and tracing's report of a
 /// failed write) panic on the broken pipe, which killed the supervisor at

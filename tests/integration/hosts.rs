@@ -85,7 +85,10 @@ fn a_split_group_reaches_the_goal_and_reports_both_hosts() {
         ["servo", "camera1", "camera2", "camera3", "tracker", "bridge"]
     );
     assert_eq!(control_members(&r), ["bridge", "controller"], "{r}");
-    assert_eq!(r["control_host"]["ended"], "stopped by signal", "{r}");
+    assert_eq!(
+        r["control_host"]["ended"], "stopped by signal (SIGTERM)",
+        "{r}"
+    );
     // Both maps were used: the route crossed from one map to the other.
     assert_eq!(r["maps_used"], serde_json::json!([2, 1]), "{r}");
     // The loop closed over the link, and the planner had the obstacle

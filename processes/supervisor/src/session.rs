@@ -1011,7 +1011,8 @@ impl<'a> Session<'a> {
                 }
             })?;
             if term.requested() {
-                return Ok("stopped by signal".into());
+                let sig = term.signal().unwrap_or("a signal");
+                return Ok(format!("stopped by signal ({sig})"));
             }
             if let Some(r) = self.recorder.as_mut() {
                 r.watch();

@@ -1,28 +1,34 @@
 //! The process's own life: termination as a flag, the parent watch, the
 //! child's set-up between fork and exec, and real-time scheduling.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 
 pub(crate) static TERMINATE: AtomicBool = AtomicBool::new(false);
+static SIGNAL: AtomicI32 = AtomicI32::new(0);
 
-extern "C" fn on_terminate(_: libc::c_int) {
+extern "C" fn on_terminate(sig: libc::c_int) {
+    SIGNAL.store(sig, Ordering::Relaxed);
     TERMINATE.store(true, Ordering::Relaxed);
 }
 
-/// SIGTERM and SIGINT, turned into a flag the cycle loop polls.
+/// SIGTERM, SIGINT (Ctrl-C) and SIGHUP (the terminal or the SSH session
+/// closed), turned into a flag the cycle loop polls. SIGHUP's default
+/// action ended a supervisor on the spot: no report, and the run's shared
+/// memory left behind.
 pub struct Termination;
 
 impl Termination {
     /// Installs the handlers.
     pub fn install() -> Self {
-        // SAFETY: the handler only stores to an atomic, which is
+        // SAFETY: the handler only stores to atomics, which is
         // async-signal-safe.
         unsafe {
             let mut sa: libc::sigaction = core::mem::zeroed();
             sa.sa_sigaction = on_terminate as *const () as usize;
             libc::sigemptyset(&mut sa.sa_mask);
-            libc::sigaction(libc::SIGTERM, &sa, core::ptr::null_mut());
-            libc::sigaction(libc::SIGINT, &sa, core::ptr::null_mut());
+            for sig in [libc::SIGTERM, libc::SIGINT, libc::SIGHUP] {
+                libc::sigaction(sig, &sa, core::ptr::null_mut());
+            }
         }
         Self
     }
@@ -31,6 +37,17 @@ impl Termination {
     #[inline]
     pub fn requested(&self) -> bool {
         TERMINATE.load(Ordering::Relaxed)
+    }
+
+    /// The name of the (last) termination signal that came, if any.
+    pub fn signal(&self) -> Option<&'static str> {
+        match SIGNAL.load(Ordering::Relaxed) {
+            0 => None,
+            libc::SIGTERM => Some("SIGTERM"),
+            libc::SIGINT => Some("SIGINT"),
+            libc::SIGHUP => Some("SIGHUP"),
+            _ => Some("a signal"),
+        }
     }
 }
 
