@@ -150,23 +150,32 @@ impl Isolated {
     /// [`Self::supervisor_command`] with the status line and the goal lines
     /// (not `--quiet`).
     pub fn supervisor_command_loud(&self, args: &[&str]) -> Command {
+        let mut cmd = self.supervisor_command_figures(args, None);
+        cmd.arg("--no-figures");
+        cmd
+    }
+
+    /// [`Self::supervisor_command_loud`] writing its figures into `figures`
+    /// (`None`: neither figures nor `--no-figures`).
+    pub fn supervisor_command_figures(&self, args: &[&str], figures: Option<&Path>) -> Command {
         let mut cmd = Command::new(bin_dir().join("supervisor"));
-        cmd.arg("run")
-            .args(args)
-            .args([
-                "--ipc-prefix",
-                &self.prefix,
-                "--ipc-root",
-                self.root.to_str().unwrap(),
-            ])
-            .args([
-                "--report",
-                self.report_path().to_str().unwrap(),
-                "--no-figures",
-                "--heartbeat-deadline-ms",
-                HEARTBEAT_DEADLINE_MS,
-            ])
-            .current_dir(repo());
+        cmd.arg("run").args(args);
+        if let Some(f) = figures {
+            cmd.arg("--figures").arg(f);
+        }
+        cmd.args([
+            "--ipc-prefix",
+            &self.prefix,
+            "--ipc-root",
+            self.root.to_str().unwrap(),
+        ])
+        .args([
+            "--report",
+            self.report_path().to_str().unwrap(),
+            "--heartbeat-deadline-ms",
+            HEARTBEAT_DEADLINE_MS,
+        ])
+        .current_dir(repo());
         cmd
     }
 
@@ -370,6 +379,53 @@ fn the_group_starts_runs_and_stops_leaving_nothing_behind() {
             context(&r)
         );
     }
+    run.assert_clean();
+}
+
+/// Figures that cannot be written at the end of a run (here the directory
+/// replaced by a file during it; a full disk is the same) cost the figures,
+/// not the report: before, the error dropped the report with them. The
+/// report says why, and the exit code is 1.
+#[test]
+fn figures_that_cannot_be_written_leave_the_report_and_exit_1() {
+    let maps = crate::shared_map_file();
+    let run = Isolated::new("figfail");
+    let dir = run.root.with_extension("figures");
+    let _ = std::fs::remove_dir_all(&dir);
+    let child = run
+        .supervisor_command_figures(
+            &[
+                "--scenario",
+                "random",
+                "--duration-s",
+                "3",
+                "--quiet",
+                "--maps",
+                maps.to_str().unwrap(),
+            ],
+            Some(&dir),
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("supervisor starts");
+    // The check before the run made the directory; take it away.
+    let t = Instant::now();
+    while !dir.is_dir() && t.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+    std::fs::write(&dir, "not a directory").unwrap();
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    let _ = std::fs::remove_file(&dir);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("the figures were not written"), "{err}");
+    let text = std::fs::read_to_string(run.report_path()).expect("the report is written");
+    let _ = std::fs::remove_file(run.report_path());
+    let r: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert!(r["figures_error"].is_string(), "{}", context(&r));
+    assert!(r["cycles"].as_u64().unwrap() >= 1000, "{}", context(&r));
     run.assert_clean();
 }
 

@@ -326,6 +326,14 @@ impl RunArgs {
                 frame_every: self.frame_every,
             }),
         };
+        if let Some(r) = &self.report {
+            supervisor::report::check_writable_file(r)
+                .map_err(|e| BadInput(format!("--report {e}")))?;
+        }
+        if let Some(f) = &opts.figures {
+            supervisor::report::check_writable_dir(f)
+                .map_err(|e| BadInput(format!("--figures {e}")))?;
+        }
         Ok((opts, self.report, self.check))
     }
 }

@@ -85,6 +85,9 @@ fn main() {
         if let Some(why) = &r.missed {
             anyhow::bail!("{why}");
         }
+        if let Some(why) = &r.figures_error {
+            anyhow::bail!("the figures were not written: {why}");
+        }
         if check && !r.check_failed.is_empty() {
             vm_node::errln!(
                 "supervisor: error: the run fails --check: {}",

@@ -1265,30 +1265,48 @@ impl<'a> Session<'a> {
             report.learn_collisions_per_1000_targets =
                 Some(report.collisions as f64 * 1000.0 / targets);
         }
-        if let (Some(dir), false) = (&opts.figures, scenario.is_learning()) {
-            let planned = match (first_goal, MapFile::load(&opts.maps)) {
-                (Some(g), Ok(file)) => {
-                    let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
-                    crate::figure::plan_first_goal(&cfg, &file, &start_rad, g, plan_camera)
-                        .map(|p| (p, cams))
-                }
-                _ => None,
-            };
-            let plan = planned.as_ref().map(|(p, c)| (p, *c));
-            crate::figure::trajectories(&cfg, metrics.poses.poses(), goals.current(), plan, dir)?;
-        }
-        if let Some(dir) = &opts.figures {
-            std::fs::create_dir_all(dir)?;
-            let title = format!(
-                "{}: {} cycles at {} µs, {} misses — {}",
-                opts.scenario,
-                report.cycles,
-                cfg.group.period_us,
-                report.deadline_misses,
-                cpu_model()
-            );
-            crate::plots::latency(&metrics, cfg.group.period_us, &title, dir)?;
-            crate::plots::timeline(&status_line.seconds, cfg.group.period_us, &title, dir)?;
+        // A figure that cannot be written (a full disk, a directory made
+        // read-only during the run) costs the figures, not the report.
+        let figures = || -> anyhow::Result<()> {
+            if let (Some(dir), false) = (&opts.figures, scenario.is_learning()) {
+                let planned = match (first_goal, MapFile::load(&opts.maps)) {
+                    (Some(g), Ok(file)) => {
+                        let cams = [file.maps[0].cameras(), file.maps[1].cameras()];
+                        crate::figure::plan_first_goal(&cfg, &file, &start_rad, g, plan_camera)
+                            .map(|p| (p, cams))
+                    }
+                    _ => None,
+                };
+                let plan = planned.as_ref().map(|(p, c)| (p, *c));
+                crate::figure::trajectories(
+                    &cfg,
+                    metrics.poses.poses(),
+                    goals.current(),
+                    plan,
+                    dir,
+                )?;
+            }
+            if let Some(dir) = &opts.figures {
+                std::fs::create_dir_all(dir)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))?;
+                let title = format!(
+                    "{}: {} cycles at {} µs, {} misses — {}",
+                    opts.scenario,
+                    report.cycles,
+                    cfg.group.period_us,
+                    report.deadline_misses,
+                    cpu_model()
+                );
+                crate::plots::latency(&metrics, cfg.group.period_us, &title, dir)?;
+                crate::plots::timeline(&status_line.seconds, cfg.group.period_us, &title, dir)?;
+            }
+            Ok(())
+        };
+        if let Err(e) = figures() {
+            let dir = opts.figures.as_deref().unwrap_or(std::path::Path::new(""));
+            let e = format!("{}: {e:#}", dir.display());
+            tracing::warn!("the figures were not written: {e}");
+            report.figures_error = Some(e);
         }
         Ok(report)
     }

@@ -61,3 +61,49 @@ fn a_bad_cycle_cpu_exits_2_in_one_line() {
         "{err}"
     );
 }
+
+#[test]
+fn a_report_or_figures_path_that_cannot_be_written_exits_2_before_the_run() {
+    // Refused in one line before anything starts (no maps are trained, no
+    // group is started), not after a run of minutes with nowhere to put
+    // what it measured.
+    for (flag, path) in [
+        ("--report", "/proc/vm-nowhere/r.json"),
+        ("--figures", "/proc/vm-nowhere"),
+        ("--figures", "Cargo.toml"),
+    ] {
+        let (code, _, err) = run(&[
+            "run",
+            "--scenario",
+            "idle",
+            "--maps",
+            "/nonexistent/m.vmmap",
+            flag,
+            path,
+        ]);
+        assert_eq!(code, 2, "{flag} {path}: {err}");
+        assert!(
+            err.contains(flag) && err.contains(path) && err.lines().count() == 1,
+            "{err}"
+        );
+    }
+    // An existing report is not touched by the check.
+    let dir = std::env::temp_dir().join(format!("vm-cli-report-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let old = dir.join("old.json");
+    std::fs::write(&old, "{\"kept\": true}").unwrap();
+    let (code, _, _) = run(&[
+        "run",
+        "--scenario",
+        "idle",
+        "--maps",
+        "/nonexistent/m.vmmap",
+        "--report",
+        old.to_str().unwrap(),
+        "--figures",
+        "/proc/vm-nowhere",
+    ]);
+    assert_eq!(code, 2);
+    assert_eq!(std::fs::read_to_string(&old).unwrap(), "{\"kept\": true}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
