@@ -249,12 +249,17 @@ impl Feeder {
         })
     }
 
-    fn frame(&self, c: usize, seq: u64, state_sent_ns: u64, pixels: &[u8]) -> anyhow::Result<()> {
+    fn loan_frame(
+        &self,
+        c: usize,
+        seq: u64,
+        pixels: &[u8],
+    ) -> anyhow::Result<vm_ipc::Loaned<CameraFrame>> {
         let sample = self.frames[c]
             .loan_uninit()
             .map_err(|e| anyhow::anyhow!("loaning a frame: {e:?}"))?;
         // SAFETY: every field is a plain number or byte array, valid for
-        // any bit pattern, and all are written below.
+        // any bit pattern, and all are written below or in `send_frame`.
         let mut sample = unsafe { sample.assume_init() };
         let f = sample.payload_mut();
         f.pixels.copy_from_slice(pixels);
@@ -268,10 +273,24 @@ impl Feeder {
         f.width_px = FRAME_SIDE_PX as u32;
         f.height_px = FRAME_SIDE_PX as u32;
         f.ahead_ns = 0;
-        f.state_sent_ns = state_sent_ns;
+        f.state_sent_ns = 0;
         f.exec_ns = 0;
+        f.header = Header::new(self.run, CAMERAS[c], seq, 0);
+        Ok(sample)
+    }
+
+    /// Sends camera `c`'s frame loaned by [`Self::loan_frame`], of the
+    /// state sent at `state_sent_ns`.
+    fn send_frame(
+        &self,
+        c: usize,
+        mut sample: vm_ipc::Loaned<CameraFrame>,
+        state_sent_ns: u64,
+    ) -> anyhow::Result<()> {
+        let f = sample.payload_mut();
+        f.state_sent_ns = state_sent_ns;
         let t = now_ns();
-        f.header = Header::new(self.run, CAMERAS[c], seq, t);
+        f.header.stamp_ns = t;
         f.header.input_ns = t;
         sample
             .send()
@@ -470,9 +489,11 @@ pub fn replay(opts: &ReplayOptions) -> anyhow::Result<ReplayReport> {
             vm_ipc::ENV_PERIOD_US.to_string(),
             TRACKER_PERIOD_US.to_string(),
         ));
+        // And it waits for every camera: which ones it waited for in the
+        // run depended on when late frames came, which is not replayed.
         let tracker = spawn_child(
             &opts.bin_dir.join("tracker"),
-            &["--config".into(), cfg_arg],
+            &["--config".into(), cfg_arg, "--wait-for-every-camera".into()],
             &tracker_env,
         )?;
         members.children.push(("tracker", tracker));
@@ -614,10 +635,13 @@ fn feed_into(
                 "tick {tick}: its joint state was not recorded"
             )));
         };
-        // The frames are decoded before the cycle's stamp: the tracker's
-        // frame deadline counts from it, as from the servo's send.
-        let mut pixels: [Option<Vec<u8>>; NUM_CAMERAS] = [None, None, None];
-        for (c, p) in pixels.iter_mut().enumerate() {
+        // The frames are decoded and copied into their samples before the
+        // cycle's stamp, and sent together right after it: the tracker's
+        // frame deadline counts from the stamp, as from the servo's send,
+        // and a feeder held up between two frames' copies (a loaded
+        // machine) must not make the second camera stale.
+        let mut loaned = Vec::with_capacity(NUM_CAMERAS);
+        for c in 0..NUM_CAMERAS {
             if obs.stale[c] != 0 {
                 continue;
             }
@@ -629,15 +653,13 @@ fn feed_into(
                 )));
             };
             let f: &RecordedFrame = &rec.frames()[k];
-            *p = Some(f.pixels()?);
+            loaned.push((c, feeder.loan_frame(c, tick, &f.pixels()?)?));
         }
         let stamp = now_ns();
         js.header = Header::new(feeder.run, Sender::Servo, js.header.seq, stamp);
         vm_ipc::send(&feeder.states, js);
-        for (c, p) in pixels.iter().enumerate() {
-            if let Some(p) = p {
-                feeder.frame(c, tick, stamp, p)?;
-            }
+        for (c, sample) in loaned {
+            feeder.send_frame(c, sample, stamp)?;
         }
         let got = feeder.wait_for(
             &feeder.observations,

@@ -22,6 +22,11 @@ struct Args {
     /// only standalone cameras, never a supervised run's.
     #[arg(long)]
     standalone: bool,
+    /// Wait for every camera's frame until the frame deadline, even a
+    /// camera that has been silent for cycles (`supervisor replay` runs it
+    /// so: it never sends the frames of cameras stale in the recording).
+    #[arg(long)]
+    wait_for_every_camera: bool,
 }
 
 fn main() {
@@ -31,6 +36,9 @@ fn main() {
         let group = vm_node::load_group(&doc)?;
         let node = Node::open(run, "tracker", Sender::Tracker)?;
         let mut stage = stage::TrackerStage::new(&node, &group, args.bare)?;
+        if args.wait_for_every_camera {
+            stage = stage.wait_for_every_camera();
+        }
         vm_node::run(node, &mut stage)
     })
 }

@@ -31,9 +31,25 @@ pub const WAIT_NO_MORE_AFTER: u32 = 2;
 #[derive(Debug, Default, Clone, Copy)]
 pub struct Waiting {
     absent: [u32; NUM_CAMERAS],
+    /// Wait for every camera until the deadline, silent or not.
+    every: bool,
 }
 
 impl Waiting {
+    /// Waiting for every camera's frame until the deadline, however long
+    /// it has been silent: for `supervisor replay`, which never sends the
+    /// frames of the cameras stale in the recording. Whether a silent
+    /// camera is waited for otherwise depends on when its late frames came
+    /// in the recorded run, which the replay does not reproduce; without
+    /// this, a replayed cycle went out before frames the replay was still
+    /// sending (seen once in a soak run of the recording test).
+    pub fn every_camera() -> Self {
+        Self {
+            every: true,
+            ..Self::default()
+        }
+    }
+
     /// Camera `c` sent a frame (for any cycle).
     pub fn heard(&mut self, c: usize) {
         self.absent[c] = 0;
@@ -50,7 +66,7 @@ impl Waiting {
     pub fn complete(&self, have: &[bool; NUM_CAMERAS]) -> bool {
         have.iter()
             .zip(&self.absent)
-            .all(|(&h, &a)| h || a >= WAIT_NO_MORE_AFTER)
+            .all(|(&h, &a)| h || (!self.every && a >= WAIT_NO_MORE_AFTER))
     }
 }
 
@@ -106,6 +122,13 @@ impl TrackerStage {
             published_stamp: 0,
             waiting: Waiting::default(),
         })
+    }
+
+    /// Waits for every camera's frame until the deadline (see
+    /// [`Waiting::every_camera`]).
+    pub fn wait_for_every_camera(mut self) -> Self {
+        self.waiting = Waiting::every_camera();
+        self
     }
 
     /// A fresh cycle for the `JointState` sent at `stamp`, every camera
@@ -299,5 +322,16 @@ mod tests {
         w.published(&all);
         w.published(&no_1);
         assert!(!w.complete(&no_1));
+    }
+
+    #[test]
+    fn for_a_replay_every_camera_is_waited_for_however_long_silent() {
+        let mut w = Waiting::every_camera();
+        let no_1 = [false, true, true];
+        for _ in 0..5 {
+            w.published(&no_1);
+        }
+        assert!(!w.complete(&no_1));
+        assert!(w.complete(&[true; 3]));
     }
 }

@@ -29,8 +29,8 @@ mod wait;
 pub use heartbeat::Heartbeater;
 pub use ports::{
     camera_event, each_from, env_config, latest_from, load_config_file, qos_of, run_config, send,
-    write_config_file, IceoryxConfig, Ipc, IpcError, Listen, Notify, Pub, Qos, SharedIpc, Sub,
-    DEFAULT_PREFIX, ENV_IOX2_CONFIG, ENV_PREFIX, ENV_ROOT,
+    write_config_file, IceoryxConfig, Ipc, IpcError, Listen, Loaned, Notify, Pub, Qos, SharedIpc,
+    Sub, DEFAULT_PREFIX, ENV_IOX2_CONFIG, ENV_PREFIX, ENV_ROOT,
 };
 pub use process::{
     child_pre_exec, cpus_allowed, enter_cycle_cpu, enter_realtime, enter_realtime_inherited,

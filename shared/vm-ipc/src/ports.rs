@@ -19,6 +19,8 @@ pub const DEFAULT_PREFIX: &str = "vm_";
 pub type Pub<T, S = ipc::Service> = Publisher<S, T, ()>;
 /// A subscriber of message `T`.
 pub type Sub<T, S = ipc::Service> = Subscriber<S, T, ()>;
+/// A sample of message `T` loaned from a [`Pub`], written, not yet sent.
+pub type Loaned<T, S = ipc::Service> = iceoryx2::sample_mut::SampleMut<S, T, ()>;
 /// An event notifier.
 pub type Notify<S = ipc::Service> = Notifier<S>;
 /// An event listener.
