@@ -98,7 +98,7 @@ sup=$!
 
 rec=""
 cleanup() {
-    [ -n "$rec" ] && kill "$rec" 2>/dev/null
+    [ -n "$rec" ] && kill -CONT "$rec" 2>/dev/null && kill "$rec" 2>/dev/null
     kill "$sup" 2>/dev/null
 }
 trap cleanup EXIT

@@ -105,6 +105,27 @@ pub fn assert_no_restarts(r: &serde_json::Value) {
 /// that time a hang verdict compare it with this deadline.
 pub const HEARTBEAT_DEADLINE_MS: &str = "250";
 
+/// Waits for `child` to exit, at most `limit`; past that it is killed and
+/// the test fails, naming `what`.
+pub fn wait_bounded(
+    child: &mut std::process::Child,
+    limit: Duration,
+    what: &str,
+) -> std::process::ExitStatus {
+    let t = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        if t.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{what} ran longer than {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// One isolated run of the group.
 pub struct Isolated {
     pub prefix: String,
@@ -192,18 +213,7 @@ impl Isolated {
             .stderr(Stdio::piped())
             .spawn()
             .expect("supervisor starts");
-        let t = Instant::now();
-        let status = loop {
-            if let Some(s) = child.try_wait().unwrap() {
-                break s;
-            }
-            if t.elapsed() > limit {
-                let _ = child.kill();
-                let _ = child.wait();
-                panic!("supervisor ran longer than {limit:?}");
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        };
+        let status = wait_bounded(&mut child, limit, "supervisor");
         let out = child.wait_with_output().unwrap();
         let json = std::fs::read_to_string(&report)
             .ok()
@@ -458,18 +468,8 @@ fn a_stop_signal_ends_the_run_with_its_report_and_nothing_left() {
         std::thread::sleep(Duration::from_secs(4));
         // SAFETY: plain syscall.
         unsafe { libc::kill(child.id() as i32, sig) };
-        let t = Instant::now();
-        let status = loop {
-            if let Some(s) = child.try_wait().unwrap() {
-                break s;
-            }
-            if t.elapsed() > Duration::from_secs(30) {
-                let _ = child.kill();
-                let _ = child.wait();
-                panic!("{name}: the supervisor did not stop within 30 s");
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        };
+        let what = format!("the supervisor sent {name}");
+        let status = wait_bounded(&mut child, Duration::from_secs(30), &what);
         assert_eq!(status.code(), Some(0), "{name}: {status}");
         let text = std::fs::read_to_string(run.report_path())
             .unwrap_or_else(|e| panic!("{name}: no report: {e}"));
@@ -522,18 +522,7 @@ fn a_run_whose_output_pipes_close_goes_on_to_its_end() {
     // meets a closed pipe.
     drop(child.stdout.take());
     drop(child.stderr.take());
-    let t = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        if t.elapsed() > Duration::from_secs(60) {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("supervisor ran longer than 60 s");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let status = wait_bounded(&mut child, Duration::from_secs(60), "supervisor");
     assert_eq!(status.code(), Some(0), "{status}");
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.report_path()).unwrap()).unwrap();
