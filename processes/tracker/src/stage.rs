@@ -41,8 +41,9 @@ impl Waiting {
     /// frames of the cameras stale in the recording. Whether a silent
     /// camera is waited for otherwise depends on when its late frames came
     /// in the recorded run, which the replay does not reproduce; without
-    /// this, a replayed cycle went out before frames the replay was still
-    /// sending (seen once in a soak run of the recording test).
+    /// this, a replayed cycle could go out before frames the replay was
+    /// still sending (one way to the stale cameras a soak run of the
+    /// recording test once replayed; that failure was not reproduced).
     pub fn every_camera() -> Self {
         Self {
             every: true,
