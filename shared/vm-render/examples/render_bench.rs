@@ -1,5 +1,7 @@
 //! Times one camera's frame on the default config (or the cell given):
-//! `cargo run --release -p vm-render --example render_bench [-- CELL.toml [--json OUT]]`.
+//! `cargo run --release -p vm-render --example render_bench [-- CELL.toml [--json OUT]]`
+//! (`FRAMES=N` in the environment for a shorter moving path, e.g. under
+//! `valgrind --tool=callgrind`; 20,000 by default).
 //!
 //! Per camera, on a moving path (every joint in motion, about a pixel a
 //! frame at the tool, the goal marker on screen, frames written into three
@@ -70,7 +72,10 @@ fn main() {
         let full = make();
         let mut band = BandRenderer::new(make(), 8);
         let mut bufs: Vec<Vec<u8>> = (0..3).map(|_| vec![0u8; 512 * 512]).collect();
-        let frames = 20_000;
+        let frames: usize = std::env::var("FRAMES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(20_000);
         let poses: Vec<Vec<f64>> = (0..frames).map(pose).collect();
         let mut t_band = Vec::with_capacity(frames);
         let mut ee_shown = 0;

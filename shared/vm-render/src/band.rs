@@ -4,14 +4,17 @@
 //! A frame is three layers: the static one (the obstacles and the goal
 //! marker, which move only when the goal does), the arm's silhouette over
 //! it, and the end-effector marker on top. Per buffer a record keeps, row
-//! by row, the silhouette drawn there last as a 512-bit mask, its extent,
-//! and the end-effector marker's box. The next frame in that buffer then
-//! writes, row by row:
+//! by row, each link's run drawn there last, their extent, and the
+//! end-effector marker's box. The next frame in that buffer then writes,
+//! row by row:
 //!
+//! - nothing where the row holds only the arm on the background and its
+//!   runs are the same as before (most rows of a slow motion);
 //! - where the row holds only the arm on the background, before and after,
-//!   the pixels whose bit differs between the old mask and the new one
-//!   (between two cycles the arm moves a pixel or so; most rows of a slow
-//!   motion do not change at all);
+//!   the pixels in one silhouette and not the other (between two cycles
+//!   the arm moves a pixel or so): the ends of the run where each
+//!   silhouette is one run, else the bytes whose bit differs between them
+//!   as 512-bit masks, stored without reading the frame back;
 //! - elsewhere (a row with a marker box, or where the silhouette meets an
 //!   obstacle's or the goal's columns), the row's old drawing restored from
 //!   the static layer and the new one drawn, with the depth tests of
@@ -34,17 +37,40 @@ const NONE: (u16, u16) = (u16::MAX, 0);
 /// Words of a row's coverage mask: one bit a pixel.
 const WORDS: usize = SIDE / 64;
 
+/// A run `x0..=x1` packed as `x0 | x1 << 16`, so that a row of them
+/// compares as plain memory.
+type Run = u32;
+
+/// The empty run, [`NONE`] packed.
+const EMPTY: Run = u16::MAX as u32;
+
+#[inline]
+fn pack((x0, x1): (u16, u16)) -> Run {
+    x0 as u32 | (x1 as u32) << 16
+}
+
+#[inline]
+fn unpack(r: Run) -> (u16, u16) {
+    (r as u16, (r >> 16) as u16)
+}
+
 /// What one row of a buffer holds beyond the static layer.
 #[derive(Clone, Copy)]
 struct Row {
-    /// The silhouette, one bit a pixel (bit `x % 64` of word `x / 64`).
-    arm: [u64; WORDS],
+    /// Each link's run as drawn there (the silhouette is their union).
+    spans: [Run; MAX_JOINTS],
+    /// Their extent.
+    arm: (u16, u16),
+    /// Whether they cover it without a gap.
+    solid: bool,
     /// The end-effector marker's box columns, if it drew in this row.
     ee: (u16, u16),
 }
 
 const EMPTY_ROW: Row = Row {
-    arm: [0; WORDS],
+    spans: [EMPTY; MAX_JOINTS],
+    arm: NONE,
+    solid: true,
     ee: NONE,
 };
 
@@ -65,17 +91,58 @@ fn set_run(mask: &mut [u64; WORDS], x0: usize, x1: usize) {
     mask[w1] |= hi;
 }
 
-/// The first and last set bit of `mask` (empty if none).
+/// The first and last column the runs cover (empty if none), and whether
+/// they cover all between. The latter may say no where they do (runs that
+/// close a gap only together), never yes where they do not: each run is
+/// taken as solid only if it meets the extent of those before it.
 #[inline]
-fn extent(mask: &[u64; WORDS]) -> (u16, u16) {
-    let Some(first) = mask.iter().position(|&w| w != 0) else {
-        return NONE;
-    };
-    let last = WORDS - 1 - mask.iter().rev().position(|&w| w != 0).expect("a set word");
-    (
-        (first * 64 + mask[first].trailing_zeros() as usize) as u16,
-        (last * 64 + 63 - mask[last].leading_zeros() as usize) as u16,
-    )
+fn extent(spans: &[Run]) -> ((u16, u16), bool) {
+    let (mut lo, mut hi) = NONE;
+    let mut solid = true;
+    for &r in spans {
+        let (x0, x1) = unpack(r);
+        if x0 <= x1 {
+            if lo <= hi && (x0 > hi + 1 || x1 + 1 < lo) {
+                solid = false;
+            }
+            lo = lo.min(x0);
+            hi = hi.max(x1);
+        }
+    }
+    ((lo, hi), solid)
+}
+
+/// Writes, on a row with nothing but the arm on the background, the
+/// change from one solid run `old` to another `new` (either may be empty):
+/// the background where only `old` covers, the arm where only `new` does.
+#[inline]
+fn write_run_change(line: &mut [u8], old: (u16, u16), new: (u16, u16)) {
+    let (a0, a1, b0, b1) = (
+        old.0 as usize,
+        old.1 as usize,
+        new.0 as usize,
+        new.1 as usize,
+    );
+    if old.0 > old.1 || new.0 > new.1 || a1 < b0 || b1 < a0 {
+        // Disjoint (or one empty): clear the one, draw the other.
+        if a0 <= a1 {
+            fill_span(line, a0, a1, pixel::BACKGROUND);
+        }
+        if b0 <= b1 {
+            fill_span(line, b0, b1, pixel::ARM);
+        }
+        return;
+    }
+    if a0 < b0 {
+        fill_span(line, a0, b0 - 1, pixel::BACKGROUND);
+    } else if b0 < a0 {
+        fill_span(line, b0, a0 - 1, pixel::ARM);
+    }
+    if a1 > b1 {
+        fill_span(line, b1 + 1, a1, pixel::BACKGROUND);
+    } else if b1 > a1 {
+        fill_span(line, a1 + 1, b1, pixel::ARM);
+    }
 }
 
 /// Byte `i` of `SPREAD[b]` is 0xff where bit `i` of `b` is set.
@@ -96,24 +163,48 @@ const SPREAD: [u64; 256] = {
 };
 
 /// Writes, on a row with nothing but the arm on the background, the
-/// pixels whose bit differs between `old` and `new`: the arm where `new`
-/// has it, the background where not. Eight pixels per store.
+/// pixels covered by the runs `old` or `new` but not both: the arm where
+/// `new` covers them, the background where not. Only the words of the
+/// row that `hull` (both extents) spans are looked at; eight pixels per
+/// store.
 #[inline]
-fn write_changes(line: &mut [u8], old: &[u64; WORDS], new: &[u64; WORDS]) {
+fn write_changes(line: &mut [u8], old: &[Run], new: &[Run], hull: (u16, u16), special: (u16, u16)) {
     const ARM8: u64 = 0x0101_0101_0101_0101 * pixel::ARM as u64;
     const BG8: u64 = 0x0101_0101_0101_0101 * pixel::BACKGROUND as u64;
-    for w in 0..WORDS {
-        let mut d = old[w] ^ new[w];
+    let mut om = [0u64; WORDS];
+    let mut nm = [0u64; WORDS];
+    for &r in old {
+        let (x0, x1) = unpack(r);
+        if x0 <= x1 {
+            set_run(&mut om, x0 as usize, x1 as usize);
+        }
+    }
+    for &r in new {
+        let (x0, x1) = unpack(r);
+        if x0 <= x1 {
+            set_run(&mut nm, x0 as usize, x1 as usize);
+        }
+    }
+    for w in hull.0 as usize / 64..=hull.1 as usize / 64 {
+        let mut d = om[w] ^ nm[w];
         while d != 0 {
             let b = d.trailing_zeros() as usize / 8;
             let shift = 8 * b;
             let changed = SPREAD[((d >> shift) & 0xff) as usize];
-            let arm = SPREAD[((new[w] >> shift) & 0xff) as usize];
+            let arm = SPREAD[((nm[w] >> shift) & 0xff) as usize];
             let x = w * 64 + b * 8;
             let px: &mut [u8; 8] = (&mut line[x..x + 8]).try_into().expect("8 pixels");
-            let cur = u64::from_le_bytes(*px);
             let val = (ARM8 & arm) | (BG8 & !arm);
-            *px = ((cur & !changed) | (val & changed)).to_le_bytes();
+            // Away from the static layer's special columns every pixel of
+            // the eight is the arm or the background, as the new mask says:
+            // store them without reading the frame (whose rows were last
+            // touched frames ago, and are mostly out of the cache).
+            if special.0 > special.1 || x > special.1 as usize || x + 7 < special.0 as usize {
+                *px = val.to_le_bytes();
+            } else {
+                let cur = u64::from_le_bytes(*px);
+                *px = ((cur & !changed) | (val & changed)).to_le_bytes();
+            }
             d &= !(0xff << shift);
         }
     }
@@ -181,7 +272,7 @@ pub struct BandRenderer {
     links: Vec<Link>,
     /// `spans[y * MAX_JOINTS + i]`: link `i`'s run on row `y` (one row's
     /// runs side by side).
-    spans: Vec<(u16, u16)>,
+    spans: Vec<Run>,
     records: Vec<Record>,
     next: usize,
     /// Buffers drawn into whole (first seen, or forgotten).
@@ -226,7 +317,7 @@ impl BandRenderer {
                     rows: (0, 0),
                 })
                 .collect(),
-            spans: vec![NONE; SIDE * MAX_JOINTS],
+            spans: vec![EMPTY; SIDE * MAX_JOINTS],
             records: (0..buffers.max(1))
                 .map(|_| Record {
                     addr: 0,
@@ -285,7 +376,7 @@ impl BandRenderer {
                 link.key = k;
                 link.generation = link.generation.wrapping_add(1);
                 for y in link.rows.0..link.rows.1 {
-                    self.spans[y * MAX_JOINTS + i] = NONE;
+                    self.spans[y * MAX_JOINTS + i] = EMPTY;
                 }
                 link.capsule = full.capsule(a, b, r);
                 link.rows = (0, 0);
@@ -293,12 +384,7 @@ impl BandRenderer {
                     if c.y_lo <= c.y_hi {
                         link.rows = (c.y_lo, c.y_hi + 1);
                     }
-                    for y in link.rows.0..link.rows.1 {
-                        self.spans[y * MAX_JOINTS + i] = match c.span(y) {
-                            Some((x0, x1)) => (x0 as u16, x1 as u16),
-                            None => NONE,
-                        };
-                    }
+                    fill_spans(c, link.rows, i, &mut self.spans);
                 }
             }
             key.links[i] = link.generation;
@@ -348,8 +434,11 @@ impl BandRenderer {
         } else {
             [None, None]
         };
-        let mut y0 = rec.rows_used.0.min(arm_rows.0);
-        let mut y1 = rec.rows_used.1.max(arm_rows.1);
+        let (mut y0, mut y1) = arm_rows;
+        if rec.rows_used.0 < rec.rows_used.1 {
+            y0 = y0.min(rec.rows_used.0);
+            y1 = y1.max(rec.rows_used.1);
+        }
         for b in boxes.iter().flatten().chain(ee_box.iter()) {
             y0 = y0.min(b[1]);
             y1 = y1.max(b[3] + 1);
@@ -372,46 +461,45 @@ impl BandRenderer {
                 NONE
             }
         };
-        let mut used = (SIDE, 0usize);
         for y in y0..y1 {
             // All MAX_JOINTS of them (those past the arm's stay empty), so
             // that comparing and copying a row takes no call.
-            let row_spans: &[(u16, u16); MAX_JOINTS] = (&self.spans
-                [y * MAX_JOINTS..(y + 1) * MAX_JOINTS])
+            let row_spans: &[Run; MAX_JOINTS] = (&self.spans[y * MAX_JOINTS..(y + 1) * MAX_JOINTS])
                 .try_into()
                 .expect("a row of spans");
             let new_ee = cols(&ee_b, y);
             let old = &mut rec.rows[y];
-            let extra = [cols(&old_b, y), cols(&new_b, y)];
+            let extra = if relayer {
+                [cols(&old_b, y), cols(&new_b, y)]
+            } else {
+                [NONE, NONE]
+            };
             let quiet = new_ee.0 > new_ee.1
                 && old.ee.0 > old.ee.1
                 && extra[0].0 > extra[0].1
                 && extra[1].0 > extra[1].1;
-            // The new silhouette as a mask, and its extent and the old one's.
-            let mut mask = [0u64; WORDS];
-            let (mut lo, mut hi) = (u16::MAX, 0u16);
-            for &(x0, x1) in &row_spans[..n] {
-                if x0 <= x1 {
-                    set_run(&mut mask, x0 as usize, x1 as usize);
-                    lo = lo.min(x0);
-                    hi = hi.max(x1);
-                }
-            }
-            let new_arm = (lo, hi);
-            let old_arm = extent(&old.arm);
             let special = self.special[y];
+            let clear = |hull: (u16, u16)| {
+                hull.0 > hull.1 || special.0 > special.1 || hull.1 < special.0 || hull.0 > special.1
+            };
+            // The same runs as before, on the background alone: the row
+            // holds the frame already (most rows of a slow motion).
+            if quiet && old.spans == *row_spans && (special.0 > special.1 || clear(old.arm)) {
+                continue;
+            }
+            let (new_arm, solid) = extent(&row_spans[..n]);
+            let old_arm = old.arm;
             let hull = (old_arm.0.min(new_arm.0), old_arm.1.max(new_arm.1));
             let line = &mut pixels[y * SIDE..(y + 1) * SIDE];
             // Nothing but the arm on the background in this row, before and
             // after: only the pixels in one silhouette and not the other
-            // change (none, in most rows of a slow motion).
-            let simple = quiet
-                && (hull.0 > hull.1
-                    || special.0 > special.1
-                    || hull.1 < special.0
-                    || hull.0 > special.1);
-            if simple {
-                write_changes(line, &old.arm, &mask);
+            // change.
+            if quiet && clear(hull) {
+                if solid && old.solid {
+                    write_run_change(line, old_arm, new_arm);
+                } else {
+                    write_changes(line, &old.spans[..n], &row_spans[..n], hull, special);
+                }
             } else {
                 let layer = &self.layer[y * SIDE..(y + 1) * SIDE];
                 for run in [old_arm, old.ee, extra[0], extra[1]] {
@@ -427,14 +515,20 @@ impl BandRenderer {
                     layer,
                 };
                 for (link, &run) in self.links[..n].iter().zip(row_spans) {
-                    row.draw_link(link, run, line);
+                    row.draw_link(link, unpack(run), line);
                 }
             }
-            if new_arm.0 <= new_arm.1 || new_ee.0 <= new_ee.1 {
-                used = (used.0.min(y), used.1.max(y + 1));
-            }
-            old.arm = mask;
+            old.spans = *row_spans;
+            old.arm = new_arm;
+            old.solid = solid;
             old.ee = new_ee;
+        }
+        // The rows that may now hold more than the static layer: the arm's
+        // and the end-effector marker's (a superset; the rows between that
+        // hold nothing are skipped next time at the cost of a compare).
+        let mut used = arm_rows;
+        if let Some(b) = ee_box {
+            used = (used.0.min(b[1]), used.1.max(b[3] + 1));
         }
         rec.rows_used = if used.0 < used.1 { used } else { (0, 0) };
 
@@ -602,6 +696,16 @@ impl RowCtx<'_> {
                 *px = pixel::ARM;
             }
         }
+    }
+}
+
+/// Link `i`'s runs on `rows` into `spans`.
+fn fill_spans(c: &Capsule, rows: (usize, usize), i: usize, spans: &mut [Run]) {
+    for y in rows.0..rows.1 {
+        spans[y * MAX_JOINTS + i] = match c.span(y) {
+            Some((x0, x1)) => pack((x0 as u16, x1 as u16)),
+            None => EMPTY,
+        };
     }
 }
 
