@@ -701,12 +701,12 @@ impl RowCtx<'_> {
 
 /// Link `i`'s runs on `rows` into `spans`.
 fn fill_spans(c: &Capsule, rows: (usize, usize), i: usize, spans: &mut [Run]) {
-    for y in rows.0..rows.1 {
-        spans[y * MAX_JOINTS + i] = match c.span(y) {
+    c.each_span(rows.0, rows.1, |y, run| {
+        spans[y * MAX_JOINTS + i] = match run {
             Some((x0, x1)) => pack((x0 as u16, x1 as u16)),
             None => EMPTY,
         };
-    }
+    });
 }
 
 /// Copies `src[x0..=x1]` into `dst`, eight bytes per move.

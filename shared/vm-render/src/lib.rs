@@ -84,6 +84,14 @@ fn fill_span(row: &mut [u8], x0: usize, x1: usize, v: u8) {
     span[n - 8..].copy_from_slice(&word);
 }
 
+/// A pixel index as `f64`: exact, and one signed conversion where `usize`
+/// takes the unsigned sequence (the baseline x86-64 target has no unsigned
+/// conversion instruction).
+#[inline]
+fn px(i: usize) -> f64 {
+    i as i64 as f64
+}
+
 /// `ceil` without a libm call.
 #[inline]
 fn ceil(x: f64) -> i64 {
@@ -318,11 +326,11 @@ impl Renderer {
         let full = pixel::marker(base, 1.0).expect("full coverage shows");
         let b = &self.obstacle_box;
         let d2 = |x: usize, dy: f64| {
-            let dx = x as f64 + 0.5 - c[0];
+            let dx = px(x) + 0.5 - c[0];
             dx * dx + dy * dy
         };
         for y in y0..=y1 {
-            let dy = y as f64 + 0.5 - c[1];
+            let dy = px(y) + 0.5 - c[1];
             // The pixels with d² < outer, then those with d² <= inner, are
             // runs about the centre (d² grows with |dx|, in floating point
             // too): find their ends from a square-root guess, made exact.
@@ -447,6 +455,30 @@ fn run(
     Some((lo, hi))
 }
 
+/// `lo..hi` widened by the end cap of radius `r` at `p` on the row whose
+/// centre is at `yc`, if it reaches that row.
+#[inline]
+fn cap(p: [f64; 2], r: f64, yc: f64, lo: f64, hi: f64) -> (f64, f64) {
+    let e = yc - p[1];
+    if e.abs() <= r {
+        let s = (r * r - e * e).sqrt();
+        (fmin(lo, p[0] - s), fmax(hi, p[0] + s))
+    } else {
+        (lo, hi)
+    }
+}
+
+/// The pixels whose centres `lo..=hi` covers, clipped to the image.
+#[inline]
+fn columns(lo: f64, hi: f64) -> Option<(usize, usize)> {
+    if lo > hi {
+        return None;
+    }
+    let x0 = ceil(lo - 0.5).max(0) as usize;
+    let x1 = (floor(hi - 0.5) as isize).min(SIDE as isize - 1);
+    (x1 >= x0 as isize).then_some((x0, x1 as usize))
+}
+
 /// One link's stadium in the image, as [`Renderer::capsule`] finds it.
 #[derive(Clone, Copy)]
 pub(crate) struct Capsule {
@@ -471,7 +503,7 @@ impl Capsule {
     #[inline]
     pub fn span(&self, y: usize) -> Option<(usize, usize)> {
         let (pa, pb, r) = (self.pa, self.pb, self.r);
-        let yc = y as f64 + 0.5;
+        let yc = px(y) + 0.5;
         let ey = yc - pa[1];
         let (mut blo, mut bhi) = (f64::NEG_INFINITY, f64::INFINITY);
         match self.slab_a {
@@ -509,29 +541,68 @@ impl Capsule {
         };
         // The end caps, only on the rows they reach.
         for p in [pa, pb] {
-            let e = yc - p[1];
-            if e.abs() <= r {
-                let s = (r * r - e * e).sqrt();
-                lo = fmin(lo, p[0] - s);
-                hi = fmax(hi, p[0] + s);
+            (lo, hi) = cap(p, r, yc, lo, hi);
+        }
+        columns(lo, hi)
+    }
+
+    /// `put(y, self.span(y))` for every row `y` of `y0..y1`, bit for bit:
+    /// the same arithmetic, with the choices that do not depend on the row
+    /// (which slabs apply, which rows an end cap may reach) made once.
+    #[inline]
+    pub fn each_span(
+        &self,
+        y0: usize,
+        y1: usize,
+        mut put: impl FnMut(usize, Option<(usize, usize)>),
+    ) {
+        let (Some((qa, la)), Some((qb, rr))) = (self.slab_a, self.slab_b) else {
+            for y in y0..y1 {
+                put(y, self.span(y));
             }
+            return;
+        };
+        let (pa, pb, r) = (self.pa, self.pb, self.r);
+        // The rows an end cap may reach, a row wider on each side than
+        // `|y + ½ - p.y| <= r` allows: inside them the test itself decides.
+        let cap_rows = |p: [f64; 2]| (floor(p[1] - r - 0.5) - 1, ceil(p[1] + r - 0.5) + 1);
+        let (ca, cb) = (cap_rows(pa), cap_rows(pb));
+        // y + ½, counted up: exact (halves of small whole numbers), and no
+        // unsigned conversion a row.
+        let mut yc = px(y0) + 0.5;
+        for y in y0..y1 {
+            let yc_row = yc;
+            yc += 1.0;
+            let yc = yc_row;
+            let ey = yc - pa[1];
+            // As `span`: fmax(-inf, v) and fmin(inf, v) are v.
+            let t0 = -ey * qa;
+            let t1 = la + t0;
+            let mut blo = fmin(t0, t1);
+            let mut bhi = fmax(t0, t1);
+            let c = ey * qb;
+            let (s0, s1) = (c - rr, c + rr);
+            blo = fmax(blo, fmin(s0, s1));
+            bhi = fmin(bhi, fmax(s0, s1));
+            let (mut lo, mut hi) = if blo <= bhi {
+                (blo + pa[0], bhi + pa[0])
+            } else {
+                (f64::INFINITY, f64::NEG_INFINITY)
+            };
+            for (p, (c0, c1)) in [(pa, ca), (pb, cb)] {
+                if y as i64 >= c0 && y as i64 <= c1 {
+                    (lo, hi) = cap(p, r, yc, lo, hi);
+                }
+            }
+            put(y, columns(lo, hi));
         }
-        if lo > hi {
-            return None;
-        }
-        let x0 = ceil(lo - 0.5).max(0) as usize;
-        let x1 = (floor(hi - 0.5) as isize).min(SIDE as isize - 1);
-        if x1 < x0 as isize {
-            return None;
-        }
-        Some((x0, x1 as usize))
     }
 
     /// The line along row `y` whose value at pixel `x` is `t0 + (x + ½)·k`,
     /// the clamped position along the link that [`Capsule::visible`] uses.
     #[inline]
     pub fn depth_line(&self, y: usize) -> (f64, f64) {
-        let ey = y as f64 + 0.5 - self.pa[1];
+        let ey = px(y) + 0.5 - self.pa[1];
         if self.len > 1e-9 {
             (
                 (-self.pa[0] * self.ux + ey * self.uy) / self.len,
@@ -546,7 +617,7 @@ impl Capsule {
     /// pixel `x` of the row `depth_line` was made for.
     #[inline]
     pub fn visible(&self, t0: f64, k: f64, x: usize, obstacle: f32) -> bool {
-        let t = (t0 + (x as f64 + 0.5) * k).clamp(0.0, 1.0);
+        let t = (t0 + (px(x) + 0.5) * k).clamp(0.0, 1.0);
         let d = self.da + t * (self.db - self.da) - self.r_m;
         (obstacle as f64) >= d
     }
