@@ -16,6 +16,8 @@
 //! - [`outln!`] and [`errln!`]: `println!` and `eprintln!` that do not
 //!   panic when the stream is gone (`supervisor run … | head`, a closed
 //!   terminal); the run goes on, its report is a file.
+//! - [`writable`]: whether an output path can be written, asked before the
+//!   work that fills it.
 //!
 //! A library, not a framework: a stage is a plain struct whose step is
 //! called after each wake-up, and the cycle's logic stays in the process
@@ -41,6 +43,7 @@
 #![deny(missing_docs)]
 
 pub mod link;
+pub mod writable;
 
 use vm_ipc::{
     parse_run_id, Heartbeater, Ipc, Listen, ParentWatch, Termination, ENV_PERIOD_US,

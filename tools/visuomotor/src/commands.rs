@@ -98,6 +98,8 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     let cfg = Config::load(&config)?;
     let n = targets.unwrap_or(cfg.training.targets);
     anyhow::ensure!(n >= 1, "--targets must be at least 1");
+    // Before the training, not after it.
+    vm_node::writable::check_writable_file(&out).map_err(|e| anyhow::anyhow!("--out {e}"))?;
     let bar = progress_bar(n as u64, json);
     let (file, report) =
         visuomotor::train::train(&cfg, seed, n, 30, |done| bar.set_position(done as u64))?;

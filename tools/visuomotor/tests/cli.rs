@@ -133,3 +133,19 @@ fn unknown_scenario_is_named_with_exit_2() {
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(err.contains("nowhere") && err.contains("two-map"), "{err}");
 }
+
+#[test]
+fn train_refuses_an_unwritable_out_before_training() {
+    // /proc/version is a file, so nothing can be made under it. The check
+    // comes before the 15,000 targets (seconds of work), not after them.
+    let t0 = std::time::Instant::now();
+    let (code, out, err) = visuomotor(&["train", "--out", "/proc/version/maps.vmmap"]);
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("--out") && err.contains("/proc/version/maps.vmmap"),
+        "{err}"
+    );
+    assert!(!out.contains("trained"), "{out}");
+    assert!(t0.elapsed().as_secs() < 60, "took {:?}", t0.elapsed());
+}
