@@ -213,8 +213,20 @@ impl Isolated {
             .stderr(Stdio::piped())
             .spawn()
             .expect("supervisor starts");
+        // Drained while it runs: the members log to the same stderr, and a
+        // full pipe would hold the run up until the limit.
+        let drain = |mut pipe: Box<dyn std::io::Read + Send>| {
+            std::thread::spawn(move || {
+                use std::io::Read;
+                let mut buf = Vec::new();
+                let _ = pipe.read_to_end(&mut buf);
+                buf
+            })
+        };
+        let stdout = drain(Box::new(child.stdout.take().expect("piped")));
+        let stderr = drain(Box::new(child.stderr.take().expect("piped")));
         let status = wait_bounded(&mut child, limit, "supervisor");
-        let out = child.wait_with_output().unwrap();
+        let (stdout, stderr) = (stdout.join().unwrap(), stderr.join().unwrap());
         let json = std::fs::read_to_string(&report)
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
@@ -222,8 +234,8 @@ impl Isolated {
         let _ = std::fs::remove_file(&report);
         (
             status.code().unwrap_or(-1),
-            String::from_utf8_lossy(&out.stdout).into_owned(),
-            String::from_utf8_lossy(&out.stderr).into_owned(),
+            String::from_utf8_lossy(&stdout).into_owned(),
+            String::from_utf8_lossy(&stderr).into_owned(),
             json,
         )
     }

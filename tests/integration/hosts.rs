@@ -96,7 +96,7 @@ fn a_split_group_reaches_the_goal_and_reports_both_hosts() {
     let cmds = moved(&r, "incoming", "joint_command");
     assert!(cmds as f64 >= 0.5 * r["cycles"].as_f64().unwrap(), "{r}");
     let views = moved(&r, "outgoing", "obstacle_view");
-    assert!(views >= 3 && views % 3 == 0, "{views} views: {r}");
+    assert!(views >= 3 && views.is_multiple_of(3), "{views} views: {r}");
     assert!(
         r["bridge"]["outgoing"]
             .as_object()
