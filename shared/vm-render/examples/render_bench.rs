@@ -34,6 +34,16 @@ fn main() {
             std::process::exit(2);
         }
     };
+    let frames: usize = match std::env::var("FRAMES") {
+        Err(_) => 20_000,
+        Ok(v) => match v.parse() {
+            Ok(n) if n >= 1 => n,
+            _ => {
+                eprintln!("render_bench: FRAMES={v:?}: want a whole number of frames, at least 1");
+                std::process::exit(2);
+            }
+        },
+    };
     let m = machine();
     let floors = FrameFloors::measure(2000);
     println!("machine: {m}");
@@ -72,10 +82,6 @@ fn main() {
         let full = make();
         let mut band = BandRenderer::new(make(), 8);
         let mut bufs: Vec<Vec<u8>> = (0..3).map(|_| vec![0u8; 512 * 512]).collect();
-        let frames: usize = std::env::var("FRAMES")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(20_000);
         let poses: Vec<Vec<f64>> = (0..frames).map(pose).collect();
         let mut t_band = Vec::with_capacity(frames);
         let mut ee_shown = 0;
