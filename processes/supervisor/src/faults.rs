@@ -290,12 +290,7 @@ impl FaultTracker {
         let until = r
             .restarted_after_ms
             .map_or(f64::INFINITY, |ms| t_inj + ms * 1e-3);
-        r.supervisor_stalled_ms = group
-            .stalls
-            .iter()
-            .filter(|(end, _)| *end >= t_inj && *end <= until)
-            .map(|(_, ms)| ms)
-            .sum();
+        r.supervisor_stalled_ms = stalled_within(&group.stalls, t_inj, until);
         let cam = p.fault.camera();
         if let Some(c) = cam {
             // Counted from the first cycle that began after the kill (that
@@ -360,8 +355,38 @@ impl FaultTracker {
     }
 }
 
+/// How many ms of the supervisor's `stalls` (each when it ended, s, and
+/// how long it was, ms) lay between `from` and `until` (s). A stall is
+/// recorded when the supervisor's next pass finds it, so one that held up
+/// a restart itself ends just after that restart: the part before it
+/// counts.
+fn stalled_within(stalls: &[(f64, f64)], from: f64, until: f64) -> f64 {
+    stalls
+        .iter()
+        .map(|&(end, ms)| {
+            let start = end - ms * 1e-3;
+            ((end.min(until) - start.max(from)) * 1e3).max(0.0)
+        })
+        .sum()
+}
+
 #[cfg(test)]
 mod tests {
+    use super::stalled_within;
+
+    #[test]
+    fn a_stall_counts_for_the_part_that_held_up_the_restart() {
+        // As a CI run had it: camera 1 killed at 0.7185 s and restarted at
+        // 1.1029 s, the supervisor held up 366 ms, found at 1.1085 s.
+        let ms = stalled_within(&[(1.1085, 366.0)], 0.7185, 1.1029);
+        assert!((ms - 360.4).abs() < 0.01, "{ms}");
+        // Wholly before, wholly after, and not yet restarted.
+        assert_eq!(stalled_within(&[(0.5, 100.0)], 0.7185, 1.1029), 0.0);
+        assert_eq!(stalled_within(&[(2.0, 100.0)], 0.7185, 1.1029), 0.0);
+        let open = stalled_within(&[(1.0, 100.0), (3.0, 50.0)], 0.7185, f64::INFINITY);
+        assert!((open - 150.0).abs() < 1e-9, "{open}");
+    }
+
     use super::{Fault, FaultAction};
 
     #[test]
