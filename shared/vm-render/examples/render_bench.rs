@@ -1,7 +1,8 @@
 //! Times one camera's frame on the default config (or the cell given):
 //! `cargo run --release -p vm-render --example render_bench [-- CELL.toml [--json OUT]]`
 //! (`FRAMES=N` in the environment for a shorter moving path, e.g. under
-//! `valgrind --tool=callgrind`; 20,000 by default).
+//! `valgrind --tool=callgrind`; 20,000 by default; `CAMERA=k` for camera
+//! `k` alone).
 //!
 //! Per camera, on a moving path (every joint in motion, about a pixel a
 //! frame at the tool, the goal marker on screen, frames written into three
@@ -44,6 +45,16 @@ fn main() {
             }
         },
     };
+    let only: Option<usize> = match std::env::var("CAMERA") {
+        Err(_) => None,
+        Ok(v) => match v.parse() {
+            Ok(k @ 1..=3) => Some(k),
+            _ => {
+                eprintln!("render_bench: CAMERA={v:?}: want 1, 2 or 3");
+                std::process::exit(2);
+            }
+        },
+    };
     let m = machine();
     let floors = FrameFloors::measure(2000);
     println!("machine: {m}");
@@ -70,7 +81,7 @@ fn main() {
     };
     let goal = Some(Vec3::new(0.45, 0.05, 0.15));
     let mut rows = Vec::new();
-    for k in 0..3 {
+    for k in (0..3).filter(|k| only.is_none_or(|o| o == k + 1)) {
         let make = || {
             Renderer::new(
                 Camera::new(cfg.cameras[k].clone()),

@@ -4,27 +4,31 @@
 //! A frame is three layers: the static one (the obstacles and the goal
 //! marker, which move only when the goal does), the arm's silhouette over
 //! it, and the end-effector marker on top. Per buffer a record keeps, row
-//! by row, each link's run drawn there last, their extent, and the
-//! end-effector marker's box. The next frame in that buffer then writes,
-//! row by row:
+//! by row, each link's run drawn there last, and the end-effector marker's
+//! box. The next frame in that buffer then writes:
 //!
-//! - nothing where the row holds only the arm on the background and its
-//!   runs are the same as before (most rows of a slow motion);
-//! - where the row holds only the arm on the background, before and after,
-//!   the pixels in one silhouette and not the other (between two cycles
-//!   the arm moves a pixel or so): the ends of the run where each
-//!   silhouette is one run, else the bytes whose bit differs between them
-//!   as 512-bit masks, stored without reading the frame back;
-//! - elsewhere (a row with a marker box, or where the silhouette meets an
-//!   obstacle's or the goal's columns), the row's old drawing restored from
-//!   the static layer and the new one drawn, with the depth tests of
-//!   [`Renderer::render`].
+//! - the rows of a marker box (old or new, and the goal's where it moved)
+//!   and those where a link's run reaches into an obstacle's or the goal's
+//!   columns: the row's old drawing restored from the static layer and the
+//!   new one drawn, with the depth tests of [`Renderer::render`];
+//! - everywhere else, link by link, the rows where the link's run changed
+//!   (between two cycles the arm moves a pixel or so): the pixels at the
+//!   run's ends that it newly covers or no longer covers, the latter
+//!   drawn again where another link's new run covers them. A link whose
+//!   image did not move since the buffer was drawn is passed over.
 //!
 //! A link whose ends did not move keeps its spans from the last frame, and
 //! a buffer that already holds the frame asked for is not touched at all.
 //! The result is bit for bit [`Renderer::render`]'s (`tests/band.rs`: long
 //! random paths, with jumps, goal changes, restarts and buffers in any
 //! order).
+//!
+//! Link by link, rather than row by row over the silhouette's extent (its
+//! runs, whether they are one, 512-bit masks where not): a changed row then
+//! costs a few compares and stores a link, and rows where a link did not
+//! change cost one compare for it. On `render_bench`'s moving path that is
+//! 177,000 / 166,000 / 127,000 instructions a frame (cameras 1 / 2 / 3,
+//! callgrind) down to 119,000 / 129,000 / 117,000.
 
 use crate::{fill_span, marker_box, Capsule, Renderer, NO_TRUTH, SIDE};
 use vm_cell::MAX_JOINTS;
@@ -33,9 +37,6 @@ use vm_world::Vec3;
 
 /// An empty run.
 const NONE: (u16, u16) = (u16::MAX, 0);
-
-/// Words of a row's coverage mask: one bit a pixel.
-const WORDS: usize = SIDE / 64;
 
 /// A run `x0..=x1` packed as `x0 | x1 << 16`, so that a row of them
 /// compares as plain memory.
@@ -54,159 +55,75 @@ fn unpack(r: Run) -> (u16, u16) {
     (r as u16, (r >> 16) as u16)
 }
 
-/// What one row of a buffer holds beyond the static layer.
-#[derive(Clone, Copy)]
-struct Row {
-    /// Each link's run as drawn there (the silhouette is their union).
-    spans: [Run; MAX_JOINTS],
-    /// Their extent.
-    arm: (u16, u16),
-    /// Whether they cover it without a gap.
-    solid: bool,
-    /// The end-effector marker's box columns, if it drew in this row.
-    ee: (u16, u16),
-}
+/// Each link's run on one row of a buffer (the silhouette is their
+/// union).
+type Row = [Run; MAX_JOINTS];
 
-const EMPTY_ROW: Row = Row {
-    spans: [EMPTY; MAX_JOINTS],
-    arm: NONE,
-    solid: true,
-    ee: NONE,
-};
+const EMPTY_ROW: Row = [EMPTY; MAX_JOINTS];
 
-/// Sets bits `x0..=x1` of `mask`.
+/// The first and last column the runs cover (empty if none).
 #[inline]
-fn set_run(mask: &mut [u64; WORDS], x0: usize, x1: usize) {
-    let (w0, w1) = (x0 / 64, x1 / 64);
-    let lo = !0u64 << (x0 % 64);
-    let hi = !0u64 >> (63 - x1 % 64);
-    if w0 == w1 {
-        mask[w0] |= lo & hi;
-        return;
-    }
-    mask[w0] |= lo;
-    for w in &mut mask[w0 + 1..w1] {
-        *w = !0;
-    }
-    mask[w1] |= hi;
-}
-
-/// The first and last column the runs cover (empty if none), and whether
-/// they cover all between. The latter may say no where they do (runs that
-/// close a gap only together), never yes where they do not: each run is
-/// taken as solid only if it meets the extent of those before it.
-#[inline]
-fn extent(spans: &[Run]) -> ((u16, u16), bool) {
-    let (mut lo, mut hi) = NONE;
-    let mut solid = true;
-    for &r in spans {
+fn extent(spans: &[Run]) -> (u16, u16) {
+    // An empty run is (u16::MAX, 0): min and max pass over it.
+    spans.iter().fold(NONE, |(lo, hi), &r| {
         let (x0, x1) = unpack(r);
-        if x0 <= x1 {
-            if lo <= hi && (x0 > hi + 1 || x1 + 1 < lo) {
-                solid = false;
-            }
-            lo = lo.min(x0);
-            hi = hi.max(x1);
-        }
-    }
-    ((lo, hi), solid)
+        (lo.min(x0), hi.max(x1))
+    })
 }
 
-/// Writes, on a row with nothing but the arm on the background, the
-/// change from one solid run `old` to another `new` (either may be empty):
-/// the background where only `old` covers, the arm where only `new` does.
+/// Writes, on a row with nothing but the arm on the background outside
+/// the static layer's special columns, link `i`'s change from run `old` to
+/// run `new`, given every link's new run on the row (`row`): the arm where
+/// it newly covers, the background where it no longer does, except where
+/// another link's new run covers (links overlap at the joints), which is
+/// drawn again.
+///
+/// Done for every link whose run changed, in any order, this leaves the
+/// row as the new silhouette: a pixel some new run covers is the arm (it
+/// was and no clear touched it, or it was drawn, or drawn again after a
+/// clear), one that only old runs covered the background (the clear of a
+/// link that covered it), and the rest is not touched. Only the pixels at
+/// a moving run's ends are written, a few stores a link.
 #[inline]
-fn write_run_change(line: &mut [u8], old: (u16, u16), new: (u16, u16)) {
-    let (a0, a1, b0, b1) = (
+fn write_link_change(line: &mut [u8], i: usize, old: (u16, u16), new: (u16, u16), row: &[Run]) {
+    let (o0, o1, n0, n1) = (
         old.0 as usize,
         old.1 as usize,
         new.0 as usize,
         new.1 as usize,
     );
-    if old.0 > old.1 || new.0 > new.1 || a1 < b0 || b1 < a0 {
-        // Disjoint (or one empty): clear the one, draw the other.
-        if a0 <= a1 {
-            fill_span(line, a0, a1, pixel::BACKGROUND);
+    // The background on `x0..=x1`, and the arm again where another link's
+    // new run covers it.
+    let clear = |line: &mut [u8], x0: usize, x1: usize| {
+        fill_span(line, x0, x1, pixel::BACKGROUND);
+        for (j, &r) in row.iter().enumerate() {
+            let (a, b) = unpack(r);
+            let (p0, p1) = ((a as usize).max(x0), (b as usize).min(x1));
+            if j != i && p0 <= p1 {
+                fill_span(line, p0, p1, pixel::ARM);
+            }
         }
-        if b0 <= b1 {
-            fill_span(line, b0, b1, pixel::ARM);
+    };
+    if o0 > o1 || n0 > n1 || o1 < n0 || n1 < o0 {
+        // Disjoint, or one empty: the one cleared, the other drawn.
+        if o0 <= o1 {
+            clear(line, o0, o1);
+        }
+        if n0 <= n1 {
+            fill_span(line, n0, n1, pixel::ARM);
         }
         return;
     }
-    if a0 < b0 {
-        fill_span(line, a0, b0 - 1, pixel::BACKGROUND);
-    } else if b0 < a0 {
-        fill_span(line, b0, a0 - 1, pixel::ARM);
+    // Overlapping: each end moved in or out.
+    if n0 < o0 {
+        fill_span(line, n0, o0 - 1, pixel::ARM);
+    } else if o0 < n0 {
+        clear(line, o0, n0 - 1);
     }
-    if a1 > b1 {
-        fill_span(line, b1 + 1, a1, pixel::BACKGROUND);
-    } else if b1 > a1 {
-        fill_span(line, a1 + 1, b1, pixel::ARM);
-    }
-}
-
-/// Byte `i` of `SPREAD[b]` is 0xff where bit `i` of `b` is set.
-const SPREAD: [u64; 256] = {
-    let mut t = [0u64; 256];
-    let mut b = 0;
-    while b < 256 {
-        let mut i = 0;
-        while i < 8 {
-            if b & (1 << i) != 0 {
-                t[b] |= 0xff << (8 * i);
-            }
-            i += 1;
-        }
-        b += 1;
-    }
-    t
-};
-
-/// Writes, on a row with nothing but the arm on the background, the
-/// pixels covered by the runs `old` or `new` but not both: the arm where
-/// `new` covers them, the background where not. Only the words of the
-/// row that `hull` (both extents) spans are looked at; eight pixels per
-/// store.
-#[inline]
-fn write_changes(line: &mut [u8], old: &[Run], new: &[Run], hull: (u16, u16), special: (u16, u16)) {
-    const ARM8: u64 = 0x0101_0101_0101_0101 * pixel::ARM as u64;
-    const BG8: u64 = 0x0101_0101_0101_0101 * pixel::BACKGROUND as u64;
-    let mut om = [0u64; WORDS];
-    let mut nm = [0u64; WORDS];
-    for &r in old {
-        let (x0, x1) = unpack(r);
-        if x0 <= x1 {
-            set_run(&mut om, x0 as usize, x1 as usize);
-        }
-    }
-    for &r in new {
-        let (x0, x1) = unpack(r);
-        if x0 <= x1 {
-            set_run(&mut nm, x0 as usize, x1 as usize);
-        }
-    }
-    for w in hull.0 as usize / 64..=hull.1 as usize / 64 {
-        let mut d = om[w] ^ nm[w];
-        while d != 0 {
-            let b = d.trailing_zeros() as usize / 8;
-            let shift = 8 * b;
-            let changed = SPREAD[((d >> shift) & 0xff) as usize];
-            let arm = SPREAD[((nm[w] >> shift) & 0xff) as usize];
-            let x = w * 64 + b * 8;
-            let px: &mut [u8; 8] = (&mut line[x..x + 8]).try_into().expect("8 pixels");
-            let val = (ARM8 & arm) | (BG8 & !arm);
-            // Away from the static layer's special columns every pixel of
-            // the eight is the arm or the background, as the new mask says:
-            // store them without reading the frame (whose rows were last
-            // touched frames ago, and are mostly out of the cache).
-            if special.0 > special.1 || x > special.1 as usize || x + 7 < special.0 as usize {
-                *px = val.to_le_bytes();
-            } else {
-                let cur = u64::from_le_bytes(*px);
-                *px = ((cur & !changed) | (val & changed)).to_le_bytes();
-            }
-            d &= !(0xff << shift);
-        }
+    if n1 > o1 {
+        fill_span(line, o1 + 1, n1, pixel::ARM);
+    } else if o1 > n1 {
+        clear(line, n1 + 1, o1);
     }
 }
 
@@ -225,10 +142,13 @@ struct Record {
     valid: bool,
     key: FrameKey,
     truth: FrameTruth,
-    /// Rows `y0..y1` may hold more than the static layer.
-    rows_used: (usize, usize),
     /// The goal marker's box in the static layer the buffer was drawn on.
     goal_box: Option<[usize; 4]>,
+    /// The end-effector marker's box drawn in it.
+    ee_box: Option<[usize; 4]>,
+    /// Per link, the rows `.0...1` where its runs in `rows` may be
+    /// non-empty.
+    link_rows: [(usize, usize); MAX_JOINTS],
     rows: Vec<Row>,
 }
 
@@ -266,6 +186,8 @@ pub struct BandRenderer {
     /// background (the obstacles' box, the goal marker's box): there a
     /// link is drawn pixel by pixel.
     special: Vec<(u16, u16)>,
+    /// The rows `.0...1` outside which `special` is empty.
+    special_rows: (usize, usize),
     /// Per row, the nearest and farthest obstacle depth seen in it
     /// (`(inf, -inf)` where none is).
     obstacle_rows: Vec<(f32, f32)>,
@@ -309,6 +231,7 @@ impl BandRenderer {
                 bbox: None,
             },
             special: vec![NONE; SIDE],
+            special_rows: (0, 0),
             links: (0..MAX_JOINTS)
                 .map(|_| Link {
                     key: [u64::MAX; 6],
@@ -328,8 +251,9 @@ impl BandRenderer {
                         layer: 0,
                     },
                     truth: NO_TRUTH,
-                    rows_used: (0, 0),
                     goal_box: None,
+                    ee_box: None,
+                    link_rows: [(0, 0); MAX_JOINTS],
                     rows: vec![EMPTY_ROW; SIDE],
                 })
                 .collect(),
@@ -413,15 +337,28 @@ impl BandRenderer {
                 i
             }
         };
-        let rec = &mut self.records[ri];
+        let Self {
+            full,
+            layer,
+            special,
+            special_rows,
+            obstacle_rows,
+            links,
+            spans,
+            records,
+            ..
+        } = self;
+        let rec = &mut records[ri];
         if rec.valid && rec.key == key {
             return rec.truth;
         }
+        let was_valid = rec.valid;
         if !rec.valid {
-            pixels.copy_from_slice(&self.layer);
+            pixels.copy_from_slice(layer);
             self.fresh_buffers += 1;
             rec.rows.fill(EMPTY_ROW);
-            rec.rows_used = (0, 0);
+            rec.link_rows = [(0, 0); MAX_JOINTS];
+            rec.ee_box = None;
             rec.goal_box = self.goal.bbox;
             rec.key.layer = self.layer_version;
             rec.valid = true;
@@ -434,26 +371,17 @@ impl BandRenderer {
         } else {
             [None, None]
         };
-        let (mut y0, mut y1) = arm_rows;
-        if rec.rows_used.0 < rec.rows_used.1 {
-            y0 = y0.min(rec.rows_used.0);
-            y1 = y1.max(rec.rows_used.1);
-        }
-        for b in boxes.iter().flatten().chain(ee_box.iter()) {
-            y0 = y0.min(b[1]);
-            y1 = y1.max(b[3] + 1);
-        }
         // Each box as the rows it spans and its columns, an empty run where
         // there is none.
         let rows_cols = |b: &Option<[usize; 4]>| match b {
             Some(b) => (b[1], b[3], (b[0] as u16, b[2] as u16)),
             None => (1, 0, NONE),
         };
-        let (ee_b, old_b, new_b) = (
-            rows_cols(&ee_box),
+        let restore = [
+            rows_cols(&rec.ee_box),
             rows_cols(&boxes[0]),
             rows_cols(&boxes[1]),
-        );
+        ];
         let cols = |b: &(usize, usize, (u16, u16)), y: usize| {
             if y >= b.0 && y <= b.1 {
                 b.2
@@ -461,76 +389,101 @@ impl BandRenderer {
                 NONE
             }
         };
-        for y in y0..y1 {
-            // All MAX_JOINTS of them (those past the arm's stay empty), so
-            // that comparing and copying a row takes no call.
-            let row_spans: &[Run; MAX_JOINTS] = (&self.spans[y * MAX_JOINTS..(y + 1) * MAX_JOINTS])
+        // A row drawn again from the static layer with the depth tests of
+        // [`Renderer::render`]: the old drawing restored (the arm's extent,
+        // the old end-effector marker's box, the goal boxes that changed),
+        // the new one drawn. Its record then holds the new runs, which the
+        // links' pass below finds unchanged.
+        let redraw = |y: usize, old: &mut Row, pixels: &mut [u8]| {
+            let row: &Row = (&spans[y * MAX_JOINTS..(y + 1) * MAX_JOINTS])
                 .try_into()
                 .expect("a row of spans");
-            let new_ee = cols(&ee_b, y);
-            let old = &mut rec.rows[y];
-            let extra = if relayer {
-                [cols(&old_b, y), cols(&new_b, y)]
-            } else {
-                [NONE, NONE]
+            let line = &mut pixels[y * SIDE..(y + 1) * SIDE];
+            let layer = &layer[y * SIDE..(y + 1) * SIDE];
+            for run in [
+                extent(&old[..n]),
+                cols(&restore[0], y),
+                cols(&restore[1], y),
+                cols(&restore[2], y),
+            ] {
+                if run.0 <= run.1 {
+                    copy_span(line, layer, run.0 as usize, run.1 as usize);
+                }
+            }
+            let ctx = RowCtx {
+                full,
+                obstacle: obstacle_rows[y],
+                y,
+                special: special[y],
+                layer,
             };
-            let quiet = new_ee.0 > new_ee.1
-                && old.ee.0 > old.ee.1
-                && extra[0].0 > extra[0].1
-                && extra[1].0 > extra[1].1;
-            let special = self.special[y];
-            let clear = |hull: (u16, u16)| {
-                hull.0 > hull.1 || special.0 > special.1 || hull.1 < special.0 || hull.0 > special.1
-            };
-            // The same runs as before, on the background alone: the row
-            // holds the frame already (most rows of a slow motion).
-            if quiet && old.spans == *row_spans && (special.0 > special.1 || clear(old.arm)) {
+            for (link, &run) in links[..n].iter().zip(row) {
+                ctx.draw_link(link, unpack(run), line);
+            }
+            *old = *row;
+        };
+        // The links whose image moved since this buffer was drawn.
+        let moved = (0..n).fold(0u32, |m, i| {
+            m | (((!was_valid || rec.key.links[i] != links[i].generation) as u32) << i)
+        });
+        // The rows of a marker box, old or new, and of the goal boxes that
+        // changed: drawn again whole.
+        let mut noisy = (SIDE, 0usize);
+        for b in boxes
+            .iter()
+            .flatten()
+            .chain(ee_box.iter())
+            .chain(rec.ee_box.iter())
+        {
+            noisy = (noisy.0.min(b[1]), noisy.1.max(b[3] + 1));
+        }
+        for y in noisy.0..noisy.1.min(SIDE) {
+            redraw(y, &mut rec.rows[y], pixels);
+        }
+        // The rows where a link's run, old or new, reaches into the static
+        // layer's special columns: drawn again whole, with the depth tests.
+        for y in special_rows.0..special_rows.1 {
+            if y >= noisy.0 && y < noisy.1 {
                 continue;
             }
-            let (new_arm, solid) = extent(&row_spans[..n]);
-            let old_arm = old.arm;
-            let hull = (old_arm.0.min(new_arm.0), old_arm.1.max(new_arm.1));
-            let line = &mut pixels[y * SIDE..(y + 1) * SIDE];
-            // Nothing but the arm on the background in this row, before and
-            // after: only the pixels in one silhouette and not the other
-            // change.
-            if quiet && clear(hull) {
-                if solid && old.solid {
-                    write_run_change(line, old_arm, new_arm);
-                } else {
-                    write_changes(line, &old.spans[..n], &row_spans[..n], hull, special);
-                }
-            } else {
-                let layer = &self.layer[y * SIDE..(y + 1) * SIDE];
-                for run in [old_arm, old.ee, extra[0], extra[1]] {
-                    if run.0 <= run.1 {
-                        copy_span(line, layer, run.0 as usize, run.1 as usize);
-                    }
-                }
-                let row = RowCtx {
-                    full: &self.full,
-                    obstacle: self.obstacle_rows[y],
-                    y,
-                    special,
-                    layer,
-                };
-                for (link, &run) in self.links[..n].iter().zip(row_spans) {
-                    row.draw_link(link, unpack(run), line);
-                }
+            // Even with the same runs: a link's depth may have changed, and
+            // with it what an obstacle hides.
+            let old = &mut rec.rows[y];
+            let row = &spans[y * MAX_JOINTS..y * MAX_JOINTS + n];
+            let (o, nw) = (extent(&old[..n]), extent(row));
+            let hull = (o.0.min(nw.0), o.1.max(nw.1));
+            let s = special[y];
+            if s.0 <= s.1 && hull.0 <= hull.1 && hull.0 <= s.1 && s.0 <= hull.1 {
+                redraw(y, old, pixels);
             }
-            old.spans = *row_spans;
-            old.arm = new_arm;
-            old.solid = solid;
-            old.ee = new_ee;
         }
-        // The rows that may now hold more than the static layer: the arm's
-        // and the end-effector marker's (a superset; the rows between that
-        // hold nothing are skipped next time at the cost of a compare).
-        let mut used = arm_rows;
-        if let Some(b) = ee_box {
-            used = (used.0.min(b[1]), used.1.max(b[3] + 1));
+        // Everywhere else a row holds the arm on the background alone:
+        // link by link, the rows where its run changed, by the ends that
+        // moved. A link whose image did not move since this buffer was
+        // drawn is passed over whole.
+        for (i, link) in links[..n].iter().enumerate() {
+            if moved & 1 << i == 0 {
+                continue;
+            }
+            let (a, b) = (rec.link_rows[i], link.rows);
+            let (y0, y1) = match (a.0 < a.1, b.0 < b.1) {
+                (true, true) => (a.0.min(b.0), a.1.max(b.1)),
+                (true, false) => a,
+                (false, _) => b,
+            };
+            for y in y0..y1 {
+                let row = &spans[y * MAX_JOINTS..y * MAX_JOINTS + n];
+                let (o, nw) = (rec.rows[y][i], row[i]);
+                if o == nw {
+                    continue;
+                }
+                let line = &mut pixels[y * SIDE..(y + 1) * SIDE];
+                write_link_change(line, i, unpack(o), unpack(nw), row);
+                rec.rows[y][i] = nw;
+            }
+            rec.link_rows[i] = link.rows;
         }
-        rec.rows_used = if used.0 < used.1 { used } else { (0, 0) };
+        rec.ee_box = ee_box;
 
         // The end-effector marker on top, and the truth.
         let mut truth = NO_TRUTH;
@@ -614,6 +567,12 @@ impl BandRenderer {
             }
             *s = v;
         }
+        let lo = self.special.iter().position(|s| s.0 <= s.1);
+        let hi = self.special.iter().rposition(|s| s.0 <= s.1);
+        self.special_rows = match (lo, hi) {
+            (Some(lo), Some(hi)) => (lo, hi + 1),
+            _ => (0, 0),
+        };
     }
 }
 
