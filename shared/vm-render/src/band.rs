@@ -299,9 +299,7 @@ impl BandRenderer {
             if link.key != k {
                 link.key = k;
                 link.generation = link.generation.wrapping_add(1);
-                for y in link.rows.0..link.rows.1 {
-                    self.spans[y * MAX_JOINTS + i] = EMPTY;
-                }
+                let was = link.rows;
                 link.capsule = full.capsule(a, b, r);
                 link.rows = (0, 0);
                 if let Some(c) = &link.capsule {
@@ -309,6 +307,12 @@ impl BandRenderer {
                         link.rows = (c.y_lo, c.y_hi + 1);
                     }
                     fill_spans(c, link.rows, i, &mut self.spans);
+                }
+                // The old rows the new ones do not cover (those they do
+                // were all written).
+                let now = link.rows;
+                for y in (was.0..was.1.min(now.0)).chain(was.0.max(now.1)..was.1) {
+                    self.spans[y * MAX_JOINTS + i] = EMPTY;
                 }
             }
             key.links[i] = link.generation;
