@@ -149,6 +149,8 @@ struct Record {
     /// Per link, the rows `.0...1` where its runs in `rows` may be
     /// non-empty.
     link_rows: [(usize, usize); MAX_JOINTS],
+    /// Per link, columns that hold all its runs in `rows` (a bound).
+    link_cols: [(u16, u16); MAX_JOINTS],
     rows: Vec<Row>,
 }
 
@@ -161,6 +163,8 @@ struct Link {
     capsule: Option<Capsule>,
     /// The rows `.0...1` where [`BandRenderer::spans`] holds its runs.
     rows: (usize, usize),
+    /// Columns `.0..=.1` that hold all of them (a bound; empty for none).
+    cols: (u16, u16),
 }
 
 /// The goal marker as the static layer holds it.
@@ -186,8 +190,10 @@ pub struct BandRenderer {
     /// background (the obstacles' box, the goal marker's box): there a
     /// link is drawn pixel by pixel.
     special: Vec<(u16, u16)>,
-    /// The rows `.0...1` outside which `special` is empty.
+    /// The rows `.0...1` outside which `special` is empty, and the columns
+    /// its rows span together.
     special_rows: (usize, usize),
+    special_cols: (u16, u16),
     /// Per row, the nearest and farthest obstacle depth seen in it
     /// (`(inf, -inf)` where none is).
     obstacle_rows: Vec<(f32, f32)>,
@@ -232,12 +238,14 @@ impl BandRenderer {
             },
             special: vec![NONE; SIDE],
             special_rows: (0, 0),
+            special_cols: NONE,
             links: (0..MAX_JOINTS)
                 .map(|_| Link {
                     key: [u64::MAX; 6],
                     generation: 0,
                     capsule: None,
                     rows: (0, 0),
+                    cols: NONE,
                 })
                 .collect(),
             spans: vec![EMPTY; SIDE * MAX_JOINTS],
@@ -254,6 +262,7 @@ impl BandRenderer {
                     goal_box: None,
                     ee_box: None,
                     link_rows: [(0, 0); MAX_JOINTS],
+                    link_cols: [NONE; MAX_JOINTS],
                     rows: vec![EMPTY_ROW; SIDE],
                 })
                 .collect(),
@@ -302,6 +311,7 @@ impl BandRenderer {
                 let was = link.rows;
                 link.capsule = full.capsule(a, b, r);
                 link.rows = (0, 0);
+                link.cols = link.capsule.as_ref().map_or(NONE, columns_bound);
                 if let Some(c) = &link.capsule {
                     if c.y_lo <= c.y_hi {
                         link.rows = (c.y_lo, c.y_hi + 1);
@@ -346,6 +356,7 @@ impl BandRenderer {
             layer,
             special,
             special_rows,
+            special_cols,
             obstacle_rows,
             links,
             spans,
@@ -362,6 +373,7 @@ impl BandRenderer {
             self.fresh_buffers += 1;
             rec.rows.fill(EMPTY_ROW);
             rec.link_rows = [(0, 0); MAX_JOINTS];
+            rec.link_cols = [NONE; MAX_JOINTS];
             rec.ee_box = None;
             rec.goal_box = self.goal.bbox;
             rec.key.layer = self.layer_version;
@@ -446,7 +458,23 @@ impl BandRenderer {
         }
         // The rows where a link's run, old or new, reaches into the static
         // layer's special columns: drawn again whole, with the depth tests.
-        for y in special_rows.0..special_rows.1 {
+        // Only links whose columns, old or new, meet those can: the rows
+        // of those links.
+        let meets =
+            |a: (u16, u16), b: (u16, u16)| a.0 <= a.1 && b.0 <= b.1 && a.0 <= b.1 && b.0 <= a.1;
+        let mut near = (SIDE, 0usize);
+        for (i, link) in links[..n].iter().enumerate() {
+            let (oc, nc) = (rec.link_cols[i], link.cols);
+            let cols = (oc.0.min(nc.0), oc.1.max(nc.1));
+            if meets(cols, *special_cols) {
+                for r in [rec.link_rows[i], link.rows] {
+                    if r.0 < r.1 {
+                        near = (near.0.min(r.0), near.1.max(r.1));
+                    }
+                }
+            }
+        }
+        for y in special_rows.0.max(near.0)..special_rows.1.min(near.1) {
             if y >= noisy.0 && y < noisy.1 {
                 continue;
             }
@@ -486,6 +514,7 @@ impl BandRenderer {
                 rec.rows[y][i] = nw;
             }
             rec.link_rows[i] = link.rows;
+            rec.link_cols[i] = link.cols;
         }
         rec.ee_box = ee_box;
 
@@ -577,6 +606,10 @@ impl BandRenderer {
             (Some(lo), Some(hi)) => (lo, hi + 1),
             _ => (0, 0),
         };
+        self.special_cols = self
+            .special
+            .iter()
+            .fold(NONE, |(lo, hi), &(a, b)| (lo.min(a), hi.max(b)));
     }
 }
 
@@ -660,6 +693,18 @@ impl RowCtx<'_> {
             }
         }
     }
+}
+
+/// Columns that hold every run of capsule `c`: its ends' columns widened
+/// by its radius and a pixel, clipped to the image (a bound, never less
+/// than the runs).
+fn columns_bound(c: &Capsule) -> (u16, u16) {
+    let lo = c.pa[0].min(c.pb[0]) - c.r - 1.0;
+    let hi = c.pa[0].max(c.pb[0]) + c.r + 1.0;
+    if !(lo <= hi) || hi < 0.0 || lo > (SIDE - 1) as f64 {
+        return if lo <= hi { NONE } else { (0, SIDE as u16 - 1) };
+    }
+    (lo.max(0.0) as u16, hi.min((SIDE - 1) as f64) as u16)
 }
 
 /// Link `i`'s runs on `rows` into `spans`.
