@@ -701,8 +701,11 @@ impl RowCtx<'_> {
 fn columns_bound(c: &Capsule) -> (u16, u16) {
     let lo = c.pa[0].min(c.pb[0]) - c.r - 1.0;
     let hi = c.pa[0].max(c.pb[0]) + c.r + 1.0;
-    if !(lo <= hi) || hi < 0.0 || lo > (SIDE - 1) as f64 {
-        return if lo <= hi { NONE } else { (0, SIDE as u16 - 1) };
+    if lo.is_nan() || hi.is_nan() || lo > hi {
+        return (0, SIDE as u16 - 1);
+    }
+    if hi < 0.0 || lo > (SIDE - 1) as f64 {
+        return NONE;
     }
     (lo.max(0.0) as u16, hi.min((SIDE - 1) as f64) as u16)
 }
