@@ -10,7 +10,8 @@
 //! - the rows of a marker box (old or new, and the goal's where it moved)
 //!   and those where a link's run reaches into an obstacle's or the goal's
 //!   columns: the row's old drawing restored from the static layer and the
-//!   new one drawn, with the depth tests of [`Renderer::render`];
+//!   new one drawn, with the depth tests of [`Renderer::render`] (only the
+//!   rows of links whose column bound meets those columns are looked at);
 //! - everywhere else, link by link, the rows where the link's run changed
 //!   (between two cycles the arm moves a pixel or so): the pixels at the
 //!   run's ends that it newly covers or no longer covers, the latter
@@ -28,7 +29,8 @@
 //! costs a few compares and stores a link, and rows where a link did not
 //! change cost one compare for it. On `render_bench`'s moving path that is
 //! 177,000 / 166,000 / 127,000 instructions a frame (cameras 1 / 2 / 3,
-//! callgrind) down to 119,000 / 129,000 / 117,000.
+//! callgrind) down to 119,000 / 129,000 / 117,000, and with the column
+//! bound to 93,700 / 102,700 / 106,300.
 
 use crate::{fill_span, marker_box, Capsule, Renderer, NO_TRUTH, SIDE};
 use vm_cell::MAX_JOINTS;
