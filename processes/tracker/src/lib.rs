@@ -296,6 +296,20 @@ impl Acc {
 
     /// The sighting of marker `m`, these sums of `rect` of `pixels`.
     fn sighting(&self, pixels: &[u8], rect: Rect, m: usize, partial_ratio: f64) -> MarkerSighting {
+        self.sighting_with(pixels, rect, m, partial_ratio, &mut None)
+    }
+
+    /// [`Acc::sighting`], with the rim fit of `rect` kept in `fit` once
+    /// made: a second sighting of the same sums and region (the window's
+    /// check, then its measurement) does not scan the region again.
+    fn sighting_with(
+        &self,
+        pixels: &[u8],
+        rect: Rect,
+        m: usize,
+        partial_ratio: f64,
+        fit: &mut Option<Option<([f64; 2], f64)>>,
+    ) -> MarkerSighting {
         let area = self.area();
         if area < 1.0 {
             return MarkerSighting::NONE;
@@ -329,7 +343,7 @@ impl Acc {
         // and at least 15 % of the disc shows. A marker cut by the image
         // border stays partial.
         if (partial || self.edges > 0) && !self.border {
-            if let Some((c, r)) = rim_in(pixels, rect, m).fit() {
+            if let Some((c, r)) = *fit.get_or_insert_with(|| rim_in(pixels, rect, m).fit()) {
                 let full = std::f64::consts::PI * r * r;
                 if area >= 0.15 * full && area <= 1.1 * full {
                     return MarkerSighting {
@@ -580,7 +594,8 @@ impl MarkerTracker {
             }
             let a = a[m];
             // Trust the window only if the blob does not reach its edge.
-            let s = a.sighting(pixels, rect, m, f64::INFINITY);
+            let mut fit = None;
+            let s = a.sighting_with(pixels, rect, m, f64::INFINITY, &mut fit);
             if s.seen == 0 {
                 lost[m] = true;
                 continue;
@@ -592,7 +607,7 @@ impl MarkerTracker {
                 && (c[1] - reach >= y0 as f64 || y0 == 0)
                 && (c[1] + reach <= (y1 + 1) as f64 || y1 == SIDE - 1);
             if inside {
-                out[m] = a.sighting(pixels, rect, m, self.params.partial_ratio);
+                out[m] = a.sighting_with(pixels, rect, m, self.params.partial_ratio, &mut fit);
                 chosen[m] = a;
                 self.radius[m] = (a.area() / std::f64::consts::PI).sqrt();
                 self.last[m] = Some(out[m].uv_px);
