@@ -35,26 +35,13 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let frames: usize = match std::env::var("FRAMES") {
-        Err(_) => 20_000,
-        Ok(v) => match v.parse() {
-            Ok(n) if n >= 1 => n,
-            _ => {
-                eprintln!("render_bench: FRAMES={v:?}: want a whole number of frames, at least 1");
-                std::process::exit(2);
-            }
-        },
-    };
-    let only: Option<usize> = match std::env::var("CAMERA") {
-        Err(_) => None,
-        Ok(v) => match v.parse() {
-            Ok(k @ 1..=3) => Some(k),
-            _ => {
-                eprintln!("render_bench: CAMERA={v:?}: want 1, 2 or 3");
-                std::process::exit(2);
-            }
-        },
-    };
+    let frames = env_number(
+        "FRAMES",
+        1..=usize::MAX,
+        "a whole number of frames, at least 1",
+    )
+    .unwrap_or(20_000);
+    let only = env_number("CAMERA", 1..=3, "1, 2 or 3");
     let m = machine();
     let floors = FrameFloors::measure(2000);
     println!("machine: {m}");
@@ -157,5 +144,18 @@ fn main() {
         }
     } else {
         print!("{json}");
+    }
+}
+
+/// The whole number in environment variable `name`, if it is set: one in
+/// `range`, or a one-line complaint (`want`) and exit 2.
+fn env_number(name: &str, range: std::ops::RangeInclusive<usize>, want: &str) -> Option<usize> {
+    let v = std::env::var(name).ok()?;
+    match v.parse() {
+        Ok(k) if range.contains(&k) => Some(k),
+        _ => {
+            eprintln!("render_bench: {name}={v:?}: want {want}");
+            std::process::exit(2);
+        }
     }
 }

@@ -57,6 +57,22 @@ fn unpack(r: Run) -> (u16, u16) {
     (r as u16, (r >> 16) as u16)
 }
 
+/// Whether column runs `a` and `b` (either may be empty) share a column.
+#[inline]
+fn meets(a: (u16, u16), b: (u16, u16)) -> bool {
+    a.0 <= a.1 && b.0 <= b.1 && a.0 <= b.1 && b.0 <= a.1
+}
+
+/// The rows `.0...1` that hold both row ranges (either may be empty).
+#[inline]
+fn rows_union(a: (usize, usize), b: (usize, usize)) -> (usize, usize) {
+    match (a.0 < a.1, b.0 < b.1) {
+        (true, true) => (a.0.min(b.0), a.1.max(b.1)),
+        (true, false) => a,
+        (false, _) => b,
+    }
+}
+
 /// Each link's run on one row of a buffer (the silhouette is their
 /// union).
 type Row = [Run; MAX_JOINTS];
@@ -301,7 +317,6 @@ impl BandRenderer {
             layer: self.layer_version,
         };
         // The links' spans, recomputed only for those whose image moved.
-        let mut arm_rows = (SIDE, 0usize);
         for i in 0..n {
             let r = full.arm.spec().joints[i].link_radius_m;
             let (a, b) = (pts[i], pts[i + 1]);
@@ -328,9 +343,6 @@ impl BandRenderer {
                 }
             }
             key.links[i] = link.generation;
-            if link.rows.0 < link.rows.1 {
-                arm_rows = (arm_rows.0.min(link.rows.0), arm_rows.1.max(link.rows.1));
-            }
         }
         let ee = full.marker_at(pts[n]);
         let ee_box = ee
@@ -462,18 +474,11 @@ impl BandRenderer {
         // layer's special columns: drawn again whole, with the depth tests.
         // Only links whose columns, old or new, meet those can: the rows
         // of those links.
-        let meets =
-            |a: (u16, u16), b: (u16, u16)| a.0 <= a.1 && b.0 <= b.1 && a.0 <= b.1 && b.0 <= a.1;
-        let mut near = (SIDE, 0usize);
+        let mut near = (0, 0);
         for (i, link) in links[..n].iter().enumerate() {
             let (oc, nc) = (rec.link_cols[i], link.cols);
-            let cols = (oc.0.min(nc.0), oc.1.max(nc.1));
-            if meets(cols, *special_cols) {
-                for r in [rec.link_rows[i], link.rows] {
-                    if r.0 < r.1 {
-                        near = (near.0.min(r.0), near.1.max(r.1));
-                    }
-                }
+            if meets((oc.0.min(nc.0), oc.1.max(nc.1)), *special_cols) {
+                near = rows_union(near, rows_union(rec.link_rows[i], link.rows));
             }
         }
         for y in special_rows.0.max(near.0)..special_rows.1.min(near.1) {
@@ -485,9 +490,7 @@ impl BandRenderer {
             let old = &mut rec.rows[y];
             let row = &spans[y * MAX_JOINTS..y * MAX_JOINTS + n];
             let (o, nw) = (extent(&old[..n]), extent(row));
-            let hull = (o.0.min(nw.0), o.1.max(nw.1));
-            let s = special[y];
-            if s.0 <= s.1 && hull.0 <= hull.1 && hull.0 <= s.1 && s.0 <= hull.1 {
+            if meets((o.0.min(nw.0), o.1.max(nw.1)), special[y]) {
                 redraw(y, old, pixels);
             }
         }
@@ -499,12 +502,7 @@ impl BandRenderer {
             if moved & 1 << i == 0 {
                 continue;
             }
-            let (a, b) = (rec.link_rows[i], link.rows);
-            let (y0, y1) = match (a.0 < a.1, b.0 < b.1) {
-                (true, true) => (a.0.min(b.0), a.1.max(b.1)),
-                (true, false) => a,
-                (false, _) => b,
-            };
+            let (y0, y1) = rows_union(rec.link_rows[i], link.rows);
             for y in y0..y1 {
                 let row = &spans[y * MAX_JOINTS..y * MAX_JOINTS + n];
                 let (o, nw) = (rec.rows[y][i], row[i]);
