@@ -30,9 +30,11 @@
 //! change cost one compare for it. On `render_bench`'s moving path that is
 //! 177,000 / 166,000 / 127,000 instructions a frame (cameras 1 / 2 / 3,
 //! callgrind) down to 119,000 / 129,000 / 117,000, and with the column
-//! bound to 93,700 / 102,700 / 106,300.
+//! bound to 93,700 / 102,700 / 106,300. The links' runs, four rows at a
+//! time with AVX where the CPU has it ([`Capsule::fill_runs`]), take that
+//! to 67,900 / 75,800 / 81,800.
 
-use crate::{fill_span, marker_box, Capsule, Renderer, NO_TRUTH, SIDE};
+use crate::{fill_span, marker_box, Capsule, Renderer, EMPTY_RUN, NO_TRUTH, SIDE};
 use vm_cell::MAX_JOINTS;
 use vm_msgs::{pixel, FrameTruth};
 use vm_world::Vec3;
@@ -40,17 +42,11 @@ use vm_world::Vec3;
 /// An empty run.
 const NONE: (u16, u16) = (u16::MAX, 0);
 
-/// A run `x0..=x1` packed as `x0 | x1 << 16`, so that a row of them
-/// compares as plain memory.
+/// A run `x0..=x1` packed as [`crate::pack_run`] packs it.
 type Run = u32;
 
 /// The empty run, [`NONE`] packed.
-const EMPTY: Run = u16::MAX as u32;
-
-#[inline]
-fn pack((x0, x1): (u16, u16)) -> Run {
-    x0 as u32 | (x1 as u32) << 16
-}
+const EMPTY: Run = EMPTY_RUN;
 
 #[inline]
 fn unpack(r: Run) -> (u16, u16) {
@@ -712,12 +708,7 @@ fn columns_bound(c: &Capsule) -> (u16, u16) {
 
 /// Link `i`'s runs on `rows` into `spans`.
 fn fill_spans(c: &Capsule, rows: (usize, usize), i: usize, spans: &mut [Run]) {
-    c.each_span(rows.0, rows.1, |y, run| {
-        spans[y * MAX_JOINTS + i] = match run {
-            Some((x0, x1)) => pack((x0 as u16, x1 as u16)),
-            None => EMPTY,
-        };
-    });
+    c.fill_runs(rows, spans, (MAX_JOINTS, i));
 }
 
 /// Copies `src[x0..=x1]` into `dst`, eight bytes per move.

@@ -268,38 +268,7 @@ impl Renderer {
         let (da, db) = (self.camera.depth_m(a), self.camera.depth_m(b));
         let f = self.camera.spec().focal_px[0];
         let r = 0.5 * (f * r_m / da + f * r_m / db);
-        let (dx, dy) = (pb[0] - pa[0], pb[1] - pa[1]);
-        let len = dx.hypot(dy);
-        let (ux, uy) = if len > 1e-9 {
-            (dx / len, dy / len)
-        } else {
-            (1.0, 0.0)
-        };
-        let y_lo = floor(pa[1].min(pb[1]) - r).max(0) as usize;
-        let y_hi = (ceil(pa[1].max(pb[1]) + r) as isize).min(SIDE as isize - 1);
-        if y_hi < 0 {
-            return None;
-        }
-        // The band is the intersection of two slabs, each an x-interval
-        // per row that moves linearly with the row: precompute the slopes.
-        //   slab A: 0 <= (x - ax)·ux + ey·uy <= len
-        //   slab B: -r <= (x - ax)·uy - ey·ux <= r      (ey = yc - ay)
-        const EPS: f64 = 1e-9;
-        Some(Capsule {
-            pa,
-            pb,
-            da,
-            db,
-            r,
-            r_m,
-            ux,
-            uy,
-            len,
-            slab_a: (ux.abs() > EPS).then(|| (uy / ux, len / ux)),
-            slab_b: (uy.abs() > EPS).then(|| (ux / uy, r / uy)),
-            y_lo,
-            y_hi: y_hi as usize,
-        })
+        Capsule::stadium(pa, pb, r, (da, db, r_m))
     }
 
     /// The marker of radius `r` (pixels) centred at `c`, whose front is at
@@ -468,16 +437,40 @@ fn cap(p: [f64; 2], r: f64, yc: f64, lo: f64, hi: f64) -> (f64, f64) {
     }
 }
 
+/// `x` held to `-1..=SIDE`: a pixel coordinate beyond the image on either
+/// side rounds to a column the clip then drops, whatever its size.
+#[inline]
+fn hold(x: f64) -> f64 {
+    fmin(fmax(x, -1.0), SIDE as f64)
+}
+
 /// The pixels whose centres `lo..=hi` covers, clipped to the image.
 #[inline]
 fn columns(lo: f64, hi: f64) -> Option<(usize, usize)> {
     if lo > hi {
         return None;
     }
-    let x0 = ceil(lo - 0.5).max(0) as usize;
-    let x1 = (floor(hi - 0.5) as isize).min(SIDE as isize - 1);
+    let x0 = ceil(hold(lo - 0.5)).max(0) as usize;
+    let x1 = (floor(hold(hi - 0.5)) as isize).min(SIDE as isize - 1);
     (x1 >= x0 as isize).then_some((x0, x1 as usize))
 }
+
+#[cfg(target_arch = "x86_64")]
+mod avx;
+
+/// A row's run `x0..=x1` packed as `x0 | x1 << 16` (so that a row of them
+/// compares as plain memory), and [`EMPTY_RUN`] for none.
+#[inline]
+pub(crate) fn pack_run(run: Option<(usize, usize)>) -> u32 {
+    match run {
+        Some((x0, x1)) => x0 as u32 | (x1 as u32) << 16,
+        None => EMPTY_RUN,
+    }
+}
+
+/// No run, packed as `x0 = u16::MAX`, `x1 = 0`: `min` and `max` over runs
+/// pass over it.
+pub(crate) const EMPTY_RUN: u32 = u16::MAX as u32;
 
 /// One link's stadium in the image, as [`Renderer::capsule`] finds it.
 #[derive(Clone, Copy)]
@@ -499,6 +492,50 @@ pub(crate) struct Capsule {
 }
 
 impl Capsule {
+    /// The stadium of radius `r` (pixels) from `pa` to `pb` in the image;
+    /// `depth` is the ends' depths and the link's radius in metres.
+    /// `None` if it lies above the image.
+    pub(crate) fn stadium(
+        pa: [f64; 2],
+        pb: [f64; 2],
+        r: f64,
+        depth: (f64, f64, f64),
+    ) -> Option<Self> {
+        let (da, db, r_m) = depth;
+        let (dx, dy) = (pb[0] - pa[0], pb[1] - pa[1]);
+        let len = dx.hypot(dy);
+        let (ux, uy) = if len > 1e-9 {
+            (dx / len, dy / len)
+        } else {
+            (1.0, 0.0)
+        };
+        let y_lo = floor(pa[1].min(pb[1]) - r).max(0) as usize;
+        let y_hi = (ceil(pa[1].max(pb[1]) + r) as isize).min(SIDE as isize - 1);
+        if y_hi < 0 {
+            return None;
+        }
+        // The band is the intersection of two slabs, each an x-interval
+        // per row that moves linearly with the row: precompute the slopes.
+        //   slab A: 0 <= (x - ax)·ux + ey·uy <= len
+        //   slab B: -r <= (x - ax)·uy - ey·ux <= r      (ey = yc - ay)
+        const EPS: f64 = 1e-9;
+        Some(Self {
+            pa,
+            pb,
+            da,
+            db,
+            r,
+            r_m,
+            ux,
+            uy,
+            len,
+            slab_a: (ux.abs() > EPS).then(|| (uy / ux, len / ux)),
+            slab_b: (uy.abs() > EPS).then(|| (ux / uy, r / uy)),
+            y_lo,
+            y_hi: y_hi as usize,
+        })
+    }
+
     /// The pixels `x0..=x1` of row `y` it covers (clipped to the image).
     #[inline]
     pub fn span(&self, y: usize) -> Option<(usize, usize)> {
@@ -562,6 +599,44 @@ impl Capsule {
             }
             return;
         };
+        #[cfg(target_arch = "x86_64")]
+        if avx::usable(self) {
+            // SAFETY: `usable` found AVX on this CPU.
+            unsafe { avx::each_span(self, (qa, la), (qb, rr), y0, y1, &mut put) };
+            return;
+        }
+        self.each_span_scalar((qa, la), (qb, rr), y0, y1, put);
+    }
+
+    /// `out[y * stride + at] = pack_run(self.span(y))` for every row `y` of
+    /// `rows.0..rows.1`: [`Capsule::each_span`], four rows at a time where
+    /// the CPU has AVX.
+    #[inline]
+    pub fn fill_runs(&self, rows: (usize, usize), out: &mut [u32], (stride, at): (usize, usize)) {
+        #[cfg(target_arch = "x86_64")]
+        if let (Some(a), Some(b)) = (self.slab_a, self.slab_b) {
+            if avx::usable(self) {
+                // SAFETY: `usable` found AVX on this CPU.
+                unsafe { avx::fill_runs(self, a, b, rows, out, (stride, at)) };
+                return;
+            }
+        }
+        self.each_span(rows.0, rows.1, |y, run| {
+            out[y * stride + at] = pack_run(run)
+        });
+    }
+
+    /// [`Capsule::each_span`] a row at a time, for a capsule with both
+    /// slabs.
+    #[inline]
+    fn each_span_scalar(
+        &self,
+        (qa, la): (f64, f64),
+        (qb, rr): (f64, f64),
+        y0: usize,
+        y1: usize,
+        mut put: impl FnMut(usize, Option<(usize, usize)>),
+    ) {
         let (pa, pb, r) = (self.pa, self.pb, self.r);
         // The rows an end cap may reach, a row wider on each side than
         // `|y + ½ - p.y| <= r` allows: inside them the test itself decides.
