@@ -174,6 +174,13 @@ pub(crate) unsafe fn fill_runs(
         let packed = _mm_or_si128(f.x0, _mm_slli_epi32::<16>(f.x1));
         let runs = _mm_blendv_epi8(empty, packed, f.some);
         let o = y * stride + at;
+        if stride == 1 {
+            let four = &mut out[o..o + 4];
+            // SAFETY: a 16-byte store into four `u32`s.
+            unsafe { _mm_storeu_si128(four.as_mut_ptr() as *mut __m128i, runs) };
+            y += 4;
+            continue;
+        }
         out[o] = _mm_cvtsi128_si32(runs) as u32;
         out[o + stride] = _mm_extract_epi32::<1>(runs) as u32;
         out[o + 2 * stride] = _mm_extract_epi32::<2>(runs) as u32;
@@ -241,10 +248,13 @@ mod tests {
             let mut scalar = vec![None; SIDE];
             // Packed, two to a row as the band renderer's table is laid out.
             let mut packed = vec![0u32; 2 * SIDE];
+            // And one to a row, from an offset, as it is now.
+            let mut side_by_side = vec![0u32; SIDE + 3];
             // SAFETY: AVX was found above.
             unsafe {
                 each_span(&c, a, b, y0, y1, &mut |y, s| avx[y] = s);
                 fill_runs(&c, a, b, (y0, y1), &mut packed, (2, 1));
+                fill_runs(&c, a, b, (y0, y1), &mut side_by_side, (1, 3));
             }
             c.each_span_scalar(a, b, y0, y1, |y, s| scalar[y] = s);
             for y in y0..y1 {
@@ -252,6 +262,7 @@ mod tests {
                 assert_eq!(avx[y], c.span(y), "{at}");
                 assert_eq!(scalar[y], c.span(y), "{at}");
                 assert_eq!(packed[2 * y + 1], super::super::pack_run(c.span(y)), "{at}");
+                assert_eq!(side_by_side[y + 3], packed[2 * y + 1], "{at}");
                 rows += 1;
                 covered += avx[y].is_some() as usize;
             }

@@ -3,9 +3,10 @@
 //!
 //! A frame is three layers: the static one (the obstacles and the goal
 //! marker, which move only when the goal does), the arm's silhouette over
-//! it, and the end-effector marker on top. Per buffer a record keeps, row
-//! by row, each link's run drawn there last, and the end-effector marker's
-//! box. The next frame in that buffer then writes:
+//! it, and the end-effector marker on top. Per buffer a record keeps each
+//! link's run on each row drawn there last (link by link, so that a link's
+//! unchanged rows are passed over four at a time), and the end-effector
+//! marker's box. The next frame in that buffer then writes:
 //!
 //! - the rows of a marker box (old or new, and the goal's where it moved)
 //!   and those where a link's run reaches into an obstacle's or the goal's
@@ -32,7 +33,8 @@
 //! callgrind) down to 119,000 / 129,000 / 117,000, and with the column
 //! bound to 93,700 / 102,700 / 106,300. The links' runs, four rows at a
 //! time with AVX where the CPU has it ([`Capsule::fill_runs`]), take that
-//! to 67,900 / 75,800 / 81,800.
+//! to 67,900 / 75,800 / 81,800, and the runs kept link by link rather than
+//! row by row to 63,200 / 71,200 / 80,000.
 
 use crate::{fill_span, marker_box, Capsule, Renderer, EMPTY_RUN, NO_TRUTH, SIDE};
 use vm_cell::MAX_JOINTS;
@@ -69,17 +71,46 @@ fn rows_union(a: (usize, usize), b: (usize, usize)) -> (usize, usize) {
     }
 }
 
-/// Each link's run on one row of a buffer (the silhouette is their
-/// union).
-type Row = [Run; MAX_JOINTS];
+/// Runs kept link by link: link `i`'s run on row `y` at `[i][y]`, so that a
+/// link's rows are side by side and compare as plain memory.
+type Runs = Box<[[Run; SIDE]; MAX_JOINTS]>;
 
-const EMPTY_ROW: Row = [EMPTY; MAX_JOINTS];
+/// Every run empty.
+fn no_runs() -> Runs {
+    vec![[EMPTY; SIDE]; MAX_JOINTS]
+        .into_boxed_slice()
+        .try_into()
+        .unwrap_or_else(|_| unreachable!("MAX_JOINTS rows of runs"))
+}
+
+/// The first `n` links' runs on row `y` of `runs`.
+#[inline]
+fn row_of(runs: &Runs, y: usize, n: usize) -> impl Iterator<Item = Run> + '_ {
+    runs[..n].iter().map(move |link| link[y])
+}
+
+/// The first row `k` of `a` and `b` (of one length) where they differ, at
+/// or after `k`, or their length: four runs compared at a time.
+#[inline]
+fn next_change(a: &[Run], b: &[Run], mut k: usize) -> usize {
+    let n = a.len().min(b.len());
+    while k + 4 <= n {
+        if a[k..k + 4] != b[k..k + 4] {
+            break;
+        }
+        k += 4;
+    }
+    while k < n && a[k] == b[k] {
+        k += 1;
+    }
+    k
+}
 
 /// The first and last column the runs cover (empty if none).
 #[inline]
-fn extent(spans: &[Run]) -> (u16, u16) {
+fn extent(runs: impl Iterator<Item = Run>) -> (u16, u16) {
     // An empty run is (u16::MAX, 0): min and max pass over it.
-    spans.iter().fold(NONE, |(lo, hi), &r| {
+    runs.fold(NONE, |(lo, hi), r| {
         let (x0, x1) = unpack(r);
         (lo.min(x0), hi.max(x1))
     })
@@ -87,7 +118,7 @@ fn extent(spans: &[Run]) -> (u16, u16) {
 
 /// Writes, on a row with nothing but the arm on the background outside
 /// the static layer's special columns, link `i`'s change from run `old` to
-/// run `new`, given every link's new run on the row (`row`): the arm where
+/// run `new`, given every link's new run on the row (`row`, in link order): the arm where
 /// it newly covers, the background where it no longer does, except where
 /// another link's new run covers (links overlap at the joints), which is
 /// drawn again.
@@ -99,7 +130,13 @@ fn extent(spans: &[Run]) -> (u16, u16) {
 /// link that covered it), and the rest is not touched. Only the pixels at
 /// a moving run's ends are written, a few stores a link.
 #[inline]
-fn write_link_change(line: &mut [u8], i: usize, old: (u16, u16), new: (u16, u16), row: &[Run]) {
+fn write_link_change<R: Iterator<Item = Run>>(
+    line: &mut [u8],
+    i: usize,
+    old: (u16, u16),
+    new: (u16, u16),
+    row: impl Fn() -> R,
+) {
     let (o0, o1, n0, n1) = (
         old.0 as usize,
         old.1 as usize,
@@ -110,7 +147,7 @@ fn write_link_change(line: &mut [u8], i: usize, old: (u16, u16), new: (u16, u16)
     // new run covers it.
     let clear = |line: &mut [u8], x0: usize, x1: usize| {
         fill_span(line, x0, x1, pixel::BACKGROUND);
-        for (j, &r) in row.iter().enumerate() {
+        for (j, r) in row().enumerate() {
             let (a, b) = unpack(r);
             let (p0, p1) = ((a as usize).max(x0), (b as usize).min(x1));
             if j != i && p0 <= p1 {
@@ -165,7 +202,8 @@ struct Record {
     link_rows: [(usize, usize); MAX_JOINTS],
     /// Per link, columns that hold all its runs in `rows` (a bound).
     link_cols: [(u16, u16); MAX_JOINTS],
-    rows: Vec<Row>,
+    /// Each link's run on each row drawn in the buffer.
+    rows: Runs,
 }
 
 /// One link's spans in the current frame.
@@ -212,9 +250,8 @@ pub struct BandRenderer {
     /// (`(inf, -inf)` where none is).
     obstacle_rows: Vec<(f32, f32)>,
     links: Vec<Link>,
-    /// `spans[y * MAX_JOINTS + i]`: link `i`'s run on row `y` (one row's
-    /// runs side by side).
-    spans: Vec<Run>,
+    /// Each link's run on each row in the current frame.
+    spans: Runs,
     records: Vec<Record>,
     next: usize,
     /// Buffers drawn into whole (first seen, or forgotten).
@@ -262,7 +299,7 @@ impl BandRenderer {
                     cols: NONE,
                 })
                 .collect(),
-            spans: vec![EMPTY; SIDE * MAX_JOINTS],
+            spans: no_runs(),
             records: (0..buffers.max(1))
                 .map(|_| Record {
                     addr: 0,
@@ -277,7 +314,7 @@ impl BandRenderer {
                     ee_box: None,
                     link_rows: [(0, 0); MAX_JOINTS],
                     link_cols: [NONE; MAX_JOINTS],
-                    rows: vec![EMPTY_ROW; SIDE],
+                    rows: no_runs(),
                 })
                 .collect(),
             next: 0,
@@ -335,7 +372,7 @@ impl BandRenderer {
                 // were all written).
                 let now = link.rows;
                 for y in (was.0..was.1.min(now.0)).chain(was.0.max(now.1)..was.1) {
-                    self.spans[y * MAX_JOINTS + i] = EMPTY;
+                    self.spans[i][y] = EMPTY;
                 }
             }
             key.links[i] = link.generation;
@@ -381,7 +418,7 @@ impl BandRenderer {
         if !rec.valid {
             pixels.copy_from_slice(layer);
             self.fresh_buffers += 1;
-            rec.rows.fill(EMPTY_ROW);
+            rec.rows.iter_mut().for_each(|link| link.fill(EMPTY));
             rec.link_rows = [(0, 0); MAX_JOINTS];
             rec.link_cols = [NONE; MAX_JOINTS];
             rec.ee_box = None;
@@ -420,14 +457,11 @@ impl BandRenderer {
         // the old end-effector marker's box, the goal boxes that changed),
         // the new one drawn. Its record then holds the new runs, which the
         // links' pass below finds unchanged.
-        let redraw = |y: usize, old: &mut Row, pixels: &mut [u8]| {
-            let row: &Row = (&spans[y * MAX_JOINTS..(y + 1) * MAX_JOINTS])
-                .try_into()
-                .expect("a row of spans");
+        let redraw = |y: usize, drawn: &mut Runs, pixels: &mut [u8]| {
             let line = &mut pixels[y * SIDE..(y + 1) * SIDE];
             let layer = &layer[y * SIDE..(y + 1) * SIDE];
             for run in [
-                extent(&old[..n]),
+                extent(row_of(drawn, y, n)),
                 cols(&restore[0], y),
                 cols(&restore[1], y),
                 cols(&restore[2], y),
@@ -443,10 +477,10 @@ impl BandRenderer {
                 special: special[y],
                 layer,
             };
-            for (link, &run) in links[..n].iter().zip(row) {
+            for (i, (link, run)) in links[..n].iter().zip(row_of(spans, y, n)).enumerate() {
                 ctx.draw_link(link, unpack(run), line);
+                drawn[i][y] = run;
             }
-            *old = *row;
         };
         // The links whose image moved since this buffer was drawn.
         let moved = (0..n).fold(0u32, |m, i| {
@@ -464,7 +498,7 @@ impl BandRenderer {
             noisy = (noisy.0.min(b[1]), noisy.1.max(b[3] + 1));
         }
         for y in noisy.0..noisy.1.min(SIDE) {
-            redraw(y, &mut rec.rows[y], pixels);
+            redraw(y, &mut rec.rows, pixels);
         }
         // The rows where a link's run, old or new, reaches into the static
         // layer's special columns: drawn again whole, with the depth tests.
@@ -477,17 +511,16 @@ impl BandRenderer {
                 near = rows_union(near, rows_union(rec.link_rows[i], link.rows));
             }
         }
-        for y in special_rows.0.max(near.0)..special_rows.1.min(near.1) {
+        let ys = special_rows.0.max(near.0)..special_rows.1.min(near.1);
+        for (y, &cols) in ys.clone().zip(special.get(ys).unwrap_or_default()) {
             if y >= noisy.0 && y < noisy.1 {
                 continue;
             }
             // Even with the same runs: a link's depth may have changed, and
             // with it what an obstacle hides.
-            let old = &mut rec.rows[y];
-            let row = &spans[y * MAX_JOINTS..y * MAX_JOINTS + n];
-            let (o, nw) = (extent(&old[..n]), extent(row));
-            if meets((o.0.min(nw.0), o.1.max(nw.1)), special[y]) {
-                redraw(y, old, pixels);
+            let (o, nw) = (extent(row_of(&rec.rows, y, n)), extent(row_of(spans, y, n)));
+            if meets((o.0.min(nw.0), o.1.max(nw.1)), cols) {
+                redraw(y, &mut rec.rows, pixels);
             }
         }
         // Everywhere else a row holds the arm on the background alone:
@@ -499,15 +532,16 @@ impl BandRenderer {
                 continue;
             }
             let (y0, y1) = rows_union(rec.link_rows[i], link.rows);
-            for y in y0..y1 {
-                let row = &spans[y * MAX_JOINTS..y * MAX_JOINTS + n];
-                let (o, nw) = (rec.rows[y][i], row[i]);
-                if o == nw {
-                    continue;
-                }
+            let new = &spans[i][y0..y1];
+            let old = &mut rec.rows[i][y0..y1];
+            let mut k = next_change(old, new, 0);
+            while k < new.len() {
+                let y = y0 + k;
                 let line = &mut pixels[y * SIDE..(y + 1) * SIDE];
-                write_link_change(line, i, unpack(o), unpack(nw), row);
-                rec.rows[y][i] = nw;
+                let row = || row_of(spans, y, n);
+                write_link_change(line, i, unpack(old[k]), unpack(new[k]), row);
+                old[k] = new[k];
+                k = next_change(old, new, k + 1);
             }
             rec.link_rows[i] = link.rows;
             rec.link_cols[i] = link.cols;
@@ -707,8 +741,8 @@ fn columns_bound(c: &Capsule) -> (u16, u16) {
 }
 
 /// Link `i`'s runs on `rows` into `spans`.
-fn fill_spans(c: &Capsule, rows: (usize, usize), i: usize, spans: &mut [Run]) {
-    c.fill_runs(rows, spans, (MAX_JOINTS, i));
+fn fill_spans(c: &Capsule, rows: (usize, usize), i: usize, spans: &mut Runs) {
+    c.fill_runs(rows, &mut spans[i], (1, 0));
 }
 
 /// Copies `src[x0..=x1]` into `dst`, eight bytes per move.
