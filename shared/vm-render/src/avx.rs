@@ -1,4 +1,4 @@
-//! [`Capsule::each_span`] four rows at a time, with AVX.
+//! A link's runs four rows at a time, with AVX ([`Capsule::fill_runs`]).
 //!
 //! The arithmetic is [`Capsule::span`]'s, operation for operation, in four
 //! lanes: the same products, sums, square roots and roundings, each
@@ -10,7 +10,7 @@
 //! instructions a row.
 //!
 //! Used where the CPU has AVX (std's cached detection) and the capsule's
-//! numbers are finite; elsewhere the scalar loop runs.
+//! numbers are finite; elsewhere [`Capsule::each_span`] runs.
 
 use super::{px, Capsule, SIDE};
 use std::arch::x86_64::*;
@@ -116,42 +116,6 @@ impl Lanes {
     }
 }
 
-/// `put(y, c.span(y))` for every row of `y0..y1`, for a capsule with both
-/// slabs (`(qa, la)` and `(qb, rr)`, as [`Capsule::each_span`] unpacks
-/// them).
-///
-/// # Safety
-/// The CPU must have AVX.
-#[target_feature(enable = "avx")]
-pub(crate) unsafe fn each_span(
-    c: &Capsule,
-    slab_a: (f64, f64),
-    slab_b: (f64, f64),
-    y0: usize,
-    y1: usize,
-    put: &mut impl FnMut(usize, Option<(usize, usize)>),
-) {
-    let lanes = Lanes::new(c, slab_a, slab_b);
-    let mut y = y0;
-    while y + 4 <= y1 {
-        let f = lanes.four(y);
-        let (mut l, mut h, mut s) = ([0i32; 4], [0i32; 4], [0i32; 4]);
-        // SAFETY: each a 16-byte store into a 16-byte array.
-        unsafe {
-            _mm_storeu_si128(l.as_mut_ptr() as *mut __m128i, f.x0);
-            _mm_storeu_si128(h.as_mut_ptr() as *mut __m128i, f.x1);
-            _mm_storeu_si128(s.as_mut_ptr() as *mut __m128i, f.some);
-        }
-        for k in 0..4 {
-            put(y + k, (s[k] != 0).then_some((l[k] as usize, h[k] as usize)));
-        }
-        y += 4;
-    }
-    for y in y..y1 {
-        put(y, c.span(y));
-    }
-}
-
 /// `out[y * stride + at] = pack(c.span(y))` for every row of `y0..y1`, as
 /// [`Capsule::fill_runs`] packs them.
 ///
@@ -212,10 +176,8 @@ mod tests {
 
     #[test]
     fn avx_spans_are_the_scalar_spans() {
-        if !std::is_x86_feature_detected!("avx") {
-            eprintln!("no AVX on this CPU: the scalar loop is the only one");
-            return;
-        }
+        // Without AVX only the scalar loop is there to check.
+        let avx = std::is_x86_feature_detected!("avx");
         let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
         let (mut rows, mut covered) = (0usize, 0usize);
         for n in 0..20_000 {
@@ -244,27 +206,30 @@ mod tests {
             // A range that starts anywhere in the capsule's rows.
             let y0 = c.y_lo + (rng.unit() * 8.0) as usize;
             let y1 = (c.y_hi + 1).min(SIDE);
-            let mut avx = vec![None; SIDE];
             let mut scalar = vec![None; SIDE];
-            // Packed, two to a row as the band renderer's table is laid out.
-            let mut packed = vec![0u32; 2 * SIDE];
-            // And one to a row, from an offset, as it is now.
+            // Packed with a stride of two (the lanes stored one by one),
+            // and of one from an offset (four at once, as the band
+            // renderer's table is laid out).
+            let mut strided = vec![0u32; 2 * SIDE];
             let mut side_by_side = vec![0u32; SIDE + 3];
-            // SAFETY: AVX was found above.
-            unsafe {
-                each_span(&c, a, b, y0, y1, &mut |y, s| avx[y] = s);
-                fill_runs(&c, a, b, (y0, y1), &mut packed, (2, 1));
-                fill_runs(&c, a, b, (y0, y1), &mut side_by_side, (1, 3));
+            if avx {
+                // SAFETY: this CPU has AVX.
+                unsafe {
+                    fill_runs(&c, a, b, (y0, y1), &mut strided, (2, 1));
+                    fill_runs(&c, a, b, (y0, y1), &mut side_by_side, (1, 3));
+                }
             }
-            c.each_span_scalar(a, b, y0, y1, |y, s| scalar[y] = s);
+            c.each_span(y0, y1, |y, s| scalar[y] = s);
             for y in y0..y1 {
                 let at = format!("capsule {pa:?} {pb:?} r {r}, row {y}");
-                assert_eq!(avx[y], c.span(y), "{at}");
                 assert_eq!(scalar[y], c.span(y), "{at}");
-                assert_eq!(packed[2 * y + 1], super::super::pack_run(c.span(y)), "{at}");
-                assert_eq!(side_by_side[y + 3], packed[2 * y + 1], "{at}");
+                if avx {
+                    let want = super::super::pack_run(c.span(y));
+                    assert_eq!(strided[2 * y + 1], want, "{at}");
+                    assert_eq!(side_by_side[y + 3], want, "{at}");
+                }
                 rows += 1;
-                covered += avx[y].is_some() as usize;
+                covered += scalar[y].is_some() as usize;
             }
         }
         // The cases are not vacuous: many rows, most of them covered.

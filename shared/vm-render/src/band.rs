@@ -34,7 +34,8 @@
 //! bound to 93,700 / 102,700 / 106,300. The links' runs, four rows at a
 //! time with AVX where the CPU has it ([`Capsule::fill_runs`]), take that
 //! to 67,900 / 75,800 / 81,800, and the runs kept link by link rather than
-//! row by row to 63,200 / 71,200 / 80,000.
+//! row by row to 63,200 / 71,200 / 80,000 (61,800 / 69,700 / 78,300 once
+//! the unused four-lane `each_span` was gone).
 
 use crate::{fill_span, marker_box, Capsule, Renderer, EMPTY_RUN, NO_TRUTH, SIDE};
 use vm_cell::MAX_JOINTS;

@@ -599,44 +599,6 @@ impl Capsule {
             }
             return;
         };
-        #[cfg(target_arch = "x86_64")]
-        if avx::usable(self) {
-            // SAFETY: `usable` found AVX on this CPU.
-            unsafe { avx::each_span(self, (qa, la), (qb, rr), y0, y1, &mut put) };
-            return;
-        }
-        self.each_span_scalar((qa, la), (qb, rr), y0, y1, put);
-    }
-
-    /// `out[y * stride + at] = pack_run(self.span(y))` for every row `y` of
-    /// `rows.0..rows.1`: [`Capsule::each_span`], four rows at a time where
-    /// the CPU has AVX.
-    #[inline]
-    pub fn fill_runs(&self, rows: (usize, usize), out: &mut [u32], (stride, at): (usize, usize)) {
-        #[cfg(target_arch = "x86_64")]
-        if let (Some(a), Some(b)) = (self.slab_a, self.slab_b) {
-            if avx::usable(self) {
-                // SAFETY: `usable` found AVX on this CPU.
-                unsafe { avx::fill_runs(self, a, b, rows, out, (stride, at)) };
-                return;
-            }
-        }
-        self.each_span(rows.0, rows.1, |y, run| {
-            out[y * stride + at] = pack_run(run)
-        });
-    }
-
-    /// [`Capsule::each_span`] a row at a time, for a capsule with both
-    /// slabs.
-    #[inline]
-    fn each_span_scalar(
-        &self,
-        (qa, la): (f64, f64),
-        (qb, rr): (f64, f64),
-        y0: usize,
-        y1: usize,
-        mut put: impl FnMut(usize, Option<(usize, usize)>),
-    ) {
         let (pa, pb, r) = (self.pa, self.pb, self.r);
         // The rows an end cap may reach, a row wider on each side than
         // `|y + ½ - p.y| <= r` allows: inside them the test itself decides.
@@ -671,6 +633,24 @@ impl Capsule {
             }
             put(y, columns(lo, hi));
         }
+    }
+
+    /// `out[y * stride + at] = pack_run(self.span(y))` for every row `y` of
+    /// `rows.0..rows.1`: four rows at a time where the CPU has AVX, else
+    /// [`Capsule::each_span`].
+    #[inline]
+    pub fn fill_runs(&self, rows: (usize, usize), out: &mut [u32], (stride, at): (usize, usize)) {
+        #[cfg(target_arch = "x86_64")]
+        if let (Some(a), Some(b)) = (self.slab_a, self.slab_b) {
+            if avx::usable(self) {
+                // SAFETY: `usable` found AVX on this CPU.
+                unsafe { avx::fill_runs(self, a, b, rows, out, (stride, at)) };
+                return;
+            }
+        }
+        self.each_span(rows.0, rows.1, |y, run| {
+            out[y * stride + at] = pack_run(run)
+        });
     }
 
     /// The line along row `y` whose value at pixel `x` is `t0 + (x + ½)·k`,
