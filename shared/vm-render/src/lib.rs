@@ -275,6 +275,10 @@ impl Renderer {
     /// depth `front`: its pixel codes from `base` written into `pixels`
     /// where no obstacle is in front. Returns whether it was drawn whole:
     /// inside the image, and no obstacle hid any of it.
+    ///
+    /// Four pixels at a time where the CPU has AVX ([`avx::paint_marker`]),
+    /// bit for bit [`Renderer::paint_marker_scalar`].
+    #[inline]
     pub(crate) fn paint_marker(
         &self,
         c: [f64; 2],
@@ -283,15 +287,31 @@ impl Renderer {
         base: u8,
         pixels: &mut [u8],
     ) -> bool {
-        let inside = c[0] - r >= 0.0
-            && c[1] - r >= 0.0
-            && c[0] + r <= SIDE as f64
-            && c[1] + r <= SIDE as f64;
+        #[cfg(target_arch = "x86_64")]
+        if avx::marker_usable(c, r, front) {
+            // SAFETY: `marker_usable` found AVX on this CPU.
+            return unsafe { avx::paint_marker(self, c, r, front, base, pixels) };
+        }
+        self.paint_marker_scalar(c, r, front, base, pixels)
+    }
+
+    /// [`Renderer::paint_marker`] a pixel at a time: each row's run inside
+    /// the outer circle and the run inside the inner one, from a square-root
+    /// guess, and the coverage of the pixels between.
+    pub(crate) fn paint_marker_scalar(
+        &self,
+        c: [f64; 2],
+        r: f64,
+        front: f64,
+        base: u8,
+        pixels: &mut [u8],
+    ) -> bool {
+        let inside = marker_inside(c, r);
         let mut unhidden = true;
         let Some([x0, y0, x1, y1]) = marker_box(c, r) else {
             return false;
         };
-        let (inner, outer) = ((r - 0.5).max(0.0).powi(2), (r + 0.5).powi(2));
+        let (inner, outer) = marker_rims(r);
         let full = pixel::marker(base, 1.0).expect("full coverage shows");
         let b = &self.obstacle_box;
         let d2 = |x: usize, dy: f64| {
@@ -365,6 +385,20 @@ pub(crate) const NO_TRUTH: FrameTruth = FrameTruth {
     end_effector_whole: 0,
     target_whole: 0,
 };
+
+/// Whether the marker of radius `r` at `c` lies inside the image.
+#[inline]
+pub(crate) fn marker_inside(c: [f64; 2], r: f64) -> bool {
+    c[0] - r >= 0.0 && c[1] - r >= 0.0 && c[0] + r <= SIDE as f64 && c[1] + r <= SIDE as f64
+}
+
+/// The squared distances from a marker's centre within which a pixel's
+/// centre is fully covered (`<=` the first) and partly covered (`<` the
+/// second).
+#[inline]
+pub(crate) fn marker_rims(r: f64) -> (f64, f64) {
+    ((r - 0.5).max(0.0).powi(2), (r + 0.5).powi(2))
+}
 
 /// The pixel box `[x0, y0, x1, y1]` (inclusive) a marker of radius `r` at
 /// `c` may touch; `None` when it lies wholly above or left of the image.
