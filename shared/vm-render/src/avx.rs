@@ -121,8 +121,8 @@ impl Lanes {
     }
 }
 
-/// `out[y * stride + at] = pack(c.span(y))` for every row of `y0..y1`, as
-/// [`Capsule::fill_runs`] packs them.
+/// `out[y] = pack_run(c.span(y))` for every row of `y0..y1`, as
+/// [`Capsule::fill_runs`] packs them: four rows' runs in one store.
 ///
 /// # Safety
 /// The CPU must have AVX.
@@ -133,7 +133,6 @@ pub(crate) unsafe fn fill_runs(
     slab_b: (f64, f64),
     (y0, y1): (usize, usize),
     out: &mut [u32],
-    (stride, at): (usize, usize),
 ) {
     let lanes = Lanes::new(c, slab_a, slab_b);
     let empty = _mm_set1_epi32(super::EMPTY_RUN as i32);
@@ -142,22 +141,13 @@ pub(crate) unsafe fn fill_runs(
         let f = lanes.four(y);
         let packed = _mm_or_si128(f.x0, _mm_slli_epi32::<16>(f.x1));
         let runs = _mm_blendv_epi8(empty, packed, f.some);
-        let o = y * stride + at;
-        if stride == 1 {
-            let four = &mut out[o..o + 4];
-            // SAFETY: a 16-byte store into four `u32`s.
-            unsafe { _mm_storeu_si128(four.as_mut_ptr() as *mut __m128i, runs) };
-            y += 4;
-            continue;
-        }
-        out[o] = _mm_cvtsi128_si32(runs) as u32;
-        out[o + stride] = _mm_extract_epi32::<1>(runs) as u32;
-        out[o + 2 * stride] = _mm_extract_epi32::<2>(runs) as u32;
-        out[o + 3 * stride] = _mm_extract_epi32::<3>(runs) as u32;
+        let four = &mut out[y..y + 4];
+        // SAFETY: a 16-byte store into four `u32`s.
+        unsafe { _mm_storeu_si128(four.as_mut_ptr() as *mut __m128i, runs) };
         y += 4;
     }
-    for y in y..y1 {
-        out[y * stride + at] = super::pack_run(c.span(y));
+    for (y, run) in out.iter_mut().enumerate().take(y1).skip(y) {
+        *run = super::pack_run(c.span(y));
     }
 }
 
@@ -400,17 +390,12 @@ mod tests {
             let y0 = c.y_lo + (rng.unit() * 8.0) as usize;
             let y1 = (c.y_hi + 1).min(SIDE);
             let mut scalar = vec![None; SIDE];
-            // Packed with a stride of two (the lanes stored one by one),
-            // and of one from an offset (four at once, as the band
-            // renderer's table is laid out).
-            let mut strided = vec![0u32; 2 * SIDE];
-            let mut side_by_side = vec![0u32; SIDE + 3];
+            // Stored from an offset of three `u32`s, so that the 16-byte
+            // stores are not all aligned.
+            let mut packed = vec![0u32; SIDE + 3];
             if avx {
                 // SAFETY: this CPU has AVX.
-                unsafe {
-                    fill_runs(&c, a, b, (y0, y1), &mut strided, (2, 1));
-                    fill_runs(&c, a, b, (y0, y1), &mut side_by_side, (1, 3));
-                }
+                unsafe { fill_runs(&c, a, b, (y0, y1), &mut packed[3..]) };
             }
             c.each_span(y0, y1, |y, s| scalar[y] = s);
             for y in y0..y1 {
@@ -418,8 +403,7 @@ mod tests {
                 assert_eq!(scalar[y], c.span(y), "{at}");
                 if avx {
                     let want = super::super::pack_run(c.span(y));
-                    assert_eq!(strided[2 * y + 1], want, "{at}");
-                    assert_eq!(side_by_side[y + 3], want, "{at}");
+                    assert_eq!(packed[y + 3], want, "{at}");
                 }
                 rows += 1;
                 covered += scalar[y].is_some() as usize;

@@ -119,10 +119,10 @@ fn extent(runs: impl Iterator<Item = Run>) -> (u16, u16) {
 
 /// Writes, on a row with nothing but the arm on the background outside
 /// the static layer's special columns, link `i`'s change from run `old` to
-/// run `new`, given every link's new run on the row (`row`, in link order): the arm where
-/// it newly covers, the background where it no longer does, except where
-/// another link's new run covers (links overlap at the joints), which is
-/// drawn again.
+/// run `new`, given every link's new run on the row (`row`, in link
+/// order): the arm where it newly covers, the background where it no
+/// longer does, except where another link's new run covers (links overlap
+/// at the joints), which is drawn again.
 ///
 /// Done for every link whose run changed, in any order, this leaves the
 /// row as the new silhouette: a pixel some new run covers is the arm (it
@@ -367,7 +367,7 @@ impl BandRenderer {
                     if c.y_lo <= c.y_hi {
                         link.rows = (c.y_lo, c.y_hi + 1);
                     }
-                    fill_spans(c, link.rows, i, &mut self.spans);
+                    c.fill_runs(link.rows, &mut self.spans[i]);
                 }
                 // The old rows the new ones do not cover (those they do
                 // were all written).
@@ -739,11 +739,6 @@ fn columns_bound(c: &Capsule) -> (u16, u16) {
         return NONE;
     }
     (lo.max(0.0) as u16, hi.min((SIDE - 1) as f64) as u16)
-}
-
-/// Link `i`'s runs on `rows` into `spans`.
-fn fill_spans(c: &Capsule, rows: (usize, usize), i: usize, spans: &mut Runs) {
-    c.fill_runs(rows, &mut spans[i], (1, 0));
 }
 
 /// Copies `src[x0..=x1]` into `dst`, eight bytes per move.

@@ -669,22 +669,20 @@ impl Capsule {
         }
     }
 
-    /// `out[y * stride + at] = pack_run(self.span(y))` for every row `y` of
+    /// `out[y] = pack_run(self.span(y))` for every row `y` of
     /// `rows.0..rows.1`: four rows at a time where the CPU has AVX, else
     /// [`Capsule::each_span`].
     #[inline]
-    pub fn fill_runs(&self, rows: (usize, usize), out: &mut [u32], (stride, at): (usize, usize)) {
+    pub fn fill_runs(&self, rows: (usize, usize), out: &mut [u32]) {
         #[cfg(target_arch = "x86_64")]
         if let (Some(a), Some(b)) = (self.slab_a, self.slab_b) {
             if avx::usable(self) {
                 // SAFETY: `usable` found AVX on this CPU.
-                unsafe { avx::fill_runs(self, a, b, rows, out, (stride, at)) };
+                unsafe { avx::fill_runs(self, a, b, rows, out) };
                 return;
             }
         }
-        self.each_span(rows.0, rows.1, |y, run| {
-            out[y * stride + at] = pack_run(run)
-        });
+        self.each_span(rows.0, rows.1, |y, run| out[y] = pack_run(run));
     }
 
     /// The line along row `y` whose value at pixel `x` is `t0 + (x + ½)·k`,
