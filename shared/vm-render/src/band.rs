@@ -35,7 +35,11 @@
 //! time with AVX where the CPU has it ([`Capsule::fill_runs`]), take that
 //! to 67,900 / 75,800 / 81,800, and the runs kept link by link rather than
 //! row by row to 63,200 / 71,200 / 80,000 (61,800 / 69,700 / 78,300 once
-//! the unused four-lane `each_span` was gone).
+//! the unused four-lane `each_span` was gone; 58,900 / 66,300 / 75,700
+//! with the AVX markers). A link's rows compared sixteen at a time into a
+//! mask of those that changed take that to 52,600 / 59,100 / 66,500, and
+//! a clear that draws again only the links whose rows and columns meet
+//! the cleared link's to 48,200 / 55,800 / 58,400.
 
 use crate::{fill_span, marker_box, Capsule, Renderer, EMPTY_RUN, NO_TRUTH, SIDE};
 use vm_cell::MAX_JOINTS;
@@ -90,21 +94,22 @@ fn row_of(runs: &Runs, y: usize, n: usize) -> impl Iterator<Item = Run> + '_ {
     runs[..n].iter().map(move |link| link[y])
 }
 
-/// The first row `k` of `a` and `b` (of one length) where they differ, at
-/// or after `k`, or their length: four runs compared at a time.
+// The links' masks below (`others`) are bytes.
+const _: () = assert!(MAX_JOINTS <= 8);
+
+/// Rows compared at a time by [`changed_rows`].
+const CHUNK: usize = 16;
+
+/// Bit `l` set where `a[l]` and `b[l]` differ: sixteen runs compared at
+/// once (four SSE2 compares on x86-64, which every x86-64 CPU has, so it
+/// inlines where a run-time AVX dispatch could not).
 #[inline]
-fn next_change(a: &[Run], b: &[Run], mut k: usize) -> usize {
-    let n = a.len().min(b.len());
-    while k + 4 <= n {
-        if a[k..k + 4] != b[k..k + 4] {
-            break;
-        }
-        k += 4;
+fn changed_rows(a: &[Run; CHUNK], b: &[Run; CHUNK]) -> u32 {
+    let mut m = 0u32;
+    for l in 0..CHUNK {
+        m |= ((a[l] != b[l]) as u32) << l;
     }
-    while k < n && a[k] == b[k] {
-        k += 1;
-    }
-    k
+    m
 }
 
 /// The first and last column the runs cover (empty if none).
@@ -118,11 +123,11 @@ fn extent(runs: impl Iterator<Item = Run>) -> (u16, u16) {
 }
 
 /// Writes, on a row with nothing but the arm on the background outside
-/// the static layer's special columns, link `i`'s change from run `old` to
-/// run `new`, given every link's new run on the row (`row`, in link
-/// order): the arm where it newly covers, the background where it no
+/// the static layer's special columns, one link's change from run `old` to
+/// run `new`: the arm where it newly covers, the background where it no
 /// longer does, except where another link's new run covers (links overlap
-/// at the joints), which is drawn again.
+/// at the joints), which `others` draws again (given the cleared columns
+/// `x0..=x1`, it fills every other link's new run there).
 ///
 /// Done for every link whose run changed, in any order, this leaves the
 /// row as the new silhouette: a pixel some new run covers is the arm (it
@@ -131,12 +136,11 @@ fn extent(runs: impl Iterator<Item = Run>) -> (u16, u16) {
 /// link that covered it), and the rest is not touched. Only the pixels at
 /// a moving run's ends are written, a few stores a link.
 #[inline]
-fn write_link_change<R: Iterator<Item = Run>>(
+fn write_link_change(
     line: &mut [u8],
-    i: usize,
     old: (u16, u16),
     new: (u16, u16),
-    row: impl Fn() -> R,
+    others: impl Fn(&mut [u8], usize, usize),
 ) {
     let (o0, o1, n0, n1) = (
         old.0 as usize,
@@ -148,13 +152,7 @@ fn write_link_change<R: Iterator<Item = Run>>(
     // new run covers it.
     let clear = |line: &mut [u8], x0: usize, x1: usize| {
         fill_span(line, x0, x1, pixel::BACKGROUND);
-        for (j, r) in row().enumerate() {
-            let (a, b) = unpack(r);
-            let (p0, p1) = ((a as usize).max(x0), (b as usize).min(x1));
-            if j != i && p0 <= p1 {
-                fill_span(line, p0, p1, pixel::ARM);
-            }
-        }
+        others(line, x0, x1);
     };
     if o0 > o1 || n0 > n1 || o1 < n0 || n1 < o0 {
         // Disjoint, or one empty: the one cleared, the other drawn.
@@ -524,10 +522,24 @@ impl BandRenderer {
                 redraw(y, &mut rec.rows, pixels);
             }
         }
+        // Per link, the other links whose new runs can meet its old ones
+        // (rows and columns both meet): the only ones a clear of its old
+        // pixels must draw again.
+        let mut others = [0u8; MAX_JOINTS];
+        for (i, o) in others[..n].iter_mut().enumerate() {
+            let (rows, cols) = (rec.link_rows[i], rec.link_cols[i]);
+            for (j, l) in links[..n].iter().enumerate() {
+                let rows_meet = rows.0.max(l.rows.0) < rows.1.min(l.rows.1);
+                if j != i && rows_meet && meets(cols, l.cols) {
+                    *o |= 1 << j;
+                }
+            }
+        }
         // Everywhere else a row holds the arm on the background alone:
         // link by link, the rows where its run changed, by the ends that
         // moved. A link whose image did not move since this buffer was
-        // drawn is passed over whole.
+        // drawn is passed over whole. The rows are compared sixteen at a
+        // time, and only those that changed are visited.
         for (i, link) in links[..n].iter().enumerate() {
             if moved & 1 << i == 0 {
                 continue;
@@ -535,14 +547,39 @@ impl BandRenderer {
             let (y0, y1) = rows_union(rec.link_rows[i], link.rows);
             let new = &spans[i][y0..y1];
             let old = &mut rec.rows[i][y0..y1];
-            let mut k = next_change(old, new, 0);
-            while k < new.len() {
-                let y = y0 + k;
-                let line = &mut pixels[y * SIDE..(y + 1) * SIDE];
-                let row = || row_of(spans, y, n);
-                write_link_change(line, i, unpack(old[k]), unpack(new[k]), row);
-                old[k] = new[k];
-                k = next_change(old, new, k + 1);
+            let mask = others[i];
+            let mut base = 0;
+            while base < new.len() {
+                let end = (base + CHUNK).min(new.len());
+                let mut m = match (old[base..end].try_into(), new[base..end].try_into()) {
+                    (Ok(a), Ok(b)) => changed_rows(a, b),
+                    _ => (base..end).fold(0, |m, k| m | ((old[k] != new[k]) as u32) << (k - base)),
+                };
+                if m == 0 {
+                    base = end;
+                    continue;
+                }
+                while m != 0 {
+                    let k = base + m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let y = y0 + k;
+                    let line = &mut pixels[y * SIDE..(y + 1) * SIDE];
+                    let redraw_others = |line: &mut [u8], x0: usize, x1: usize| {
+                        let mut o = mask;
+                        while o != 0 {
+                            let j = o.trailing_zeros() as usize;
+                            o &= o - 1;
+                            let (a, b) = unpack(spans[j][y]);
+                            let (p0, p1) = ((a as usize).max(x0), (b as usize).min(x1));
+                            if p0 <= p1 {
+                                fill_span(line, p0, p1, pixel::ARM);
+                            }
+                        }
+                    };
+                    write_link_change(line, unpack(old[k]), unpack(new[k]), redraw_others);
+                }
+                old[base..end].copy_from_slice(&new[base..end]);
+                base = end;
             }
             rec.link_rows[i] = link.rows;
             rec.link_cols[i] = link.cols;
