@@ -59,6 +59,19 @@ fn trunc(x: f64) -> i64 {
 /// few dozen pixels, too short for a `memset` call to pay off).
 #[inline]
 fn fill_span(row: &mut [u8], x0: usize, x1: usize, v: u8) {
+    let n = (x1 + 1).saturating_sub(x0);
+    if n < 8 && x0 + 8 <= row.len() {
+        // One masked eight-byte load and store: no branch on the length,
+        // which varies from span to span (most band spans are a pixel or
+        // three) and mispredicts.
+        let w: &mut [u8; 8] = (&mut row[x0..x0 + 8])
+            .try_into()
+            .unwrap_or_else(|_| unreachable!("eight bytes"));
+        let mask = (1u64 << (8 * n)) - 1;
+        let was = u64::from_le_bytes(*w);
+        *w = ((was & !mask) | (u64::from_ne_bytes([v; 8]) & mask)).to_le_bytes();
+        return;
+    }
     let span = &mut row[x0..=x1];
     let n = span.len();
     if n < 8 {
