@@ -503,11 +503,12 @@ impl BandRenderer {
         // layer's special columns: drawn again whole, with the depth tests.
         // Only links whose columns, old or new, meet those can: the rows
         // of those links.
-        let mut near = (0, 0);
+        let (mut near, mut near_links) = ((0, 0), 0u8);
         for (i, link) in links[..n].iter().enumerate() {
             let (oc, nc) = (rec.link_cols[i], link.cols);
             if meets((oc.0.min(nc.0), oc.1.max(nc.1)), *special_cols) {
                 near = rows_union(near, rows_union(rec.link_rows[i], link.rows));
+                near_links |= 1 << i;
             }
         }
         let ys = special_rows.0.max(near.0)..special_rows.1.min(near.1);
@@ -516,9 +517,16 @@ impl BandRenderer {
                 continue;
             }
             // Even with the same runs: a link's depth may have changed, and
-            // with it what an obstacle hides.
-            let (o, nw) = (extent(row_of(&rec.rows, y, n)), extent(row_of(spans, y, n)));
-            if meets((o.0.min(nw.0), o.1.max(nw.1)), cols) {
+            // with it what an obstacle hides. (The other links' runs cannot
+            // meet the special columns.)
+            let mut m = near_links;
+            let mut reaches = false;
+            while m != 0 {
+                let i = m.trailing_zeros() as usize;
+                m &= m - 1;
+                reaches |= meets(unpack(rec.rows[i][y]), cols) || meets(unpack(spans[i][y]), cols);
+            }
+            if reaches {
                 redraw(y, &mut rec.rows, pixels);
             }
         }
