@@ -63,8 +63,10 @@ const WHOLE: Rect = (0, 0, SIDE - 1, SIDE - 1);
 /// marker), so they are gathered then, by a second look at the region,
 /// instead of in floating point for every rim pixel of every frame.
 ///
-/// Its loop is [`scan_row`]'s: one loop for both, taking a closure per
-/// marker pixel, made `find` 15–25 % slower in `track_bench`.
+/// Its loop is the one [`scan_row`] had before its sixteen-byte masks
+/// (`track_bench`'s path never calls this, so a change to it could not be
+/// measured there). One loop for both, taking a closure per marker pixel,
+/// made `find` 15–25 % slower in `track_bench`.
 fn rim_in(pixels: &[u8], (x0, y0, x1, y1): Rect, m: usize) -> Rim {
     let mut rim = Rim::default();
     for y in y0..=y1 {
@@ -469,35 +471,90 @@ const STRIPE_ROWS: usize = SIDE / 8;
 
 const TOP_BITS: u64 = 0x8080_8080_8080_8080;
 
-/// Accumulates the marker pixels of one row segment, eight at a time.
+/// Accumulates the marker pixels of one row segment: from each pixel on,
+/// the next marker pixel found by a sixteen-byte mask, and a run of fully
+/// covered pixels measured eight bytes at a time.
 #[inline]
 fn scan_row(pixels: &[u8], y: usize, x0: usize, x1: usize, acc: &mut [Acc; 2]) {
-    let row = &pixels[y * SIDE..(y + 1) * SIDE];
+    let row: &[u8; SIDE] = (&pixels[y * SIDE..(y + 1) * SIDE])
+        .try_into()
+        .expect("a row");
     let mut x = x0;
     while x <= x1 {
-        if x.is_multiple_of(8) && x + 8 <= x1 + 1 {
-            let word = u64::from_ne_bytes(row[x..x + 8].try_into().expect("8 bytes"));
-            if word & TOP_BITS == 0 {
-                x += 8;
-                continue;
-            }
+        // The marker pixels of x's sixteen-byte chunk at or after x, and
+        // not past x1.
+        let base = x & !15;
+        let mut m = top_bits16(row, base) >> (x - base);
+        let left = x1 - x + 1;
+        if left < 16 {
+            m &= (1 << left) - 1;
         }
-        let code = row[x];
-        if code >= pixel::END_EFFECTOR_BASE {
-            let a = &mut acc[kind(code)];
-            if code & 0x3f == 0x3f {
-                // A run of fully covered pixels: summed in closed form.
-                let mut end = x;
-                while end < x1 && row[end + 1] == code {
-                    end += 1;
-                }
-                a.add_full_run(pixels, y, x, end, code);
-                x = end + 1;
-                continue;
-            }
-            a.add(x, y, code);
+        if m == 0 {
+            x = base + 16;
+            continue;
         }
-        x += 1;
+        let px = x + m.trailing_zeros() as usize;
+        let code = row[px];
+        let a = &mut acc[kind(code)];
+        if code & 0x3f == 0x3f {
+            // A run of fully covered pixels: summed in closed form.
+            let end = px + same_run(row, px, x1, code);
+            a.add_full_run(pixels, y, px, end, code);
+            x = end + 1;
+            continue;
+        }
+        a.add(px, y, code);
+        x = px + 1;
+    }
+}
+
+/// How many pixels after `x` (up to `x1`) have `code`, as `row[x]` does:
+/// eight compared at a time.
+#[inline]
+fn same_run(row: &[u8; SIDE], x: usize, x1: usize, code: u8) -> usize {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    let mut end = x;
+    while end < x1 {
+        let n = (x1 - end).min(8);
+        let same = if end + 9 <= SIDE {
+            let word = u64::from_le_bytes(row[end + 1..end + 9].try_into().expect("8 bytes"));
+            let diff = word ^ (ONES * code as u64);
+            // The first differing byte is the lowest (little-endian).
+            if diff == 0 {
+                8
+            } else {
+                diff.trailing_zeros() as usize / 8
+            }
+        } else {
+            row[end + 1..].iter().take_while(|&&c| c == code).count()
+        };
+        let s = same.min(n);
+        end += s;
+        if s < 8 {
+            break;
+        }
+    }
+    end - x
+}
+
+/// Bit `k` set where byte `base + k` of `row` (`base` a multiple of 16)
+/// has its top bit set (a marker code).
+#[inline]
+fn top_bits16(row: &[u8; SIDE], base: usize) -> u32 {
+    let chunk: &[u8; 16] = row[base..base + 16].try_into().expect("16 bytes");
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of x86-64; one unaligned 16-byte load of
+        // the 16-byte array.
+        unsafe { _mm_movemask_epi8(_mm_loadu_si128(chunk.as_ptr() as *const __m128i)) as u32 }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        chunk
+            .iter()
+            .enumerate()
+            .fold(0, |m, (k, &c)| m | (u32::from(c >> 7) << k))
     }
 }
 
