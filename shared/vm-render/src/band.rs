@@ -39,7 +39,9 @@
 //! with the AVX markers). A link's rows compared sixteen at a time into a
 //! mask of those that changed take that to 52,600 / 59,100 / 66,500, and
 //! a clear that draws again only the links whose rows and columns meet
-//! the cleared link's to 48,200 / 55,800 / 58,400.
+//! the cleared link's to 48,200 / 55,800 / 58,400 (48,800 / 56,400 /
+//! 57,700 with short spans as masked stores, which mispredict less, and
+//! the special rows tested by the near links' own runs).
 
 use crate::{fill_span, marker_box, Capsule, Renderer, EMPTY_RUN, NO_TRUTH, SIDE};
 use vm_cell::MAX_JOINTS;
