@@ -95,10 +95,16 @@ impl Lanes {
         let band = _mm256_cmp_pd::<_CMP_LE_OQ>(blo, bhi);
         let mut lo = _mm256_blendv_pd(v(f64::INFINITY), _mm256_add_pd(blo, self.pa0), band);
         let mut hi = _mm256_blendv_pd(v(f64::NEG_INFINITY), _mm256_add_pd(bhi, self.pa0), band);
-        // The end caps where |yc - p.y| <= r: s = √(r² - e²).
+        // The end caps where |yc - p.y| <= r: s = √(r² - e²). Most rows of
+        // a link are beyond both caps' reach, and there the square root (the
+        // slowest instruction of the loop) and the blends are passed over:
+        // with no lane in reach, the blends keep every lane.
         for (p0, p1) in self.caps {
             let e = _mm256_sub_pd(yc, p1);
             let reach = _mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_andnot_pd(sign, e), self.r);
+            if _mm256_movemask_pd(reach) == 0 {
+                continue;
+            }
             let s = _mm256_sqrt_pd(_mm256_sub_pd(self.r2, _mm256_mul_pd(e, e)));
             lo = _mm256_blendv_pd(lo, _mm256_min_pd(lo, _mm256_sub_pd(p0, s)), reach);
             hi = _mm256_blendv_pd(hi, _mm256_max_pd(hi, _mm256_add_pd(p0, s)), reach);
