@@ -772,32 +772,65 @@ fn unhide_target(out: &mut [MarkerSighting; 2], acc: &[Acc; 2]) {
 }
 
 /// Accumulates every marker pixel of a run of whole rows starting at pixel
-/// index `start`, 64 pixels at a time: SSE2 finds the marker bytes (top bit
-/// set) of each block, and only those are visited, in index order.
+/// index `start`: 256 pixels passed over at once where none is a marker
+/// (their top bits OR-ed together), and elsewhere, 64 at a time, SSE2 finds
+/// the marker bytes (top bit set) of each block; only those are visited,
+/// in index order.
 ///
 /// Only the markers `want` names are summed (the other's sums stay empty):
 /// a stripe searched for a lost target may hold the followed end effector,
 /// whose pixels would each cost four neighbour loads for nothing.
 fn scan_block(pixels: &[u8], start: usize, len: usize, acc: &mut [Acc; 2], want: [bool; 2]) {
     let block = &pixels[start..start + len];
-    let mut chunks = block.chunks_exact(64);
-    for (w, chunk) in (&mut chunks).enumerate() {
-        let mut m = top_bits64(chunk.try_into().expect("64 bytes"));
-        while m != 0 {
-            let b = m.trailing_zeros() as usize;
-            m &= m - 1;
-            let i = start + w * 64 + b;
-            let code = pixels[i];
-            if !want[kind(code)] {
-                continue;
+    // Whole rows of 512 pixels: groups of 256 with no remainder.
+    debug_assert!(len.is_multiple_of(256));
+    for (g, group) in block.chunks_exact(256).enumerate() {
+        // Most of a frame holds no marker: a group of four blocks is
+        // passed over on one test of its bytes' top bits together.
+        if !any_top_bit256(group.try_into().expect("256 bytes")) {
+            continue;
+        }
+        for (q, chunk) in group.chunks_exact(64).enumerate() {
+            let w = g * 4 + q;
+            let mut m = top_bits64(chunk.try_into().expect("64 bytes"));
+            while m != 0 {
+                let b = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let i = start + w * 64 + b;
+                let code = pixels[i];
+                if !want[kind(code)] {
+                    continue;
+                }
+                let a = &mut acc[kind(code)];
+                a.add(i % SIDE, i / SIDE, code);
+                a.check_cut(pixels, i, code);
             }
-            let a = &mut acc[kind(code)];
-            a.add(i % SIDE, i / SIDE, code);
-            a.check_cut(pixels, i, code);
         }
     }
-    // Whole rows of 512 pixels: no remainder.
-    debug_assert!(chunks.remainder().is_empty());
+}
+
+/// Whether any byte of the 256 in `bytes` has its top bit set (a marker
+/// code): sixteen SSE2 loads OR-ed together, then one test.
+#[inline]
+fn any_top_bit256(bytes: &[u8; 256]) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of x86-64; sixteen unaligned 16-byte loads
+        // inside the 256-byte array.
+        unsafe {
+            let p = bytes.as_ptr() as *const __m128i;
+            let mut v = _mm_loadu_si128(p);
+            for k in 1..16 {
+                v = _mm_or_si128(v, _mm_loadu_si128(p.add(k)));
+            }
+            _mm_movemask_epi8(v) != 0
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        bytes.iter().any(|&c| c & 0x80 != 0)
+    }
 }
 
 /// Bit `k` set where byte `k` of `chunk` has its top bit set (a marker
