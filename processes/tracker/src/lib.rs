@@ -484,7 +484,7 @@ fn scan_row(pixels: &[u8], y: usize, x0: usize, x1: usize, acc: &mut [Acc; 2]) {
         // The marker pixels of x's sixteen-byte chunk at or after x, and
         // not past x1.
         let base = x & !15;
-        let mut m = top_bits16(row, base) >> (x - base);
+        let mut m = top_bits16(&row.as_chunks::<16>().0[x / 16]) >> (x - base);
         let left = x1 - x + 1;
         if left < 16 {
             m &= (1 << left) - 1;
@@ -537,11 +537,10 @@ fn same_run(row: &[u8; SIDE], x: usize, x1: usize, code: u8) -> usize {
     end - x
 }
 
-/// Bit `k` set where byte `base + k` of `row` (`base` a multiple of 16)
-/// has its top bit set (a marker code).
+/// Bit `k` set where byte `k` of `chunk` has its top bit set (a marker
+/// code).
 #[inline]
-fn top_bits16(row: &[u8; SIDE], base: usize) -> u32 {
-    let chunk: &[u8; 16] = row[base..base + 16].try_into().expect("16 bytes");
+fn top_bits16(chunk: &[u8; 16]) -> u32 {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::*;
@@ -834,27 +833,12 @@ fn any_top_bit256(bytes: &[u8; 256]) -> bool {
 }
 
 /// Bit `k` set where byte `k` of `chunk` has its top bit set (a marker
-/// code).
+/// code): [`top_bits16`] of its four quarters.
 #[inline]
 fn top_bits64(chunk: &[u8; 64]) -> u64 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::*;
-        // SAFETY: SSE2 is part of x86-64; four unaligned 16-byte loads
-        // inside the 64-byte array.
-        unsafe {
-            let p = chunk.as_ptr() as *const __m128i;
-            let m = |k: usize| _mm_movemask_epi8(_mm_loadu_si128(p.add(k))) as u16 as u64;
-            m(0) | m(1) << 16 | m(2) << 32 | m(3) << 48
-        }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        chunk
-            .iter()
-            .enumerate()
-            .fold(0, |m, (k, &c)| m | (u64::from(c >> 7) << k))
-    }
+    let (q, _) = chunk.as_chunks::<16>();
+    let m = |k: usize| u64::from(top_bits16(&q[k]));
+    m(0) | m(1) << 16 | m(2) << 32 | m(3) << 48
 }
 
 /// Accumulates every marker pixel of the frame.

@@ -102,16 +102,16 @@ const _: () = assert!(MAX_JOINTS <= 8);
 /// Rows compared at a time by [`changed_rows`].
 const CHUNK: usize = 16;
 
-/// Bit `l` set where `a[l]` and `b[l]` differ: sixteen runs compared at
-/// once (four SSE2 compares on x86-64, which every x86-64 CPU has, so it
-/// inlines where a run-time AVX dispatch could not).
+/// Bit `l` set where `a[l]` and `b[l]` differ (at most [`CHUNK`] runs,
+/// of one length): a whole chunk compared at once (four SSE2 compares on
+/// x86-64, which every x86-64 CPU has, so it inlines where a run-time AVX
+/// dispatch could not), a shorter last one run by run.
 #[inline]
-fn changed_rows(a: &[Run; CHUNK], b: &[Run; CHUNK]) -> u32 {
-    let mut m = 0u32;
-    for l in 0..CHUNK {
-        m |= ((a[l] != b[l]) as u32) << l;
+fn changed_rows(a: &[Run], b: &[Run]) -> u32 {
+    match (<&[Run; CHUNK]>::try_from(a), <&[Run; CHUNK]>::try_from(b)) {
+        (Ok(a), Ok(b)) => (0..CHUNK).fold(0, |m, l| m | ((a[l] != b[l]) as u32) << l),
+        _ => (a.iter().zip(b).enumerate()).fold(0, |m, (l, (x, y))| m | ((x != y) as u32) << l),
     }
-    m
 }
 
 /// The first and last column the runs cover (empty if none).
@@ -561,10 +561,7 @@ impl BandRenderer {
             let mut base = 0;
             while base < new.len() {
                 let end = (base + CHUNK).min(new.len());
-                let mut m = match (old[base..end].try_into(), new[base..end].try_into()) {
-                    (Ok(a), Ok(b)) => changed_rows(a, b),
-                    _ => (base..end).fold(0, |m, k| m | ((old[k] != new[k]) as u32) << (k - base)),
-                };
+                let mut m = changed_rows(&old[base..end], &new[base..end]);
                 if m == 0 {
                     base = end;
                     continue;

@@ -75,8 +75,7 @@ fn fill_span(row: &mut [u8], x0: usize, x1: usize, v: u8) {
     let span = &mut row[x0..=x1];
     let n = span.len();
     if n < 8 {
-        // Two overlapping stores, not a `memset` call (most band spans
-        // are a pixel or two).
+        // At the row's end: two overlapping stores, not a `memset` call.
         if n >= 4 {
             span[..4].copy_from_slice(&[v; 4]);
             span[n - 4..].copy_from_slice(&[v; 4]);
