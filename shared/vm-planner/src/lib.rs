@@ -45,4 +45,6 @@ pub use combine::{
 };
 pub use descend::{Path, PlanError};
 pub use mask::Mask;
-pub use solve::{solve, Potential, Problem, SolveError, SolveParams, SolveStats, Solver};
+pub use solve::{
+    solve, solve_in, Potential, Problem, SolveError, SolveParams, SolveStats, Solver, Workspace,
+};
