@@ -40,10 +40,16 @@ impl Examples {
                 .map(|k| weight[k / 2] * (p[k] - q[k]).powi(2))
                 .sum::<f64>()
         };
-        self.points
-            .iter()
-            .copied()
-            .min_by(|a, b| d2(a).total_cmp(&d2(b)))
+        // Each distance once (a `min_by` on distances computes two per
+        // comparison); the first of equal minima wins, as with `min_by`.
+        let mut best: Option<(f64, [f64; 4])> = None;
+        for p in &self.points {
+            let d = d2(p);
+            if best.is_none_or(|(b, _)| d.total_cmp(&b).is_lt()) {
+                best = Some((d, *p));
+            }
+        }
+        best.map(|(_, p)| p)
     }
 }
 
@@ -297,6 +303,31 @@ mod tests {
             let d = ((s[1][0] - s[0][0]).powi(2) + (s[1][1] - s[0][1]).powi(2)).sqrt();
             assert!(d <= 3.0 + 1e-9, "{d}");
         }
+    }
+
+    #[test]
+    fn the_nearest_example_is_the_first_of_equals_and_weighted() {
+        let ex = Examples {
+            cameras: [0, 2],
+            points: vec![
+                [5.0, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 3.0, 0.0],
+                [0.0, 0.0, -3.0, 0.0],
+                [0.0, 0.0, 0.0, 3.0],
+            ],
+        };
+        let q = [0.0; 4];
+        assert_eq!(ex.nearest(q), Some([0.0, 0.0, 3.0, 0.0]));
+        // Camera 2's distance weighted up: the point off in camera 1 wins.
+        assert_eq!(
+            ex.nearest_weighted(q, [1.0, 4.0]),
+            Some([5.0, 0.0, 0.0, 0.0])
+        );
+        let none = Examples {
+            cameras: [0, 2],
+            points: Vec::new(),
+        };
+        assert_eq!(none.nearest(q), None);
     }
 
     #[test]
