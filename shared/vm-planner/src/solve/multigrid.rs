@@ -19,30 +19,7 @@ pub(super) fn fmg_guess(kind: &[u8], w: usize, h: usize, ws: &mut Workspace) -> 
     }
     let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
     let mut ckind = ws.bytes(cw * ch, FREE);
-    for cy in 0..ch {
-        for cx in 0..cw {
-            let (mut goal, mut walls) = (false, 0);
-            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                let (x, y) = (2 * cx + dx, 2 * cy + dy);
-                if x >= w || y >= h {
-                    walls += 1;
-                    continue;
-                }
-                match kind[y * w + x] {
-                    GOAL => goal = true,
-                    WALL => walls += 1,
-                    _ => {}
-                }
-            }
-            ckind[cy * cw + cx] = if goal {
-                GOAL
-            } else if walls >= 2 {
-                WALL
-            } else {
-                FREE
-            };
-        }
-    }
+    coarse_kinds(kind, w, h, &mut ckind);
     let mut coarse = fmg_guess(&ckind, cw, ch, ws);
     let mut mg = Multigrid::new(cw, ch, &ckind, ws);
     ws.give_bytes(ckind);
@@ -69,6 +46,92 @@ pub(super) fn fmg_guess(kind: &[u8], w: usize, h: usize, ws: &mut Workspace) -> 
     ws.give_reals(coarse);
     ws.give_flags(free);
     out
+}
+
+/// Defines `$name(args)`, which runs `$any(args)` compiled for AVX2 (as
+/// `$avx`) where the CPU has it, and as built otherwise. The bodies are
+/// plain loops written to vectorise (a select, not a branch per cell); the
+/// compiler contracts no multiply-add either way, so both give the same
+/// bits.
+macro_rules! avx2_twin {
+    ($(#[$m:meta])* fn $name:ident / $avx:ident = $any:ident($($arg:ident: $ty:ty),* $(,)?)) => {
+        $(#[$m])*
+        fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            if avx2() {
+                // SAFETY: the CPU has AVX2.
+                return unsafe { $avx($($arg),*) };
+            }
+            $any($($arg),*)
+        }
+
+        /// The same loop compiled for AVX2.
+        ///
+        /// # Safety
+        /// The CPU has AVX2.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        unsafe fn $avx($($arg: $ty),*) {
+            $any($($arg),*)
+        }
+    };
+}
+
+/// The full-multigrid coarse problem's cell kinds: a coarse cell is goal if
+/// any of its four children is, wall if at least two are wall or outside
+/// the image, free otherwise. Cells with all four children inside take a
+/// path without a branch per child.
+fn coarse_kinds(kind: &[u8], w: usize, h: usize, ckind: &mut [u8]) {
+    let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+    let of = |goal: bool, walls: u32| {
+        if goal {
+            GOAL
+        } else if walls >= 2 {
+            WALL
+        } else {
+            FREE
+        }
+    };
+    for cy in 0..ch {
+        let out = &mut ckind[cy * cw..(cy + 1) * cw];
+        let mut first_edge = 0;
+        if 2 * cy + 1 < h {
+            let r0 = &kind[2 * cy * w..(2 * cy + 1) * w];
+            let r1 = &kind[(2 * cy + 1) * w..(2 * cy + 2) * w];
+            let pairs = r0.chunks_exact(2).zip(r1.chunks_exact(2));
+            for ((o, a), b) in out
+                .iter_mut()
+                .zip(pairs.clone().map(|p| p.0))
+                .zip(pairs.map(|p| p.1))
+            {
+                let goal = (a[0] == GOAL) | (a[1] == GOAL) | (b[0] == GOAL) | (b[1] == GOAL);
+                let walls = u32::from(a[0] == WALL)
+                    + u32::from(a[1] == WALL)
+                    + u32::from(b[0] == WALL)
+                    + u32::from(b[1] == WALL);
+                *o = of(goal, walls);
+            }
+            first_edge = w / 2;
+        }
+        // Cells with a child outside: the last column of an odd width, and
+        // the whole last row of an odd height.
+        for (cx, o) in out.iter_mut().enumerate().skip(first_edge) {
+            let (mut goal, mut walls) = (false, 0);
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                let (x, y) = (2 * cx + dx, 2 * cy + dy);
+                if x >= w || y >= h {
+                    walls += 1;
+                    continue;
+                }
+                match kind[y * w + x] {
+                    GOAL => goal = true,
+                    WALL => walls += 1,
+                    _ => {}
+                }
+            }
+            *o = of(goal, walls);
+        }
+    }
 }
 
 /// Over-relaxation of the fine-level red–black smoother: 1.15 takes the
@@ -241,19 +304,7 @@ impl Multigrid {
             {
                 let (lo, hi) = self.levels.split_at_mut(k + 1);
                 let l = &mut lo[k];
-                // Row by row (no division per cell to find x and y).
-                for y in 0..h {
-                    for x in 0..w {
-                        let i = y * w + x;
-                        l.r[i] = if l.free[i] {
-                            let missing = missing_neighbours(w, h, x, y) as f64;
-                            l.f[i] + neighbour_sum(&l.e, w, h, x, y)
-                                - (4.0 - missing * l.ghost) * l.e[i]
-                        } else {
-                            0.0
-                        };
-                    }
-                }
+                correction_residual(l);
                 restrict(&l.r, w, &mut hi[0]);
             }
             self.solve_level(k + 1);
@@ -519,6 +570,80 @@ fn smooth_rb_ghost(u: &mut [f64], free: &[bool], f: &[f64], w: usize, h: usize, 
     }
 }
 
+/// A coarse level's residual `r = f + Σ nb e − (4 − m·ghost) e` on free
+/// cells (m the neighbours outside the image), 0 elsewhere. The border
+/// cells cell by cell; the interior rows (m = 0) by [`residual_row`].
+fn correction_residual(l: &mut Level) {
+    let (w, h) = (l.w, l.h);
+    let cell = |l: &Level, x: usize, y: usize| {
+        let i = y * w + x;
+        if l.free[i] {
+            let missing = missing_neighbours(w, h, x, y) as f64;
+            l.f[i] + neighbour_sum(&l.e, w, h, x, y) - (4.0 - missing * l.ghost) * l.e[i]
+        } else {
+            0.0
+        }
+    };
+    for y in 0..h {
+        if y == 0 || y + 1 == h || w < 3 {
+            for x in 0..w {
+                l.r[y * w + x] = cell(l, x, y);
+            }
+            continue;
+        }
+        for x in [0, w - 1] {
+            l.r[y * w + x] = cell(l, x, y);
+        }
+        let row = y * w;
+        let (e, f, free) = (&l.e, &l.f, &l.free);
+        residual_row(
+            &mut l.r[row + 1..row + w - 1],
+            &free[row + 1..row + w - 1],
+            &f[row + 1..row + w - 1],
+            &e[row..row + w],
+            &e[row - w + 1..row - 1],
+            &e[row + w + 1..row + 2 * w - 1],
+        );
+    }
+}
+
+avx2_twin! {
+    /// The interior of one row of [`correction_residual`]: `r[i]` for row cell
+    /// `i + 1`, `cur` the whole row. The neighbour sum starts from 0.0 as
+    /// `neighbour_sum` does and `4 − 0·ghost` is 4, so the bits are the cell
+    /// by cell formula's; a select, not a branch, so that it vectorises.
+    fn residual_row / residual_row_avx2 = residual_row_any(
+        r: &mut [f64],
+        free: &[bool],
+        f: &[f64],
+        cur: &[f64],
+        up: &[f64],
+        down: &[f64],
+    )
+}
+
+#[inline(always)]
+fn residual_row_any(
+    r: &mut [f64],
+    free: &[bool],
+    f: &[f64],
+    cur: &[f64],
+    up: &[f64],
+    down: &[f64],
+) {
+    let cells = r
+        .iter_mut()
+        .zip(free)
+        .zip(f)
+        .zip(cur.windows(3))
+        .zip(up)
+        .zip(down);
+    for (((((r, &fr), &f), c), &u), &d) in cells {
+        let v = f + (0.0 + c[0] + c[2] + u + d) - 4.0 * c[1];
+        *r = if fr { v } else { 0.0 };
+    }
+}
+
 /// `r = Σ nb u − 4u` on free cells, 0 elsewhere (outside the image reads 0).
 fn laplacian_into(u: &[f64], free: &[bool], w: usize, h: usize, r: &mut [f64]) {
     for y in 0..h {
@@ -543,13 +668,36 @@ fn laplacian_into(u: &[f64], free: &[bool], w: usize, h: usize, r: &mut [f64]) {
                 0.0
             };
         }
-        for x in 1..w - 1 {
-            rr[x] = if fr[x] {
-                cur[x - 1] + cur[x + 1] + up[x] + down[x] - 4.0 * cur[x]
-            } else {
-                0.0
-            };
-        }
+        laplacian_row(
+            &mut rr[1..w - 1],
+            &fr[1..w - 1],
+            cur,
+            &up[1..w - 1],
+            &down[1..w - 1],
+        );
+    }
+}
+
+avx2_twin! {
+    /// The interior of one row of [`laplacian_into`]: `r[i]` for row cell
+    /// `i + 1`, `cur` the whole row. A select, not a branch per cell, so that
+    /// it vectorises (compiled for AVX2 where the CPU has it); the same
+    /// operations in the same order, so the same bits.
+    fn laplacian_row / laplacian_row_avx2 = laplacian_row_any(
+        r: &mut [f64],
+        free: &[bool],
+        cur: &[f64],
+        up: &[f64],
+        down: &[f64],
+    )
+}
+
+#[inline(always)]
+fn laplacian_row_any(r: &mut [f64], free: &[bool], cur: &[f64], up: &[f64], down: &[f64]) {
+    let cells = r.iter_mut().zip(free).zip(cur.windows(3)).zip(up).zip(down);
+    for ((((r, &f), c), &u), &d) in cells {
+        let v = c[0] + c[2] + u + d - 4.0 * c[1];
+        *r = if f { v } else { 0.0 };
     }
 }
 
@@ -558,18 +706,53 @@ fn laplacian_into(u: &[f64], free: &[bool], w: usize, h: usize, r: &mut [f64]) {
 /// four children is the restricted value.
 fn restrict(r: &[f64], w: usize, coarse: &mut Level) {
     let cw = coarse.w;
+    let h = r.len() / w;
     for cy in 0..coarse.h {
-        for cx in 0..cw {
-            let i = cy * cw + cx;
-            if !coarse.free[i] {
-                coarse.f[i] = 0.0;
-                continue;
-            }
-            // A free coarse cell has all four children inside the image.
-            let (x, y) = (2 * cx, 2 * cy);
-            let a = y * w + x;
-            coarse.f[i] = r[a] + r[a + 1] + r[a + w] + r[a + w + 1];
+        let (f, free) = (
+            &mut coarse.f[cy * cw..(cy + 1) * cw],
+            &coarse.free[cy * cw..(cy + 1) * cw],
+        );
+        // Coarse cells whose four children are all inside: a select, not a
+        // branch, so that the row vectorises.
+        let mut done = 0;
+        if 2 * cy + 1 < h {
+            let rows = (
+                &r[2 * cy * w..(2 * cy + 1) * w],
+                &r[(2 * cy + 1) * w..(2 * cy + 2) * w],
+            );
+            restrict_row(f, free, rows.0, rows.1);
+            done = w / 2;
         }
+        // A free coarse cell has all four children inside the image, so
+        // the rest (an odd side's last cells) are not free.
+        for (i, v) in f.iter_mut().enumerate().skip(done) {
+            debug_assert!(!free[i]);
+            *v = 0.0;
+        }
+    }
+}
+
+avx2_twin! {
+    /// One coarse row of [`restrict`] over the coarse cells with all children
+    /// inside: `f = r00 + r01 + r10 + r11` where free, else 0.
+    fn restrict_row / restrict_row_avx2 = restrict_row_any(
+        f: &mut [f64],
+        free: &[bool],
+        r0: &[f64],
+        r1: &[f64],
+    )
+}
+
+#[inline(always)]
+fn restrict_row_any(f: &mut [f64], free: &[bool], r0: &[f64], r1: &[f64]) {
+    let cells = f
+        .iter_mut()
+        .zip(free)
+        .zip(r0.chunks_exact(2))
+        .zip(r1.chunks_exact(2));
+    for (((f, &fr), a), b) in cells {
+        let v = a[0] + a[1] + b[0] + b[1];
+        *f = if fr { v } else { 0.0 };
     }
 }
 
@@ -593,15 +776,7 @@ fn prolong_add(
     for cy in 0..ch {
         let src = &e[cy * cw..(cy + 1) * cw];
         let dst = &mut rows[cy * w..(cy + 1) * w];
-        // Fine cells 2cx and 2cx + 1 of coarse cell cx: the neighbour on
-        // the left and on the right (0 beyond the edge), pair by pair.
-        for (cx, pair) in dst.chunks_mut(2).enumerate().take(cw) {
-            let c = 0.75 * src[cx];
-            pair[0] = c + if cx > 0 { 0.25 * src[cx - 1] } else { 0.0 };
-            if let Some(d) = pair.get_mut(1) {
-                *d = c + if cx + 1 < cw { 0.25 * src[cx + 1] } else { 0.0 };
-            }
-        }
+        interpolate_row(src, dst);
     }
     for y in 0..h {
         let cy = y / 2;
@@ -617,39 +792,85 @@ fn prolong_add(
         let urow = &mut u[y * w..(y + 1) * w];
         let frow = &free[y * w..(y + 1) * w];
         match ny {
-            Some(ny) => {
-                let far = &rows[ny * w..(ny + 1) * w];
-                for x in 0..w {
-                    if frow[x] {
-                        urow[x] += 0.75 * near[x] + 0.25 * far[x];
-                    }
-                }
-            }
-            None => {
-                for x in 0..w {
-                    if frow[x] {
-                        urow[x] += 0.75 * near[x];
-                    }
-                }
+            Some(ny) => blend_rows(urow, frow, near, Some(&rows[ny * w..(ny + 1) * w])),
+            None => blend_rows(urow, frow, near, None),
+        }
+    }
+}
+
+/// One coarse row interpolated along x onto a fine row: fine cells 2cx and
+/// 2cx + 1 of coarse cell cx take `0.75 · src[cx]` plus a quarter of the
+/// neighbour on the left and on the right (`+ 0.0` beyond the edge). The
+/// edges apart, without a branch per cell.
+fn interpolate_row(src: &[f64], dst: &mut [f64]) {
+    let (cw, w) = (src.len(), dst.len());
+    debug_assert_eq!(cw, w.div_ceil(2));
+    let edge = |cx: usize, dst: &mut [f64]| {
+        let c = 0.75 * src[cx];
+        dst[2 * cx] = c + if cx > 0 { 0.25 * src[cx - 1] } else { 0.0 };
+        if let Some(d) = dst.get_mut(2 * cx + 1) {
+            *d = c + if cx + 1 < cw { 0.25 * src[cx + 1] } else { 0.0 };
+        }
+    };
+    edge(0, dst);
+    if cw < 2 {
+        return;
+    }
+    // Coarse cells 1..cw-1 have both neighbours and both fine cells.
+    for (pair, s) in dst[2..2 * (cw - 1)].chunks_exact_mut(2).zip(src.windows(3)) {
+        let c = 0.75 * s[1];
+        pair[0] = c + 0.25 * s[0];
+        pair[1] = c + 0.25 * s[2];
+    }
+    edge(cw - 1, dst);
+}
+
+avx2_twin! {
+    /// `u += 0.75 · near + 0.25 · far` (far `None`: 0) on the free cells of a
+    /// row, without a branch per cell (a select: a cell that is not free keeps
+    /// its value), so that the loop vectorises; where the CPU has AVX2, it is
+    /// compiled for it. No fused multiply-adds either way: the same bits.
+    fn blend_rows / blend_rows_avx2 = blend_rows_any(
+        u: &mut [f64],
+        free: &[bool],
+        near: &[f64],
+        far: Option<&[f64]>,
+    )
+}
+
+#[inline(always)]
+fn blend_rows_any(u: &mut [f64], free: &[bool], near: &[f64], far: Option<&[f64]>) {
+    match far {
+        Some(far) => {
+            for (((u, &f), &n), &r) in u.iter_mut().zip(free).zip(near).zip(far) {
+                let v = *u + (0.75 * n + 0.25 * r);
+                *u = if f { v } else { *u };
             }
         }
+        None => {
+            for ((u, &f), &n) in u.iter_mut().zip(free).zip(near) {
+                let v = *u + 0.75 * n;
+                *u = if f { v } else { *u };
+            }
+        }
+    }
+}
+
+/// xorshift64, seeded: values in [0, 1).
+#[cfg(test)]
+fn rng(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed;
+    move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
     }
 }
 
 #[cfg(all(test, target_arch = "x86_64"))]
 mod simd_tests {
     use super::*;
-
-    /// xorshift64, seeded: values in [0, 1).
-    fn rng(seed: u64) -> impl FnMut() -> f64 {
-        let mut s = seed;
-        move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
 
     /// The vector rows give the scalar loops' values, bit for bit, for
     /// every row length and start, with walls anywhere.
@@ -722,5 +943,172 @@ mod simd_tests {
             }
         }
         assert_eq!(compared, 13 * 2 * 20);
+    }
+}
+
+#[cfg(test)]
+mod transfer_tests {
+    use super::*;
+
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    const SIZES: [(usize, usize); 7] = [
+        (3, 3),
+        (4, 7),
+        (17, 16),
+        (18, 33),
+        (33, 34),
+        (64, 64),
+        (65, 31),
+    ];
+
+    /// The rule cell by cell, as the function stated it before its rows
+    /// were split into a branch-free interior and edges.
+    #[test]
+    fn coarse_kinds_follow_the_child_rule() {
+        let mut r = rng(11);
+        for (w, h) in SIZES {
+            for _ in 0..10 {
+                let kind: Vec<u8> = (0..w * h)
+                    .map(|_| match r() {
+                        x if x < 0.3 => WALL,
+                        x if x < 0.35 => GOAL,
+                        _ => FREE,
+                    })
+                    .collect();
+                let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+                let mut got = vec![9; cw * ch];
+                coarse_kinds(&kind, w, h, &mut got);
+                for cy in 0..ch {
+                    for cx in 0..cw {
+                        let (mut goal, mut walls) = (false, 0);
+                        for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                            let (x, y) = (2 * cx + dx, 2 * cy + dy);
+                            if x >= w || y >= h {
+                                walls += 1;
+                            } else if kind[y * w + x] == GOAL {
+                                goal = true;
+                            } else if kind[y * w + x] == WALL {
+                                walls += 1;
+                            }
+                        }
+                        let want = if goal {
+                            GOAL
+                        } else if walls >= 2 {
+                            WALL
+                        } else {
+                            FREE
+                        };
+                        assert_eq!(got[cy * cw + cx], want, "{w}x{h} at ({cx}, {cy})");
+                    }
+                }
+            }
+        }
+    }
+
+    /// Bilinear prolongation and the fine residual, against the per-cell
+    /// formulas with a branch per cell, bit for bit.
+    #[test]
+    fn prolongation_and_residual_are_the_per_cell_formulas_bit_for_bit() {
+        let mut r = rng(5);
+        for (w, h) in SIZES {
+            let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+            for _ in 0..10 {
+                let e: Vec<f64> = (0..cw * ch).map(|_| r() - 0.5).collect();
+                let u0: Vec<f64> = (0..w * h).map(|_| r()).collect();
+                let free: Vec<bool> = (0..w * h).map(|_| r() < 0.8).collect();
+
+                let mut got = u0.clone();
+                let mut rows = vec![0.0; ch * w];
+                prolong_add(&e, cw, ch, &mut got, &free, w, h, &mut rows);
+                let mut want = u0.clone();
+                let ex = |cx: isize, cy: usize| -> f64 {
+                    if cx < 0 || cx as usize >= cw {
+                        0.0
+                    } else {
+                        e[cy * cw + cx as usize]
+                    }
+                };
+                for y in 0..h {
+                    let cy = y / 2;
+                    for x in 0..w {
+                        if !free[y * w + x] {
+                            continue;
+                        }
+                        let cx = (x / 2) as isize;
+                        let side = if x % 2 == 0 { cx - 1 } else { cx + 1 };
+                        let row = |cy: usize| 0.75 * ex(cx, cy) + 0.25 * ex(side, cy);
+                        let (near, far) = (row(cy), {
+                            let ny = if y % 2 == 0 {
+                                cy.checked_sub(1)
+                            } else {
+                                (cy + 1 < ch).then_some(cy + 1)
+                            };
+                            ny.map(row)
+                        });
+                        // The edge rows of the old code added 0.0 for the
+                        // missing neighbour: 0.75 c + 0.0.
+                        let near = if side < 0 || side as usize >= cw {
+                            0.75 * ex(cx, cy) + 0.0
+                        } else {
+                            near
+                        };
+                        let far = far.map(|_| {
+                            let ny = if y % 2 == 0 { cy - 1 } else { cy + 1 };
+                            if side < 0 || side as usize >= cw {
+                                0.75 * ex(cx, ny) + 0.0
+                            } else {
+                                0.75 * ex(cx, ny) + 0.25 * ex(side, ny)
+                            }
+                        });
+                        want[y * w + x] += match far {
+                            Some(f) => 0.75 * near + 0.25 * f,
+                            None => 0.75 * near,
+                        };
+                    }
+                }
+                assert_eq!(bits(&got), bits(&want), "prolong {w}x{h}");
+
+                let mut got = vec![7.0; w * h];
+                laplacian_into(&u0, &free, w, h, &mut got);
+                let want: Vec<f64> = (0..w * h)
+                    .map(|i| {
+                        let (x, y) = (i % w, i / w);
+                        if free[i] {
+                            neighbour_sum(&u0, w, h, x, y) - 4.0 * u0[i]
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect();
+                assert_eq!(bits(&got), bits(&want), "laplacian {w}x{h}");
+
+                let ghost = -0.4;
+                let mut l = Level {
+                    w,
+                    h,
+                    free: free.clone(),
+                    e: u0.iter().map(|v| v - 0.5).collect(),
+                    f: (0..w * h).map(|_| r() - 0.5).collect(),
+                    ghost,
+                    r: vec![7.0; w * h],
+                };
+                correction_residual(&mut l);
+                let want: Vec<f64> = (0..w * h)
+                    .map(|i| {
+                        let (x, y) = (i % w, i / w);
+                        if free[i] {
+                            let m = missing_neighbours(w, h, x, y) as f64;
+                            l.f[i] + neighbour_sum(&l.e, w, h, x, y) - (4.0 - m * ghost) * l.e[i]
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect();
+                assert_eq!(bits(&l.r), bits(&want), "correction residual {w}x{h}");
+            }
+        }
     }
 }
