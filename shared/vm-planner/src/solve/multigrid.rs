@@ -419,10 +419,11 @@ fn avx2() -> bool {
     std::arch::is_x86_feature_detected!("avx2")
 }
 
-/// The smoothers' interior rows four cells at a time. One colour's cells
-/// are every other one, so each vector holds two that update and two of the
-/// other colour, which keep the value they were loaded with (this sweep
-/// never changes them, and every updating cell reads only them). Each lane
+/// The smoothers' interior rows eight cells at a time (the four of one
+/// colour in one vector, [`simd::rows8`]), then four (two that update and
+/// two of the other colour, which keep the value they were loaded with:
+/// this sweep never changes them, and every updating cell reads only them),
+/// then the scalar loop. Each lane
 /// does the scalar loop's operations in its order, without fused
 /// multiply-adds: the results are the scalar loop's, bit for bit (tested).
 #[cfg(target_arch = "x86_64")]
@@ -443,6 +444,80 @@ mod simd {
         _mm256_castsi256_pd(_mm256_and_si256(free, colour))
     }
 
+    /// Bytes 0, 4, 2 and 6 of eight `free` flags, the order [`rows8`]
+    /// holds its cells in, as lanes that update.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    unsafe fn update_mask8(free: &[bool], x: usize) -> __m256d {
+        // SAFETY (caller): x + 8 <= free.len().
+        let bytes = (free.as_ptr().add(x) as *const i64).read_unaligned();
+        let picked = _mm_shuffle_epi8(
+            _mm_cvtsi64_si128(bytes),
+            _mm_setr_epi8(0, 4, 2, 6, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1),
+        );
+        let lanes = _mm256_cvtepu8_epi64(picked);
+        _mm256_castsi256_pd(_mm256_cmpgt_epi64(lanes, _mm256_setzero_si256()))
+    }
+
+    /// Eight row cells at a time, `first, first + 2, …` updating: the four
+    /// cells that update are gathered into one vector in the order
+    /// `x, x + 4, x + 2, x + 6` (an unpack of the two halves), their right
+    /// neighbours are the other unpack, their left ones that same vector
+    /// turned (and the last cell of the block before), so no lane is
+    /// wasted on a cell that keeps its value and no load reads what the
+    /// block before has just stored. Each lane still does the scalar loop's
+    /// operations in its order. Returns the first cell left over.
+    ///
+    /// # Safety
+    /// AVX2; every slice `w = cur.len()` long; `first >= 1`.
+    #[target_feature(enable = "avx2")]
+    unsafe fn rows8(
+        cur: &mut [f64],
+        up: &[f64],
+        down: &[f64],
+        free: &[bool],
+        f: Option<&[f64]>,
+        first: usize,
+    ) -> usize {
+        let w = cur.len();
+        let (quarter, omega) = (_mm256_set1_pd(0.25), _mm256_set1_pd(SMOOTH_OMEGA));
+        let p = cur.as_mut_ptr();
+        let mut x = first;
+        // A block reads cells x - 1 ..= x + 7.
+        if x + 8 > w {
+            return x;
+        }
+        // Lane 0: the cell left of the block.
+        let mut before = _mm256_set1_pd(*p.add(x - 1));
+        while x + 8 <= w {
+            let (c0, c1) = (_mm256_loadu_pd(p.add(x)), _mm256_loadu_pd(p.add(x + 4)));
+            // Cells x, x + 4, x + 2, x + 6 and x + 1, x + 5, x + 3, x + 7.
+            let c = _mm256_unpacklo_pd(c0, c1);
+            let right = _mm256_unpackhi_pd(c0, c1);
+            // x + 7, x + 3, x + 1, x + 5; lane 0 is the next block's left.
+            let turned = _mm256_permute4x64_pd::<0b01_00_10_11>(right);
+            let left = _mm256_blend_pd::<0b0001>(turned, before);
+            before = turned;
+            let gather = |q: *const f64| {
+                _mm256_unpacklo_pd(_mm256_loadu_pd(q.add(x)), _mm256_loadu_pd(q.add(x + 4)))
+            };
+            let (u, d) = (gather(up.as_ptr()), gather(down.as_ptr()));
+            let sum = _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(left, right), u), d);
+            let new = match f {
+                None => {
+                    let gs = _mm256_mul_pd(quarter, sum);
+                    _mm256_add_pd(c, _mm256_mul_pd(omega, _mm256_sub_pd(gs, c)))
+                }
+                Some(f) => _mm256_mul_pd(quarter, _mm256_add_pd(sum, gather(f.as_ptr()))),
+            };
+            let kept = _mm256_blendv_pd(c, new, update_mask8(free, x));
+            _mm256_storeu_pd(p.add(x), _mm256_unpacklo_pd(kept, right));
+            _mm256_storeu_pd(p.add(x + 4), _mm256_unpackhi_pd(kept, right));
+            x += 8;
+        }
+        x
+    }
+
     /// The interior loop of a smoother on row cells `first, first + 2, …`;
     /// returns the first cell left for the scalar loop. With `f = None`,
     /// over-relaxed Gauss–Seidel with `f = 0` (`smooth_rb`); with a
@@ -461,8 +536,8 @@ mod simd {
     ) -> usize {
         let w = cur.len();
         let (quarter, omega) = (_mm256_set1_pd(0.25), _mm256_set1_pd(SMOOTH_OMEGA));
+        let mut x = rows8(cur, up, down, free, f, first);
         let p = cur.as_mut_ptr();
-        let mut x = first;
         // A block's reads reach x + 4, which must be < w.
         if x + 5 > w {
             return x;
