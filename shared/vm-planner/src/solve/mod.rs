@@ -341,27 +341,120 @@ fn focused_residual(u: &[f64], kind: &[u8], w: usize, h: usize, start: Option<[f
     }
     // max r/ψ over the cells with ψ ≥ floor.
     let mut worst: f64 = 0.0;
+    let cell = |worst: &mut f64, x: usize, y: usize| {
+        let i = y * w + x;
+        let v = u[i];
+        if kind[i] != FREE || v < floor {
+            return;
+        }
+        let interior = x > 0 && y > 0 && x + 1 < w && y + 1 < h;
+        let s = if interior {
+            u[i - 1] + u[i + 1] + u[i - w] + u[i + w]
+        } else {
+            neighbour_sum(u, w, h, x, y)
+        };
+        let r = (0.25 * s - v).abs();
+        if r > *worst * v {
+            *worst = r / v;
+        }
+    };
     for y in 0..h {
-        let row = y * w;
-        let interior = y > 0 && y + 1 < h && w >= 3;
-        for x in 0..w {
-            let i = row + x;
-            let v = u[i];
-            if kind[i] != FREE || v < floor {
-                continue;
+        let mut x = 0;
+        #[cfg(target_arch = "x86_64")]
+        if y > 0 && y + 1 < h && w >= 6 && std::arch::is_x86_feature_detected!("avx2") {
+            cell(&mut worst, 0, y);
+            x = 1;
+            loop {
+                // SAFETY: the CPU has AVX2; 0 < y < h - 1, w >= 6, x >= 1.
+                x = unsafe { residual_rows::skip_from(u, kind, w, y, floor, worst, x) };
+                if x + 5 > w {
+                    break;
+                }
+                // A block with a cell that may raise the worst: cell by cell.
+                for _ in 0..4 {
+                    cell(&mut worst, x, y);
+                    x += 1;
+                }
             }
-            let s = if interior && x > 0 && x + 1 < w {
-                u[i - 1] + u[i + 1] + u[i - w] + u[i + w]
-            } else {
-                neighbour_sum(u, w, h, x, y)
-            };
-            let r = (0.25 * s - v).abs();
-            if r > worst * v {
-                worst = r / v;
-            }
+        }
+        while x < w {
+            cell(&mut worst, x, y);
+            x += 1;
         }
     }
     worst
+}
+
+/// The residual check's interior rows in AVX2: blocks of four cells none of
+/// which could raise the worst residual so far are passed over.
+#[cfg(target_arch = "x86_64")]
+mod residual_rows {
+    use super::FREE;
+    use std::arch::x86_64::*;
+
+    /// From interior cell `x` of row `y`, the first cell of the first block
+    /// of four (`x, x + 4, …`, all interior) with a cell the scalar check
+    /// would take as the new worst, or the first cell past the last whole
+    /// block. A block is passed over when every cell is wall or goal, below
+    /// the floor, or has `r ≤ worst · v`: the scalar check skips those, and
+    /// since the worst only grows (and `worst · v` with it), a cell that
+    /// does not beat it now does not beat it later in the row either. The
+    /// residual is computed as the scalar check does, operation for
+    /// operation.
+    ///
+    /// # Safety
+    /// AVX2; `0 < y < h − 1` for `u.len() = kind.len() = w·h`; `w >= 6`;
+    /// `x >= 1`.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn skip_from(
+        u: &[f64],
+        kind: &[u8],
+        w: usize,
+        y: usize,
+        floor: f64,
+        worst: f64,
+        mut x: usize,
+    ) -> usize {
+        let row = y * w;
+        let p = u.as_ptr();
+        let (quarter, floor, worst) = (
+            _mm256_set1_pd(0.25),
+            _mm256_set1_pd(floor),
+            _mm256_set1_pd(worst),
+        );
+        let sign = _mm256_set1_pd(-0.0);
+        while x + 5 <= w {
+            let i = row + x;
+            let v = _mm256_loadu_pd(p.add(i));
+            let s = _mm256_add_pd(
+                _mm256_add_pd(
+                    _mm256_add_pd(_mm256_loadu_pd(p.add(i - 1)), _mm256_loadu_pd(p.add(i + 1))),
+                    _mm256_loadu_pd(p.add(i - w)),
+                ),
+                _mm256_loadu_pd(p.add(i + w)),
+            );
+            let r = _mm256_andnot_pd(sign, _mm256_sub_pd(_mm256_mul_pd(quarter, s), v));
+            let bytes = (kind.as_ptr().add(i) as *const u32).read_unaligned();
+            let free = _mm256_cmpeq_epi64(
+                _mm256_cvtepu8_epi64(_mm_cvtsi32_si128(bytes as i32)),
+                _mm256_set1_epi64x(i64::from(FREE)),
+            );
+            // Taken by the scalar check: free, not below the floor (NaN is
+            // not below it) and r > worst · v.
+            let taken = _mm256_and_pd(
+                _mm256_and_pd(
+                    _mm256_castsi256_pd(free),
+                    _mm256_cmp_pd::<_CMP_NLT_UQ>(v, floor),
+                ),
+                _mm256_cmp_pd::<_CMP_GT_OQ>(r, _mm256_mul_pd(worst, v)),
+            );
+            if _mm256_movemask_pd(taken) != 0 {
+                return x;
+            }
+            x += 4;
+        }
+        x
+    }
 }
 
 /// `max |mean of neighbours − ψ| / ψ` over free cells (0/0 counts as 0).
@@ -434,6 +527,72 @@ mod tests {
                     .zip(&kept.psi)
                     .all(|(x, y)| x.to_bits() == y.to_bits());
                 assert!(same && fresh.kind == kept.kind, "{solver:?} {n}");
+            }
+        }
+    }
+
+    /// The residual check with its AVX2 skip of blocks that cannot raise
+    /// the worst gives the cell-by-cell check's value, bit for bit.
+    #[test]
+    fn the_focused_residual_is_the_cell_by_cell_one() {
+        let reference = |u: &[f64], kind: &[u8], w: usize, h: usize, floor: f64| {
+            let mut worst: f64 = 0.0;
+            for y in 0..h {
+                for x in 0..w {
+                    let i = y * w + x;
+                    let v = u[i];
+                    if kind[i] != FREE || v < floor {
+                        continue;
+                    }
+                    let r = (0.25 * neighbour_sum(u, w, h, x, y) - v).abs();
+                    if r > worst * v {
+                        worst = r / v;
+                    }
+                }
+            }
+            worst
+        };
+        let mut s = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for (w, h) in [(6, 3), (7, 5), (9, 9), (16, 4), (33, 17), (64, 40)] {
+            for round in 0..20 {
+                // Smooth with noise, so that the worst grows now and then
+                // along a row, not only at its first cells.
+                let u: Vec<f64> = (0..w * h)
+                    .map(|i| {
+                        let (x, y) = ((i % w) as f64, (i / w) as f64);
+                        let v = 0.5 + 0.3 * (0.2 * x + 0.1 * y).sin() + 0.01 * rnd();
+                        if round == 7 && i == w + 2 {
+                            f64::NAN
+                        } else {
+                            v
+                        }
+                    })
+                    .collect();
+                // Walls round the border (whose cells, reading zero outside,
+                // would hold the worst residual), so that it is found inside.
+                let kind: Vec<u8> = (0..w * h)
+                    .map(|i| match rnd() {
+                        _ if i % w == 0 || i % w == w - 1 || i < w || i >= w * (h - 1) => WALL,
+                        r if r < 0.15 => WALL,
+                        r if r < 0.18 => GOAL,
+                        _ => FREE,
+                    })
+                    .collect();
+                // The start's ψ sets the floor at a tenth of it.
+                let start = [rnd() * w as f64, rnd() * h as f64];
+                let (sx, sy) = (start[0] as usize, start[1] as usize);
+                let floor = 0.1 * u[sy * w + sx];
+                let got = focused_residual(&u, &kind, w, h, Some(start));
+                if floor > 0.0 {
+                    let want = reference(&u, &kind, w, h, floor);
+                    assert_eq!(got.to_bits(), want.to_bits(), "{w}x{h} round {round}");
+                }
             }
         }
     }
