@@ -44,6 +44,11 @@ impl Mask {
         self.height
     }
 
+    /// The pixels, row by row.
+    pub(crate) fn cells(&self) -> &[bool] {
+        &self.data
+    }
+
     /// Whether pixel `(x, y)` is an obstacle; outside the image counts as one.
     pub fn get(&self, x: usize, y: usize) -> bool {
         x >= self.width || y >= self.height || self.data[y * self.width + x]

@@ -71,13 +71,22 @@ impl Problem {
         if mask.get(goal_px[0] as usize, goal_px[1] as usize) {
             return Err(blocked);
         }
-        let mut kind = vec![FREE; w * h];
-        for y in 0..h {
-            for x in 0..w {
+        let mut kind: Vec<u8> = mask
+            .cells()
+            .iter()
+            .map(|&m| if m { WALL } else { FREE })
+            .collect();
+        // The goal disc, looked for in a box round it that holds every cell
+        // centre within 1.5 px (|x + 0.5 − g| <= 1.5 means g − 2 <= x <= g + 1).
+        let span = |g: f64, n: usize| {
+            let lo = (g - 2.5).floor().max(0.0) as usize;
+            (lo, ((g + 2.5).ceil() as usize).min(n))
+        };
+        let ((x0, x1), (y0, y1)) = (span(goal_px[0], w), span(goal_px[1], h));
+        for y in y0..y1 {
+            for x in x0..x1 {
                 let i = y * w + x;
-                if mask.get(x, y) {
-                    kind[i] = WALL;
-                } else {
+                if kind[i] == FREE {
                     let (dx, dy) = (x as f64 + 0.5 - goal_px[0], y as f64 + 0.5 - goal_px[1]);
                     if dx * dx + dy * dy <= 1.5 * 1.5 {
                         kind[i] = GOAL;
@@ -529,6 +538,54 @@ mod tests {
                 assert!(same && fresh.kind == kept.kind, "{solver:?} {n}");
             }
         }
+    }
+
+    /// Cell kinds: walls where the mask is set, the goal disc (centres within
+    /// 1.5 px) elsewhere, the goal's own cell always; goals at the borders
+    /// and between pixel centres.
+    #[test]
+    fn cell_kinds_follow_the_mask_and_the_goal_disc() {
+        let (w, h) = (23, 17);
+        let mut mask = Mask::new(w, h);
+        for i in 0..w * h {
+            if (i * 7919) % 5 == 0 {
+                mask.set(i % w, i / w, true);
+            }
+        }
+        let mut tried = 0;
+        for goal in [
+            [0.0, 0.0],
+            [22.9, 16.9],
+            [5.5, 8.0],
+            [11.2, 0.7],
+            [0.3, 9.99],
+            [17.0, 12.5],
+        ] {
+            let Ok(p) = Problem::new(mask.clone(), goal) else {
+                assert!(mask.get(goal[0] as usize, goal[1] as usize));
+                continue;
+            };
+            tried += 1;
+            for y in 0..h {
+                for x in 0..w {
+                    let (dx, dy) = (x as f64 + 0.5 - goal[0], y as f64 + 0.5 - goal[1]);
+                    let want = if mask.get(x, y) {
+                        WALL
+                    } else if dx * dx + dy * dy <= 2.25 {
+                        GOAL
+                    } else {
+                        FREE
+                    };
+                    let want = if (x, y) == (goal[0] as usize, goal[1] as usize) {
+                        GOAL
+                    } else {
+                        want
+                    };
+                    assert_eq!(p.kind[y * w + x], want, "goal {goal:?} at ({x}, {y})");
+                }
+            }
+        }
+        assert!(tried >= 4);
     }
 
     /// The residual check with its AVX2 skip of blocks that cannot raise

@@ -38,9 +38,7 @@ pub(super) fn fmg_guess(kind: &[u8], w: usize, h: usize, ws: &mut Workspace) -> 
     let mut rows = ws.reals(ch * w, 0.0);
     prolong_add(&coarse, cw, ch, &mut out, &free, w, h, &mut rows);
     for (v, &f) in out.iter_mut().zip(&free) {
-        if f {
-            *v = v.max(0.0);
-        }
+        *v = if f { v.max(0.0) } else { *v };
     }
     ws.give_reals(rows);
     ws.give_reals(coarse);
@@ -201,21 +199,20 @@ impl Multigrid {
             // A coarse unknown is free only if all its children are: a coarse
             // cell that holds any Dirichlet cell (wall or goal) must keep a
             // zero correction, or the coarse problem contradicts the fine one.
-            let mut free = ws.flags(cw * ch, true);
-            for y in 0..fine.h {
-                for x in 0..fine.w {
-                    if !fine.free[y * fine.w + x] {
-                        free[(y / 2) * cw + x / 2] = false;
-                    }
-                }
-            }
             // An odd fine side leaves coarse cells with missing children:
-            // outside the image, i.e. wall.
-            for y in 0..ch {
-                for x in 0..cw {
-                    if 2 * x + 1 >= fine.w || 2 * y + 1 >= fine.h {
-                        free[y * cw + x] = false;
-                    }
+            // outside the image, i.e. wall (they stay false).
+            let mut free = ws.flags(cw * ch, false);
+            let fw = fine.w;
+            for cy in 0..fine.h / 2 {
+                let r0 = &fine.free[2 * cy * fw..(2 * cy + 1) * fw];
+                let r1 = &fine.free[(2 * cy + 1) * fw..(2 * cy + 2) * fw];
+                let row = &mut free[cy * cw..cy * cw + fw / 2];
+                for ((c, a), b) in row
+                    .iter_mut()
+                    .zip(r0.chunks_exact(2))
+                    .zip(r1.chunks_exact(2))
+                {
+                    *c = a[0] & a[1] & b[0] & b[1];
                 }
             }
             // Cell size at this level, in fine pixels; the wall lies
@@ -1077,6 +1074,32 @@ mod transfer_tests {
                             FREE
                         };
                         assert_eq!(got[cy * cw + cx], want, "{w}x{h} at ({cx}, {cy})");
+                    }
+                }
+            }
+        }
+    }
+
+    /// A coarse unknown is free only if its four children are all inside
+    /// and free, on every level.
+    #[test]
+    fn coarse_unknowns_are_free_where_all_children_are() {
+        let mut r = rng(21);
+        for (w, h) in SIZES {
+            let kind: Vec<u8> = (0..w * h)
+                .map(|_| if r() < 0.1 { WALL } else { FREE })
+                .collect();
+            let mg = Multigrid::new(w, h, &kind, &mut Workspace::new());
+            for pair in mg.levels.windows(2) {
+                let (fine, coarse) = (&pair[0], &pair[1]);
+                for cy in 0..coarse.h {
+                    for cx in 0..coarse.w {
+                        let child = |dx: usize, dy: usize| {
+                            let (x, y) = (2 * cx + dx, 2 * cy + dy);
+                            x < fine.w && y < fine.h && fine.free[y * fine.w + x]
+                        };
+                        let want = child(0, 0) && child(1, 0) && child(0, 1) && child(1, 1);
+                        assert_eq!(coarse.free[cy * coarse.w + cx], want, "{w}x{h}");
                     }
                 }
             }
