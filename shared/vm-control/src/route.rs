@@ -7,8 +7,8 @@
 
 use vm_cell::{Sighting, TargetView, NUM_CAMERAS};
 use vm_planner::{
-    choose_middle, examples_for, mid_targets, solve_in, Examples, Mask, Potential, Problem,
-    SolveParams, Solver, Workspace,
+    choose_middle, examples_for, mid_targets, solve, Examples, Mask, Potential, Problem,
+    SolveParams, Solver,
 };
 use vm_som::{InVec, Map};
 
@@ -44,16 +44,12 @@ const MAX_MID_JUMP_RAD: f64 = 0.05;
 const MAX_INSERTED: usize = 8;
 
 /// What routes need that changes rarely: the obstacle's region per camera,
-/// raw and inflated, and each map's example targets; and the solver's
-/// memory, reused from plan to plan.
+/// raw and inflated, and each map's example targets.
 pub struct RouteContext {
     masks: [(Mask, Mask); NUM_CAMERAS],
     examples: [Examples; 2],
     database: Vec<TargetView>,
     margin_px: f64,
-    /// Taken by one solve at a time (the planner thread's); never on the
-    /// cycle path.
-    workspace: std::sync::Mutex<Workspace>,
 }
 
 impl RouteContext {
@@ -74,7 +70,6 @@ impl RouteContext {
             examples: map_cameras.map(|c| examples_for(database, c)),
             database: database.to_vec(),
             margin_px,
-            workspace: std::sync::Mutex::new(Workspace::new()),
         }
     }
 
@@ -265,15 +260,8 @@ fn plan_segment(
         check_every: 1,
         start_px: Some(xy(from, slot)),
     };
-    let solved = {
-        // A solve that panicked left only buffers, which are cleared on use.
-        let mut ws = ctx
-            .workspace
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner);
-        solve_in(&mut ws, &problem, Solver::FullMultigrid, &params)
-    };
-    let (potential, _) = solved.map_err(|e| RouteError::new(solve_failure(&e), at(&e)))?;
+    let (potential, _) = solve(&problem, Solver::FullMultigrid, &params)
+        .map_err(|e| RouteError::new(solve_failure(&e), at(&e)))?;
     let path = potential
         .descend(xy(from, slot), p.step_px, 100_000)
         .map_err(|e| RouteError::new(descent_failure(&e), at(&e)))?;

@@ -45,6 +45,4 @@ pub use combine::{
 };
 pub use descend::{Path, PlanError};
 pub use mask::Mask;
-pub use solve::{
-    solve, solve_in, Potential, Problem, SolveError, SolveParams, SolveStats, Solver, Workspace,
-};
+pub use solve::{solve, Potential, Problem, SolveError, SolveParams, SolveStats, Solver};

@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 use std::time::Instant;
-use vm_planner::{solve, solve_in, Mask, Problem, SolveParams, Solver, Workspace};
+use vm_planner::{solve, Mask, Problem, SolveParams, Solver};
 use vm_raster::{convex_hull, Canvas, Rgb};
 use vm_world::SimCell;
 
@@ -66,13 +66,8 @@ pub struct PlanBench {
     /// Per grid: Gauss–Seidel time over multigrid time (a lower bound where
     /// Gauss–Seidel hit its time cap).
     pub gauss_seidel_over_multigrid: Vec<(usize, f64, bool)>,
-    /// 512 × 512 full-multigrid solve plus the descent of one path, ms
-    /// (median), in a workspace kept from solve to solve, as the
-    /// controller's planner thread does.
+    /// 512 × 512 multigrid solve plus the descent of one path, ms (median).
     pub solve_plus_descent_512_ms: f64,
-    /// The same with every grid allocated afresh (`solve`), run in turn
-    /// with the above: what the workspace saves.
-    pub solve_plus_descent_512_fresh_ms: f64,
     /// Largest distance from the 512 × 512 path at this tolerance to the
     /// path from a 1e-10 solve, px: how much accuracy the plan lost.
     pub path_deviation_px: f64,
@@ -96,7 +91,6 @@ pub fn bench(
     let mut timings = Vec::new();
     let mut ratios = Vec::new();
     let mut solve_plus_descent = f64::NAN;
-    let mut solve_plus_descent_fresh = f64::NAN;
     let mut path_length = f64::NAN;
     let mut deviation = f64::NAN;
     for &n in &[128usize, 256, 512] {
@@ -154,25 +148,15 @@ pub fn bench(
                     serde_json::to_string_pretty(&meta)?,
                 )?;
             }
-            // Kept and fresh in turn, so that drift of the machine's speed
-            // falls on both.
-            let (mut kept, mut fresh) = (Vec::new(), Vec::new());
-            let mut ws = Workspace::new();
+            let mut times = Vec::new();
             for _ in 0..7 {
-                let t = Instant::now();
-                let (psi, _) = solve_in(&mut ws, &problem, Solver::FullMultigrid, &params)?;
-                let path = psi.descend(start, 1.0, 100_000)?;
-                kept.push(t.elapsed().as_secs_f64() * 1e3);
-                ws.recycle(psi);
-                path_length = path.length_px;
                 let t = Instant::now();
                 let (psi, _) = solve(&problem, Solver::FullMultigrid, &params)?;
                 let path = psi.descend(start, 1.0, 100_000)?;
-                fresh.push(t.elapsed().as_secs_f64() * 1e3);
-                debug_assert_eq!(path.length_px, path_length);
+                times.push(t.elapsed().as_secs_f64() * 1e3);
+                path_length = path.length_px;
             }
-            solve_plus_descent = crate::bench::Stats::of(kept).p50;
-            solve_plus_descent_fresh = crate::bench::Stats::of(fresh).p50;
+            solve_plus_descent = crate::bench::Stats::of(times).p50;
             let (fine, _) = solve(
                 &problem,
                 Solver::FullMultigrid,
@@ -248,7 +232,6 @@ pub fn bench(
         timings,
         gauss_seidel_over_multigrid: ratios,
         solve_plus_descent_512_ms: solve_plus_descent,
-        solve_plus_descent_512_fresh_ms: solve_plus_descent_fresh,
         path_deviation_px: deviation,
         path_length_px: path_length,
     })

@@ -7,11 +7,9 @@ use crate::Mask;
 
 mod multigrid;
 mod relax;
-mod workspace;
 
 use multigrid::{fmg_guess, Multigrid};
 use relax::{sweep_lexicographic, sweep_red_black};
-pub use workspace::Workspace;
 
 /// Cell kinds.
 pub(crate) const FREE: u8 = 0;
@@ -227,44 +225,27 @@ impl Potential {
     }
 }
 
-/// Solves the potential of `problem` with `solver`, in memory of its own.
-/// A caller that solves again and again should keep a [`Workspace`] and
-/// call [`solve_in`].
+/// Solves the potential of `problem` with `solver`.
 pub fn solve(
     problem: &Problem,
     solver: Solver,
     params: &SolveParams,
 ) -> Result<(Potential, SolveStats), SolveError> {
-    solve_in(&mut Workspace::new(), problem, solver, params)
-}
-
-/// [`solve`] with its grids taken from `ws` and given back to it (all but
-/// the potential's own, which [`Workspace::recycle`] takes back). The
-/// results are the same bit for bit.
-pub fn solve_in(
-    ws: &mut Workspace,
-    problem: &Problem,
-    solver: Solver,
-    params: &SolveParams,
-) -> Result<(Potential, SolveStats), SolveError> {
     let (w, h) = (problem.mask.width(), problem.mask.height());
-    let mut kind = ws.bytes(problem.kind.len(), FREE);
-    kind.copy_from_slice(&problem.kind);
+    let kind = problem.kind.clone();
     let mut psi: Vec<f64> = if solver == Solver::FullMultigrid {
-        fmg_guess(&kind, w, h, ws)
+        fmg_guess(&kind, w, h)
     } else {
-        let mut psi = ws.reals(kind.len(), 0.0);
-        for (v, &k) in psi.iter_mut().zip(&kind) {
-            *v = if k == GOAL { 1.0 } else { 0.0 };
-        }
-        psi
+        kind.iter()
+            .map(|&k| if k == GOAL { 1.0 } else { 0.0 })
+            .collect()
     };
     let check = params.check_every.max(1);
     let mut iterations = 0;
     let mut residual = f64::INFINITY;
     let omega = 2.0 / (1.0 + (std::f64::consts::PI / (w.max(h) as f64 + 1.0)).sin());
     let mut mg = matches!(solver, Solver::Multigrid | Solver::FullMultigrid)
-        .then(|| Multigrid::new(w, h, &kind, ws));
+        .then(|| Multigrid::new(w, h, &kind));
     while iterations < params.max_iterations {
         match solver {
             Solver::GaussSeidel => sweep_lexicographic(&mut psi, &kind, w, h),
@@ -284,14 +265,9 @@ pub fn solve_in(
             }
         }
     }
-    if let Some(mg) = mg {
-        mg.release(ws);
-    }
     if residual > params.relative_tolerance {
         residual = focused_residual(&psi, &kind, w, h, params.start_px);
         if residual > params.relative_tolerance {
-            ws.give_reals(psi);
-            ws.give_bytes(kind);
             return Err(SolveError::NotConverged {
                 solver,
                 iterations,
@@ -502,42 +478,6 @@ mod tests {
             m.set(n / 2, y, true);
         }
         Problem::new(m, [n as f64 * 0.85, n as f64 * 0.2]).unwrap()
-    }
-
-    #[test]
-    fn a_reused_workspace_gives_the_fresh_solve_bit_for_bit() {
-        let params = SolveParams {
-            relative_tolerance: 1e-4,
-            ..SolveParams::default()
-        };
-        let mut ws = Workspace::new();
-        // Grids of other sizes and values pass through the workspace first,
-        // and a potential is given back, so its buffers hold stale values.
-        for n in [100, 37, 64] {
-            for solver in [Solver::FullMultigrid, Solver::Sor] {
-                let (psi, _) = solve_in(&mut ws, &room_with_wall(n), solver, &params).unwrap();
-                ws.recycle(psi);
-            }
-        }
-        assert!(ws.held_bytes() > 0);
-        for n in [64, 90] {
-            let p = room_with_wall(n);
-            for solver in [
-                Solver::FullMultigrid,
-                Solver::Multigrid,
-                Solver::GaussSeidel,
-            ] {
-                let (fresh, a) = solve(&p, solver, &params).unwrap();
-                let (kept, b) = solve_in(&mut ws, &p, solver, &params).unwrap();
-                assert_eq!(a, b, "{solver:?} {n}");
-                let same = fresh
-                    .psi
-                    .iter()
-                    .zip(&kept.psi)
-                    .all(|(x, y)| x.to_bits() == y.to_bits());
-                assert!(same && fresh.kind == kept.kind, "{solver:?} {n}");
-            }
-        }
     }
 
     /// Cell kinds: walls where the mask is set, the goal disc (centres within

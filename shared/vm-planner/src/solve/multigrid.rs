@@ -2,47 +2,36 @@
 //! first guess, the V-cycle on the correction equation, its smoothers and
 //! transfers.
 
-use super::{neighbour_sum, Workspace, FREE, GOAL, WALL};
+use super::{neighbour_sum, FREE, GOAL, WALL};
 
 /// The full-multigrid starting guess for a problem of cell kinds `kind`:
 /// the half-resolution problem (a coarse cell is goal if any child is, wall if
 /// at least two children are wall or outside), solved recursively and then by
 /// two V-cycles, interpolated bilinearly to this grid.
-pub(super) fn fmg_guess(kind: &[u8], w: usize, h: usize, ws: &mut Workspace) -> Vec<f64> {
+pub(super) fn fmg_guess(kind: &[u8], w: usize, h: usize) -> Vec<f64> {
     let fixed = |k: u8| if k == GOAL { 1.0 } else { 0.0 };
-    let mut out = ws.reals(kind.len(), 0.0);
-    for (v, &k) in out.iter_mut().zip(kind) {
-        *v = fixed(k);
-    }
+    let mut out: Vec<f64> = kind.iter().map(|&k| fixed(k)).collect();
     if w <= 16 || h <= 16 {
         return out;
     }
     let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
-    let mut ckind = ws.bytes(cw * ch, FREE);
+    let mut ckind = vec![FREE; cw * ch];
     coarse_kinds(kind, w, h, &mut ckind);
-    let mut coarse = fmg_guess(&ckind, cw, ch, ws);
-    let mut mg = Multigrid::new(cw, ch, &ckind, ws);
-    ws.give_bytes(ckind);
+    let mut coarse = fmg_guess(&ckind, cw, ch);
+    let mut mg = Multigrid::new(cw, ch, &ckind);
     // Two V-cycles per level, as in standard full multigrid: enough to bring
     // each level near its own discretisation error.
     for _ in 0..2 {
         mg.v_cycle(&mut coarse);
     }
-    mg.release(ws);
     // Interpolate up with the V-cycle's own prolongation, onto the fixed
     // values (free cells start at 0); clip the bilinear overshoot below 0.
-    let mut free = ws.flags(kind.len(), false);
-    for (f, &k) in free.iter_mut().zip(kind) {
-        *f = k == FREE;
-    }
-    let mut rows = ws.reals(ch * w, 0.0);
+    let free: Vec<bool> = kind.iter().map(|&k| k == FREE).collect();
+    let mut rows = vec![0.0; ch * w];
     prolong_add(&coarse, cw, ch, &mut out, &free, w, h, &mut rows);
     for (v, &f) in out.iter_mut().zip(&free) {
         *v = if f { v.max(0.0) } else { *v };
     }
-    ws.give_reals(rows);
-    ws.give_reals(coarse);
-    ws.give_flags(free);
     out
 }
 
@@ -174,21 +163,17 @@ struct Level {
 }
 
 impl Multigrid {
-    pub(super) fn new(w: usize, h: usize, kind: &[u8], ws: &mut Workspace) -> Self {
+    pub(super) fn new(w: usize, h: usize, kind: &[u8]) -> Self {
         // The finest level's unknown is ψ itself and its right-hand side
         // is 0: it has no correction or right-hand side of its own.
-        let mut free = ws.flags(kind.len(), false);
-        for (f, &k) in free.iter_mut().zip(kind) {
-            *f = k == FREE;
-        }
         let mut levels = vec![Level {
             w,
             h,
-            free,
+            free: kind.iter().map(|&k| k == FREE).collect(),
             e: Vec::new(),
             f: Vec::new(),
             ghost: 0.0,
-            r: ws.reals(w * h, 0.0),
+            r: vec![0.0; w * h],
         }];
         while {
             let l = levels.last().expect("one level");
@@ -201,7 +186,7 @@ impl Multigrid {
             // zero correction, or the coarse problem contradicts the fine one.
             // An odd fine side leaves coarse cells with missing children:
             // outside the image, i.e. wall (they stay false).
-            let mut free = ws.flags(cw * ch, false);
+            let mut free = vec![false; cw * ch];
             let fw = fine.w;
             for cy in 0..fine.h / 2 {
                 let r0 = &fine.free[2 * cy * fw..(2 * cy + 1) * fw];
@@ -224,23 +209,13 @@ impl Multigrid {
                 w: cw,
                 h: ch,
                 free,
-                e: ws.reals(cw * ch, 0.0),
-                f: ws.reals(cw * ch, 0.0),
+                e: vec![0.0; cw * ch],
+                f: vec![0.0; cw * ch],
                 ghost: 1.0 - 1.0 / a,
-                r: ws.reals(cw * ch, 0.0),
+                r: vec![0.0; cw * ch],
             });
         }
         Self { levels }
-    }
-
-    /// Gives every level's grids back to `ws`.
-    pub(super) fn release(self, ws: &mut Workspace) {
-        for l in self.levels {
-            ws.give_flags(l.free);
-            ws.give_reals(l.e);
-            ws.give_reals(l.f);
-            ws.give_reals(l.r);
-        }
     }
 
     /// One V-cycle on ψ (fine level): smooth, correct from coarse, smooth.
@@ -1089,7 +1064,7 @@ mod transfer_tests {
             let kind: Vec<u8> = (0..w * h)
                 .map(|_| if r() < 0.1 { WALL } else { FREE })
                 .collect();
-            let mg = Multigrid::new(w, h, &kind, &mut Workspace::new());
+            let mg = Multigrid::new(w, h, &kind);
             for pair in mg.levels.windows(2) {
                 let (fine, coarse) = (&pair[0], &pair[1]);
                 for cy in 0..coarse.h {
