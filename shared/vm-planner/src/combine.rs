@@ -40,49 +40,16 @@ impl Examples {
                 .map(|k| weight[k / 2] * (p[k] - q[k]).powi(2))
                 .sum::<f64>()
         };
-        // Four interleaved scans, each keeping its first minimum, then the
-        // nearest of the four (the lowest index among equals): the point
-        // the scan one by one with `total_cmp` finds. Distances are sums
-        // of weighted squares, never −0.0; a NaN among them sends the
-        // search to that scan.
-        const LANES: usize = 4;
-        let mut best = [(f64::INFINITY, usize::MAX); LANES];
-        let mut nan = false;
-        let chunks = self.points.chunks_exact(LANES);
-        let tail = chunks.remainder();
-        for (c, chunk) in chunks.enumerate() {
-            for (l, p) in chunk.iter().enumerate() {
-                let d = d2(p);
-                nan |= d.is_nan();
-                if d < best[l].0 {
-                    best[l] = (d, c * LANES + l);
-                }
-            }
-        }
-        let base = self.points.len() - tail.len();
-        for (l, p) in tail.iter().enumerate() {
+        // Each distance once (a `min_by` on distances computes two per
+        // comparison); the first of equal minima wins, as with `min_by`.
+        let mut best: Option<(f64, [f64; 4])> = None;
+        for p in &self.points {
             let d = d2(p);
-            nan |= d.is_nan();
-            if d < best[l].0 {
-                best[l] = (d, base + l);
+            if best.is_none_or(|(b, _)| d.total_cmp(&b).is_lt()) {
+                best = Some((d, *p));
             }
         }
-        if nan || best.iter().all(|b| b.1 == usize::MAX) {
-            let mut one: Option<(f64, [f64; 4])> = None;
-            for p in &self.points {
-                let d = d2(p);
-                if one.is_none_or(|(b, _)| d.total_cmp(&b).is_lt()) {
-                    one = Some((d, *p));
-                }
-            }
-            return one.map(|(_, p)| p);
-        }
-        let (_, i) = best
-            .into_iter()
-            .filter(|b| b.1 != usize::MAX)
-            .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
-            .expect("a lane found one");
-        Some(self.points[i])
+        best.map(|(_, p)| p)
     }
 }
 
@@ -361,9 +328,8 @@ mod tests {
             points: Vec::new(),
         };
         assert_eq!(none.nearest(q), None);
-        // Eleven points, so that some fall past the last group of four: the
-        // nearest distance at indices 9 (past it) and 6; 6 wins. Then at 10
-        // alone, then tied at 2 and 5 with 10.
+        // Eleven points: the nearest distance at indices 9 and 6; 6 wins.
+        // Then at 10 alone, then tied at 2 and 5 with 10.
         let mut points: Vec<[f64; 4]> = (0..11).map(|i| [10.0 + i as f64, 0.0, 0.0, 0.0]).collect();
         points[9] = [1.0, 0.0, 0.0, 0.0];
         points[6] = [-1.0, 0.0, 0.0, 0.0];
@@ -377,8 +343,8 @@ mod tests {
         ex.points[2] = [0.0, 0.5, 0.0, 0.0];
         ex.points[5] = [0.0, 0.0, 0.5, 0.0];
         assert_eq!(ex.nearest(q), Some([0.0, 0.5, 0.0, 0.0]));
-        // A target that is not a number: the first point, as a scan one by
-        // one with total_cmp gives.
+        // A target that is not a number: the first point (total_cmp ranks
+        // the NaN distances equal).
         assert_eq!(ex.nearest([f64::NAN, 0.0, 0.0, 0.0]), Some(ex.points[0]));
     }
 
