@@ -346,7 +346,7 @@ fn focused_residual(u: &[f64], kind: &[u8], w: usize, h: usize, start: Option<[f
     for y in 0..h {
         let mut x = 0;
         #[cfg(target_arch = "x86_64")]
-        if y > 0 && y + 1 < h && w >= 6 && std::arch::is_x86_feature_detected!("avx2") {
+        if y > 0 && y + 1 < h && w >= 6 && multigrid::avx2() {
             cell(&mut worst, 0, y);
             x = 1;
             loop {
@@ -549,13 +549,7 @@ mod tests {
             }
             worst
         };
-        let mut s = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = multigrid::rng(0x9e37_79b9_7f4a_7c15);
         for (w, h) in [(6, 3), (7, 5), (9, 9), (16, 4), (33, 17), (64, 40)] {
             for round in 0..20 {
                 // Smooth with noise, so that the worst grows now and then

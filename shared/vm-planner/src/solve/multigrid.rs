@@ -387,7 +387,7 @@ fn smooth_rb(u: &mut [f64], free: &[bool], f: Option<&[f64]>, w: usize, h: usize
 /// caches it).
 #[cfg(target_arch = "x86_64")]
 #[inline]
-fn avx2() -> bool {
+pub(super) fn avx2() -> bool {
     std::arch::is_x86_feature_detected!("avx2")
 }
 
@@ -414,6 +414,26 @@ mod simd {
         let free = _mm256_cmpgt_epi64(lanes, _mm256_setzero_si256());
         let colour = _mm256_set_epi64x(0, -1, 0, -1);
         _mm256_castsi256_pd(_mm256_and_si256(free, colour))
+    }
+
+    /// A cell's new value from its old one `c` and its neighbour sum: with
+    /// no right-hand side over-relaxed Gauss–Seidel, `c + ω (sum/4 − c)`
+    /// (`smooth_rb`); with one, plain Gauss–Seidel, `(sum + f)/4`
+    /// (`smooth_rb_ghost`). The scalar loops' operations, in their order.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn relaxed(c: __m256d, sum: __m256d, rhs: Option<__m256d>) -> __m256d {
+        let quarter = _mm256_set1_pd(0.25);
+        match rhs {
+            None => {
+                let gs = _mm256_mul_pd(quarter, sum);
+                _mm256_add_pd(
+                    c,
+                    _mm256_mul_pd(_mm256_set1_pd(SMOOTH_OMEGA), _mm256_sub_pd(gs, c)),
+                )
+            }
+            Some(f) => _mm256_mul_pd(quarter, _mm256_add_pd(sum, f)),
+        }
     }
 
     /// Bytes 0, 4, 2 and 6 of eight `free` flags, the order [`rows8`]
@@ -452,7 +472,6 @@ mod simd {
         first: usize,
     ) -> usize {
         let w = cur.len();
-        let (quarter, omega) = (_mm256_set1_pd(0.25), _mm256_set1_pd(SMOOTH_OMEGA));
         let p = cur.as_mut_ptr();
         let mut x = first;
         // A block reads cells x - 1 ..= x + 7.
@@ -475,13 +494,7 @@ mod simd {
             };
             let (u, d) = (gather(up.as_ptr()), gather(down.as_ptr()));
             let sum = _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(left, right), u), d);
-            let new = match f {
-                None => {
-                    let gs = _mm256_mul_pd(quarter, sum);
-                    _mm256_add_pd(c, _mm256_mul_pd(omega, _mm256_sub_pd(gs, c)))
-                }
-                Some(f) => _mm256_mul_pd(quarter, _mm256_add_pd(sum, gather(f.as_ptr()))),
-            };
+            let new = relaxed(c, sum, f.map(|f| gather(f.as_ptr())));
             let kept = _mm256_blendv_pd(c, new, update_mask8(free, x));
             _mm256_storeu_pd(p.add(x), _mm256_unpacklo_pd(kept, right));
             _mm256_storeu_pd(p.add(x + 4), _mm256_unpackhi_pd(kept, right));
@@ -507,7 +520,6 @@ mod simd {
         first: usize,
     ) -> usize {
         let w = cur.len();
-        let (quarter, omega) = (_mm256_set1_pd(0.25), _mm256_set1_pd(SMOOTH_OMEGA));
         let mut x = rows8(cur, up, down, free, f, first);
         let p = cur.as_mut_ptr();
         // A block's reads reach x + 4, which must be < w.
@@ -535,16 +547,7 @@ mod simd {
             let u = _mm256_loadu_pd(up.as_ptr().add(x));
             let d = _mm256_loadu_pd(down.as_ptr().add(x));
             let sum = _mm256_add_pd(_mm256_add_pd(_mm256_add_pd(l, r), u), d);
-            let new = match f {
-                None => {
-                    let gs = _mm256_mul_pd(quarter, sum);
-                    _mm256_add_pd(c, _mm256_mul_pd(omega, _mm256_sub_pd(gs, c)))
-                }
-                Some(f) => _mm256_mul_pd(
-                    quarter,
-                    _mm256_add_pd(sum, _mm256_loadu_pd(f.as_ptr().add(x))),
-                ),
-            };
+            let new = relaxed(c, sum, f.map(|f| _mm256_loadu_pd(f.as_ptr().add(x))));
             _mm256_storeu_pd(p.add(x), _mm256_blendv_pd(c, new, update_mask(free, x)));
             x += 4;
             match next {
@@ -646,7 +649,7 @@ fn correction_residual(l: &mut Level) {
         residual_row(
             &mut l.r[row + 1..row + w - 1],
             &free[row + 1..row + w - 1],
-            &f[row + 1..row + w - 1],
+            Some(&f[row + 1..row + w - 1]),
             &e[row..row + w],
             &e[row - w + 1..row - 1],
             &e[row + w + 1..row + 2 * w - 1],
@@ -655,14 +658,16 @@ fn correction_residual(l: &mut Level) {
 }
 
 avx2_twin! {
-    /// The interior of one row of [`correction_residual`]: `r[i]` for row cell
-    /// `i + 1`, `cur` the whole row. The neighbour sum starts from 0.0 as
-    /// `neighbour_sum` does and `4 − 0·ghost` is 4, so the bits are the cell
-    /// by cell formula's; a select, not a branch, so that it vectorises.
+    /// The interior of one row of a residual: `r[i]` for row cell `i + 1`,
+    /// `cur` the whole row. With `f` (a coarse level, [`correction_residual`])
+    /// `f + Σ nb − 4e`, the neighbour sum from 0.0 as `neighbour_sum` has it
+    /// and `4 − 0·ghost` being 4; without (the fine level, [`laplacian_into`])
+    /// `Σ nb − 4u`. Either way the cell-by-cell formula's bits, by a select
+    /// rather than a branch per cell, so that it vectorises.
     fn residual_row / residual_row_avx2 = residual_row_any(
         r: &mut [f64],
         free: &[bool],
-        f: &[f64],
+        f: Option<&[f64]>,
         cur: &[f64],
         up: &[f64],
         down: &[f64],
@@ -673,21 +678,25 @@ avx2_twin! {
 fn residual_row_any(
     r: &mut [f64],
     free: &[bool],
-    f: &[f64],
+    f: Option<&[f64]>,
     cur: &[f64],
     up: &[f64],
     down: &[f64],
 ) {
-    let cells = r
-        .iter_mut()
-        .zip(free)
-        .zip(f)
-        .zip(cur.windows(3))
-        .zip(up)
-        .zip(down);
-    for (((((r, &fr), &f), c), &u), &d) in cells {
-        let v = f + (0.0 + c[0] + c[2] + u + d) - 4.0 * c[1];
-        *r = if fr { v } else { 0.0 };
+    let cells = r.iter_mut().zip(free).zip(cur.windows(3)).zip(up).zip(down);
+    match f {
+        Some(f) => {
+            for (((((r, &fr), c), &u), &d), &f) in cells.zip(f) {
+                let v = f + (0.0 + c[0] + c[2] + u + d) - 4.0 * c[1];
+                *r = if fr { v } else { 0.0 };
+            }
+        }
+        None => {
+            for ((((r, &fr), c), &u), &d) in cells {
+                let v = c[0] + c[2] + u + d - 4.0 * c[1];
+                *r = if fr { v } else { 0.0 };
+            }
+        }
     }
 }
 
@@ -715,36 +724,14 @@ fn laplacian_into(u: &[f64], free: &[bool], w: usize, h: usize, r: &mut [f64]) {
                 0.0
             };
         }
-        laplacian_row(
+        residual_row(
             &mut rr[1..w - 1],
             &fr[1..w - 1],
+            None,
             cur,
             &up[1..w - 1],
             &down[1..w - 1],
         );
-    }
-}
-
-avx2_twin! {
-    /// The interior of one row of [`laplacian_into`]: `r[i]` for row cell
-    /// `i + 1`, `cur` the whole row. A select, not a branch per cell, so that
-    /// it vectorises (compiled for AVX2 where the CPU has it); the same
-    /// operations in the same order, so the same bits.
-    fn laplacian_row / laplacian_row_avx2 = laplacian_row_any(
-        r: &mut [f64],
-        free: &[bool],
-        cur: &[f64],
-        up: &[f64],
-        down: &[f64],
-    )
-}
-
-#[inline(always)]
-fn laplacian_row_any(r: &mut [f64], free: &[bool], cur: &[f64], up: &[f64], down: &[f64]) {
-    let cells = r.iter_mut().zip(free).zip(cur.windows(3)).zip(up).zip(down);
-    for ((((r, &f), c), &u), &d) in cells {
-        let v = c[0] + c[2] + u + d - 4.0 * c[1];
-        *r = if f { v } else { 0.0 };
     }
 }
 
@@ -905,7 +892,7 @@ fn blend_rows_any(u: &mut [f64], free: &[bool], near: &[f64], far: Option<&[f64]
 
 /// xorshift64, seeded: values in [0, 1).
 #[cfg(test)]
-fn rng(seed: u64) -> impl FnMut() -> f64 {
+pub(super) fn rng(seed: u64) -> impl FnMut() -> f64 {
     let mut s = seed;
     move || {
         s ^= s << 13;
