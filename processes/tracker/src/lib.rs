@@ -2,8 +2,8 @@
 //! ([`vm_msgs::pixel`]), without IPC and without allocating.
 //!
 //! Each marker is searched in a window around where it was last found,
-//! eight pixels at a time (marker codes have the top bit set). A marker
-//! that has just left its window (a new target, a jump of the arm) is
+//! sixteen pixels at a time and for its own code alone ([`scan_window`]).
+//! A marker that has just left its window (a new target, a jump of the arm) is
 //! searched for in the whole frame, 32 pixels at a time; one that stays
 //! lost (hidden, out of view) in one eighth of the frame per cycle, in
 //! turn, so it costs a bounded slice per cycle, and where that finds it the
@@ -219,6 +219,7 @@ impl Acc {
     /// `x0..=x1` of row `y`, all of code `code`: the sums in closed form,
     /// and the neighbours looked at pixel by pixel only if any of them
     /// hides the marker (as they then are noted, in the same order).
+    #[cfg(any(test, not(target_arch = "x86_64")))]
     #[inline]
     fn add_full_run(&mut self, pixels: &[u8], y: usize, x0: usize, x1: usize, code: u8) {
         let (a, b, yy) = (x0 as u64, x1 as u64, y as u64);
@@ -474,6 +475,7 @@ const TOP_BITS: u64 = 0x8080_8080_8080_8080;
 /// Accumulates the marker pixels of one row segment: from each pixel on,
 /// the next marker pixel found by a sixteen-byte mask, and a run of fully
 /// covered pixels measured eight bytes at a time.
+#[cfg(any(test, not(target_arch = "x86_64")))]
 #[inline]
 fn scan_row(pixels: &[u8], y: usize, x0: usize, x1: usize, acc: &mut [Acc; 2]) {
     let row: &[u8; SIDE] = (&pixels[y * SIDE..(y + 1) * SIDE])
@@ -508,8 +510,189 @@ fn scan_row(pixels: &[u8], y: usize, x0: usize, x1: usize, acc: &mut [Acc; 2]) {
     }
 }
 
+/// The sums of marker `m` (0 end effector, 1 target) over `rect`: the same
+/// [`Acc`] as [`scan_row`] gives for it over the rect's rows, to the bit.
+///
+/// Sixteen pixels at a time, without a branch per pixel: a chunk's weights
+/// (its marker-`m` pixels' coverage levels, 0 for the rest) are summed by
+/// `psadbw`, and their products with the column offsets and their squares
+/// by `pmaddwd`, exactly in integers. Whether any fully covered pixel of
+/// the chunk touches a code that hides the marker is one test of its four
+/// neighbour vectors; only a row where one does (a marker cut by an
+/// obstacle or, for the target, by the end-effector marker) has its edge
+/// pixels noted one by one, in the order [`Acc::check_cut`] noted them. The
+/// image's top and bottom rows (no neighbour row beyond them) are summed
+/// pixel by pixel.
+///
+/// The window's other marker costs nothing here; [`scan_row`] summed it
+/// too, for nothing (`find` keeps marker `m`'s sums alone).
+#[cfg(target_arch = "x86_64")]
+fn scan_window(pixels: &[u8], (x0, y0, x1, y1): Rect, m: usize) -> Acc {
+    use std::arch::x86_64::*;
+    let frame: &[u8; SIDE * SIDE] = pixels[..SIDE * SIDE].try_into().expect("a frame");
+    let load = |i: usize| {
+        let bytes: &[u8; 16] = frame[i..i + 16].try_into().expect("16 bytes");
+        // SAFETY: SSE2 is part of x86-64; one unaligned load of 16 bytes.
+        unsafe { _mm_loadu_si128(bytes.as_ptr() as *const __m128i) }
+    };
+    let mut acc = Acc::default();
+    let target = m == 1;
+    let base = x0 & !15;
+    let (first, last) = (x0 / 16, x1 / 16);
+    // SAFETY (every block below): SSE2 arithmetic on registers only.
+    let (lanes_first, lanes_last, kind_bits, zero) = unsafe {
+        let lane = _mm_setr_epi8(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+        let from = _mm_cmpgt_epi8(lane, _mm_set1_epi8((x0 - base) as i8 - 1));
+        let to = _mm_cmplt_epi8(lane, _mm_set1_epi8((x1 - last * 16) as i8 + 1));
+        let all = _mm_set1_epi8(-1);
+        let (f, l) = if first == last {
+            (_mm_and_si128(from, to), all)
+        } else {
+            (from, to)
+        };
+        let kind = if target {
+            pixel::TARGET_BASE
+        } else {
+            pixel::END_EFFECTOR_BASE
+        };
+        (f, l, _mm_set1_epi8(kind as i8), _mm_setzero_si128())
+    };
+    let c0 = unsafe { _mm_set1_epi8(0xc0u8 as i8) };
+    let c3f = unsafe { _mm_set1_epi8(0x3f) };
+    let one = unsafe { _mm_set1_epi8(1) };
+    let obstacle = unsafe { _mm_set1_epi8(pixel::OBSTACLE as i8) };
+    let ee_kind = unsafe { _mm_set1_epi8(pixel::END_EFFECTOR_BASE as i8) };
+    let hides = |v: __m128i| unsafe {
+        let o = _mm_cmpeq_epi8(v, obstacle);
+        if target {
+            _mm_or_si128(o, _mm_cmpeq_epi8(_mm_and_si128(v, c0), ee_kind))
+        } else {
+            o
+        }
+    };
+    // Column offsets from `base` of a chunk's low and high eight lanes.
+    let dx0 = unsafe {
+        (
+            _mm_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7),
+            _mm_setr_epi16(8, 9, 10, 11, 12, 13, 14, 15),
+        )
+    };
+    for y in y0..=y1 {
+        let row = y * SIDE;
+        if y == 0 || y == SIDE - 1 {
+            for x in x0..=x1 {
+                let code = frame[row + x];
+                if code >= pixel::END_EFFECTOR_BASE && kind(code) == m {
+                    acc.add(x, y, code);
+                    acc.check_cut(pixels, row + x, code);
+                }
+            }
+            continue;
+        }
+        let (mut sw, mut sx, mut sxx) = (zero, zero, zero);
+        let (mut seen, mut cut) = (false, false);
+        let mut dx = dx0;
+        for j in first..=last {
+            let i = row + j * 16;
+            let v = load(i);
+            let step = unsafe { _mm_set1_epi16(16) };
+            let (dlo, dhi) = dx;
+            dx = unsafe { (_mm_add_epi16(dlo, step), _mm_add_epi16(dhi, step)) };
+            let mine = unsafe {
+                let k = _mm_cmpeq_epi8(_mm_and_si128(v, c0), kind_bits);
+                if j == first {
+                    _mm_and_si128(k, lanes_first)
+                } else if j == last {
+                    _mm_and_si128(k, lanes_last)
+                } else {
+                    k
+                }
+            };
+            let bits = unsafe { _mm_movemask_epi8(mine) } as u32;
+            if bits == 0 {
+                continue;
+            }
+            seen = true;
+            if (j == 0 && bits & 1 != 0) || (j == SIDE / 16 - 1 && bits & 0x8000 != 0) {
+                acc.border = true;
+            }
+            let full = unsafe {
+                let level = _mm_and_si128(v, c3f);
+                let w = _mm_and_si128(_mm_add_epi8(level, one), mine);
+                sw = _mm_add_epi64(sw, _mm_sad_epu8(w, zero));
+                let (wlo, whi) = (_mm_unpacklo_epi8(w, zero), _mm_unpackhi_epi8(w, zero));
+                // w·dx ≤ 64·511 fits an i16; w·dx² summed in pairs ≤ 3.4e7.
+                let (wdlo, wdhi) = (_mm_mullo_epi16(wlo, dlo), _mm_mullo_epi16(whi, dhi));
+                sx = _mm_add_epi32(
+                    sx,
+                    _mm_add_epi32(_mm_madd_epi16(wlo, dlo), _mm_madd_epi16(whi, dhi)),
+                );
+                sxx = _mm_add_epi32(
+                    sxx,
+                    _mm_add_epi32(_mm_madd_epi16(wdlo, dlo), _mm_madd_epi16(wdhi, dhi)),
+                );
+                _mm_movemask_epi8(_mm_and_si128(_mm_cmpeq_epi8(level, c3f), mine)) as u32
+            };
+            if full != 0 && !cut {
+                // Rows y ± 1 exist; x - 1 and x + 16 stay in the frame (at
+                // the image's side they read the row before or after, which
+                // can only send the row the exact way for nothing).
+                let near = unsafe {
+                    _mm_or_si128(
+                        _mm_or_si128(hides(load(i - SIDE)), hides(load(i + SIDE))),
+                        _mm_or_si128(hides(load(i - 1)), hides(load(i + 1))),
+                    )
+                };
+                cut = unsafe { _mm_movemask_epi8(near) } as u32 & full != 0;
+            }
+        }
+        if !seen {
+            continue;
+        }
+        // Exact integers: every lane, and each sum of a row's lanes, is
+        // non-negative and below 2³² (a whole row of full marker pixels
+        // gives 64 Σ dx² < 2.9e9), so the wrapping 32-bit adds are exact.
+        let (w, sx, sxx) = unsafe {
+            let w =
+                _mm_cvtsi128_si64(sw) as u64 + _mm_cvtsi128_si64(_mm_unpackhi_epi64(sw, sw)) as u64;
+            let h = |v: __m128i| {
+                let v = _mm_add_epi32(v, _mm_shuffle_epi32::<0b01_00_11_10>(v));
+                let v = _mm_add_epi32(v, _mm_shuffle_epi32::<0b10_11_00_01>(v));
+                _mm_cvtsi128_si32(v) as u32 as u64
+            };
+            (w, h(sx), h(sxx))
+        };
+        let (b, yy) = (base as u64, y as u64);
+        acc.w += w;
+        acc.x += b * w + sx;
+        acc.y += yy * w;
+        acc.xx += b * b * w + 2 * b * sx + sxx;
+        acc.yy += yy * yy * w;
+        if cut {
+            for x in x0..=x1 {
+                let code = frame[row + x];
+                if code >= pixel::END_EFFECTOR_BASE && kind(code) == m {
+                    acc.check_cut(pixels, row + x, code);
+                }
+            }
+        }
+    }
+    acc
+}
+
+/// [`scan_row`] over the rect's rows, marker `m`'s sums.
+#[cfg(not(target_arch = "x86_64"))]
+fn scan_window(pixels: &[u8], (x0, y0, x1, y1): Rect, m: usize) -> Acc {
+    let mut a = [Acc::default(); 2];
+    for y in y0..=y1 {
+        scan_row(pixels, y, x0, x1, &mut a);
+    }
+    a[m]
+}
+
 /// How many pixels after `x` (up to `x1`) have `code`, as `row[x]` does:
 /// eight compared at a time.
+#[cfg(any(test, not(target_arch = "x86_64")))]
 #[inline]
 fn same_run(row: &[u8; SIDE], x: usize, x1: usize, code: u8) -> usize {
     const ONES: u64 = 0x0101_0101_0101_0101;
@@ -559,6 +742,7 @@ fn top_bits16(chunk: &[u8; 16]) -> u32 {
 
 /// Whether any byte of `bytes` is a code that hides a marker (an obstacle;
 /// for the target also the end-effector marker), eight at a time.
+#[cfg(any(test, not(target_arch = "x86_64")))]
 #[inline]
 fn any_hides(bytes: &[u8], target: bool) -> bool {
     const ONES: u64 = 0x0101_0101_0101_0101;
@@ -644,11 +828,7 @@ impl MarkerTracker {
             };
             let rect = self.window(m, p);
             let (x0, y0, x1, y1) = rect;
-            let mut a = [Acc::default(); 2];
-            for y in y0..=y1 {
-                scan_row(pixels, y, x0, x1, &mut a);
-            }
-            let a = a[m];
+            let a = scan_window(pixels, rect, m);
             // Trust the window only if the blob does not reach its edge.
             let mut fit = None;
             let s = a.sighting_with(pixels, rect, m, f64::INFINITY, &mut fit);
@@ -1033,6 +1213,11 @@ mod run_tests {
                             "{cell} camera {}: whole-frame sums of marker {m} differ",
                             k + 1
                         );
+                        assert!(
+                            same(&scan_window(&px, WHOLE, m), &b[m]),
+                            "{cell} camera {}: the whole frame as a window sums marker {m} otherwise",
+                            k + 1
+                        );
                         // One marker alone, as for a lost one: its sums the
                         // same, the other's untouched.
                         let mut one = [Acc::default(); 2];
@@ -1065,6 +1250,11 @@ mod run_tests {
                                 "{cell} camera {}: marker {m} sums differ",
                                 k + 1
                             );
+                            assert!(
+                                same(&scan_window(&px, (x0, y0, x1, y1), m), &b[m]),
+                                "{cell} camera {}: marker {m}'s window sums otherwise",
+                                k + 1
+                            );
                             cut += (a[m].border) as usize;
                             edged += (a[m].edges > 0) as usize;
                         }
@@ -1076,6 +1266,95 @@ mod run_tests {
         assert!(
             windows > 500 && cut > 5 && edged > 20 && rimmed > 500,
             "{windows} windows, {cut} at the border, {edged} with hidden edges, {rimmed} rims"
+        );
+    }
+
+    /// The vector window scan against the pixel-by-pixel one on frames no
+    /// renderer draws: codes at random, dense and sparse, and all of one
+    /// code (the largest sums); windows of every width and place, the
+    /// frame's edges and corners included, one pixel to the whole frame.
+    #[test]
+    fn window_sums_match_pixel_by_pixel_on_any_codes_and_windows() {
+        let mut s: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut next = move |n: usize| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s % n as u64) as usize
+        };
+        let codes = [
+            0u8,
+            1,
+            pixel::OBSTACLE,
+            pixel::END_EFFECTOR_BASE + 63,
+            pixel::END_EFFECTOR_BASE + 20,
+            pixel::TARGET_BASE + 63,
+            pixel::TARGET_BASE,
+        ];
+        let mut px = vec![0u8; SIDE * SIDE];
+        let (mut windows, mut edged, mut full_slots) = (0, 0, 0);
+        for frame in 0..40 {
+            match frame {
+                0 => px.fill(pixel::TARGET_BASE + 63),
+                1 => px.fill(pixel::END_EFFECTOR_BASE + 63),
+                _ => {
+                    // One code in `sparse` marker pixels, the rest at random.
+                    let sparse = [1, 4, 30, 1000][frame % 4];
+                    for c in px.iter_mut() {
+                        *c = if next(sparse) == 0 {
+                            codes[next(codes.len())]
+                        } else {
+                            codes[next(3)]
+                        };
+                    }
+                }
+            }
+            for w in 0..60 {
+                let (x0, y0) = (next(SIDE), next(SIDE));
+                let (x1, y1) = match w {
+                    0 => (SIDE - 1, SIDE - 1),
+                    1 => (x0, y0),
+                    _ => {
+                        let span = [3, 20, 60, 160, SIDE][w % 5];
+                        (
+                            (x0 + next(span)).min(SIDE - 1),
+                            (y0 + next(span)).min(SIDE - 1),
+                        )
+                    }
+                };
+                let rect = match w {
+                    0 => WHOLE,
+                    2 => (0, y0, x1, y1),
+                    3 => (x0, 0, SIDE - 1, y1),
+                    4 => (x0, y0, SIDE - 1, SIDE - 1),
+                    _ => (x0, y0, x1, y1),
+                };
+                let (bx0, by0, bx1, by1) = rect;
+                let mut b = [Acc::default(); 2];
+                let mut rims = [Rim::default(); 2];
+                for y in by0..=by1 {
+                    scan_row_per_pixel(&px, y, bx0, bx1, &mut b, &mut rims);
+                }
+                for (m, b) in b.iter().enumerate() {
+                    let a = scan_window(&px, rect, m);
+                    assert!(
+                        same(&a, b),
+                        "frame {frame}, window {rect:?}: marker {m} sums otherwise \
+                         (w {} / {}, edges {} / {})",
+                        a.w,
+                        b.w,
+                        a.edges,
+                        b.edges
+                    );
+                    edged += (a.edges > 0) as usize;
+                    full_slots += (a.edges == EDGE_SLOTS) as usize;
+                }
+                windows += 1;
+            }
+        }
+        assert!(
+            windows == 2400 && edged > 500 && full_slots > 100,
+            "{windows} windows, {edged} with edges, {full_slots} with every edge slot used"
         );
     }
 }
