@@ -480,11 +480,11 @@ fn every_hold_says_why_and_a_goal_no_map_sees_is_stepped_aside_from() {
 
 #[test]
 fn a_marker_found_by_a_sliver_of_a_search_stripe_is_measured_whole_soon_after() {
-    // A target lost for a while is searched one stripe of 64 rows a cycle.
-    // One whose disc crosses a stripe boundary can be found first by the
-    // few rows in the stripe above it; the window it is then measured in
-    // must grow to the whole disc, not keep the sliver's size (which left
-    // a goal unseen in camera 2 for 2 s on the five-joint cell).
+    // A target lost for a while is searched a set of rows a cycle (one in
+    // 16; before, a stripe of 64 rows). It can be found first by a few of
+    // its rows, at its edge; the window it is then measured in must grow
+    // to the whole disc, not keep the sliver's size (which left a goal
+    // unseen in camera 2 for 2 s on the five-joint cell, with stripes).
     let cfg = cfg();
     let params = track_params(&cfg);
     let (c, r) = ([325.65, 328.75], 10.1); // rows 318.65..338.85; a boundary at 320

@@ -5,9 +5,9 @@
 //! sixteen pixels at a time and for its own code alone ([`scan_window`]).
 //! A marker that has just left its window (a new target, a jump of the arm) is
 //! searched for in the whole frame, 32 pixels at a time; one that stays
-//! lost (hidden, out of view) in one eighth of the frame per cycle, in
-//! turn, so it costs a bounded slice per cycle, and where that finds it the
-//! next cycle's window measures it. The centroid weighs each pixel by
+//! lost (hidden, out of view) in one row in 16 of the whole frame per
+//! cycle, the rows in turn ([`ROW_SETS`]), so it costs a bounded slice per
+//! cycle, and where that finds it the next cycle's window measures it. The centroid weighs each pixel by
 //! the coverage its code carries, which makes it sub-pixel. A marker cut by
 //! the image border, with a hard edge against an obstacle (a fully covered
 //! pixel next to an obstacle pixel, where a whole disc fades out), or whose
@@ -297,6 +297,13 @@ impl Acc {
         self.w as f64 / pixel::COVERAGE_LEVELS as f64
     }
 
+    /// The centroid (pixel centres at index + 0.5), if at least a pixel's
+    /// worth was summed, as [`Acc::sighting`] requires.
+    fn centroid(&self) -> Option<[f64; 2]> {
+        let w = self.w as f64;
+        (self.area() >= 1.0).then(|| [self.x as f64 / w + 0.5, self.y as f64 / w + 0.5])
+    }
+
     /// The sighting of marker `m`, these sums of `rect` of `pixels`.
     fn sighting(&self, pixels: &[u8], rect: Rect, m: usize, partial_ratio: f64) -> MarkerSighting {
         self.sighting_with(pixels, rect, m, partial_ratio, &mut None)
@@ -378,7 +385,8 @@ pub struct MarkerTracker {
     params: TrackParams,
     last: [Option<[f64; 2]>; 2],
     radius: [f64; 2],
-    stripe: usize,
+    /// The next row set to search, an index into [`ROW_SET_ORDER`].
+    row_set: usize,
     lost_for: [u32; 2],
 }
 
@@ -464,11 +472,31 @@ fn lens(d: f64, r: f64, big_r: f64) -> (f64, f64) {
 const MAX_WINDOW_RADIUS_PX: f64 = 64.0;
 
 /// Cycles a lost marker is searched for in the whole frame before the
-/// search falls back to one stripe per cycle.
+/// search falls back to one set of rows per cycle ([`ROW_SETS`]).
 const FULL_SCANS: u32 = 2;
 
-/// Rows per search stripe of a lost marker.
-const STRIPE_ROWS: usize = SIDE / 8;
+/// Interleaved sets of rows a marker lost for longer is searched in, one
+/// set a cycle: set `s` holds rows `s`, `s + ROW_SETS`, `s + 2 ROW_SETS`, ….
+/// A set is 32 rows (16 KiB; one eighth of the frame's rows, 64 in a
+/// stripe, were searched before), spread over the whole frame: any blob at least 16 rows tall (a whole
+/// marker of radius 8 px or more) is met in the first cycle, and, in the
+/// order [`ROW_SET_ORDER`] gives, one 8 rows tall within 4 cycles, 4 rows
+/// within 8, and any pixel within 16.
+const ROW_SETS: usize = 16;
+
+/// The order the row sets are searched in: bit-reversed (0, 8, 4, 12, 2,
+/// …). Any `2^(i+1)` consecutive cycles hold an aligned run of `2^i` of
+/// them, whose rows are `ROW_SETS / 2^i` apart.
+const ROW_SET_ORDER: [usize; ROW_SETS] = {
+    let bits = ROW_SETS.trailing_zeros();
+    let mut order = [0; ROW_SETS];
+    let mut i = 0;
+    while i < ROW_SETS {
+        order[i] = i.reverse_bits() >> (usize::BITS - bits);
+        i += 1;
+    }
+    order
+};
 
 const TOP_BITS: u64 = 0x8080_8080_8080_8080;
 
@@ -771,7 +799,7 @@ impl MarkerTracker {
             params,
             last: [None; 2],
             radius: [16.0; 2],
-            stripe: 0,
+            row_set: 0,
             lost_for: [0; 2],
         }
     }
@@ -849,8 +877,8 @@ impl MarkerTracker {
                 self.last[m] = Some(out[m].uv_px);
             } else {
                 // Moved too far for the window, or larger than the window
-                // was sized for (found by a sliver at the edge of a search
-                // stripe): look there next cycle, in a window that holds
+                // was sized for (found by a few of its rows, in the search
+                // of a lost marker): look there next cycle, in a window that holds
                 // what was seen and twice the radius it was sized for.
                 self.last[m] = Some(c);
                 let seen_r = (a.area() / std::f64::consts::PI).sqrt();
@@ -860,32 +888,43 @@ impl MarkerTracker {
         if lost[0] || lost[1] {
             // Just lost (a target moved, the arm jumped): scan the whole frame
             // and measure there. Lost for longer (hidden, out of view): one
-            // stripe per cycle, and measure in the window next cycle.
+            // set of rows per cycle, and measure in the window next cycle.
             let fresh = (0..2).any(|m| lost[m] && self.lost_for[m] < FULL_SCANS);
             let mut a = [Acc::default(); 2];
-            let rect = if fresh {
+            if fresh {
                 scan_all(pixels, &mut a, lost);
-                WHOLE
             } else {
-                let y0 = self.stripe * STRIPE_ROWS;
-                scan_block(pixels, y0 * SIDE, STRIPE_ROWS * SIDE, &mut a, lost);
-                self.stripe = (self.stripe + 1) % (SIDE / STRIPE_ROWS);
-                (0, y0, SIDE - 1, y0 + STRIPE_ROWS - 1)
-            };
+                let set = ROW_SET_ORDER[self.row_set];
+                for y in (set..SIDE).step_by(ROW_SETS) {
+                    scan_block::<false>(pixels, y * SIDE, SIDE, &mut a, lost);
+                }
+                self.row_set = (self.row_set + 1) % ROW_SETS;
+            }
             for m in 0..2 {
                 if lost[m] {
-                    let s = a[m].sighting(pixels, rect, m, self.params.partial_ratio);
-                    self.last[m] = s.any();
-                    self.radius[m] = if s.seen == 1 {
-                        (a[m].area() / std::f64::consts::PI).sqrt()
-                    } else {
-                        16.0
-                    };
-                    if fresh {
+                    let found = if fresh {
+                        let s = a[m].sighting(pixels, WHOLE, m, self.params.partial_ratio);
                         out[m] = s;
                         chosen[m] = a[m];
-                    }
-                    self.lost_for[m] = if s.seen == 1 { 0 } else { self.lost_for[m] + 1 };
+                        s.any().map(|c| (c, a[m].area()))
+                    } else {
+                        // One row in ROW_SETS was summed: where, and about
+                        // how large. The window measures it next cycle
+                        // (and grows if it was sized too small).
+                        a[m].centroid().map(|c| (c, ROW_SETS as f64 * a[m].area()))
+                    };
+                    self.last[m] = found.map(|f| f.0);
+                    self.radius[m] = match found {
+                        Some((_, area)) => (area / std::f64::consts::PI)
+                            .sqrt()
+                            .min(MAX_WINDOW_RADIUS_PX),
+                        None => 16.0,
+                    };
+                    self.lost_for[m] = if found.is_some() {
+                        0
+                    } else {
+                        self.lost_for[m] + 1
+                    };
                 }
             }
         }
@@ -957,9 +996,18 @@ fn unhide_target(out: &mut [MarkerSighting; 2], acc: &[Acc; 2]) {
 /// in index order.
 ///
 /// Only the markers `want` names are summed (the other's sums stay empty):
-/// a stripe searched for a lost target may hold the followed end effector,
-/// whose pixels would each cost four neighbour loads for nothing.
-fn scan_block(pixels: &[u8], start: usize, len: usize, acc: &mut [Acc; 2], want: [bool; 2]) {
+/// rows searched for a lost target may hold the followed end effector,
+/// whose pixels would each cost four neighbour loads for nothing. With
+/// `CUT` false, the sums alone: no neighbour is looked at (the rows above
+/// and below a searched row are not searched, and would cost their own
+/// cache lines), so the edges stay empty.
+fn scan_block<const CUT: bool>(
+    pixels: &[u8],
+    start: usize,
+    len: usize,
+    acc: &mut [Acc; 2],
+    want: [bool; 2],
+) {
     let block = &pixels[start..start + len];
     // Whole rows of 512 pixels: groups of 256 with no remainder.
     debug_assert!(len.is_multiple_of(256));
@@ -982,7 +1030,9 @@ fn scan_block(pixels: &[u8], start: usize, len: usize, acc: &mut [Acc; 2], want:
                 }
                 let a = &mut acc[kind(code)];
                 a.add(i % SIDE, i / SIDE, code);
-                a.check_cut(pixels, i, code);
+                if CUT {
+                    a.check_cut(pixels, i, code);
+                }
             }
         }
     }
@@ -1023,7 +1073,7 @@ fn top_bits64(chunk: &[u8; 64]) -> u64 {
 
 /// Accumulates every marker pixel of the frame.
 fn scan_all(pixels: &[u8], acc: &mut [Acc; 2], want: [bool; 2]) {
-    scan_block(pixels, 0, SIDE * SIDE, acc, want);
+    scan_block::<true>(pixels, 0, SIDE * SIDE, acc, want);
 }
 
 /// The process's cycle: its ports, its step and its wake-up, driven by
@@ -1356,5 +1406,108 @@ mod run_tests {
             windows == 2400 && edged > 500 && full_slots > 100,
             "{windows} windows, {edged} with edges, {full_slots} with every edge slot used"
         );
+    }
+}
+
+#[cfg(test)]
+mod search_tests {
+    use super::*;
+
+    /// A whole target disc of radius `r` at `c`, drawn as the renderer
+    /// draws it.
+    fn frame_with_disc(c: [f64; 2], r: f64) -> Vec<u8> {
+        let mut px = vec![0u8; SIDE * SIDE];
+        let (x0, x1) = ((c[0] - r - 2.0) as usize, (c[0] + r + 2.0) as usize);
+        let (y0, y1) = ((c[1] - r - 2.0) as usize, (c[1] + r + 2.0) as usize);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let d = (x as f64 + 0.5 - c[0]).hypot(y as f64 + 0.5 - c[1]);
+                let cover = (r + 0.5 - d).clamp(0.0, 1.0) as f32;
+                if let Some(code) = pixel::marker(pixel::TARGET_BASE, cover) {
+                    px[y * SIDE + x] = code;
+                }
+            }
+        }
+        px
+    }
+
+    /// The row sets' order visits every set once a sweep, and any run of
+    /// `2^(i+1)` cycles holds sets every `ROW_SETS / 2^i` rows apart.
+    #[test]
+    fn the_row_sets_cover_the_frame_more_finely_the_longer_the_search() {
+        let mut sorted = ROW_SET_ORDER;
+        sorted.sort();
+        assert_eq!(sorted, std::array::from_fn(|i| i));
+        for run in [2, 4, 8, 16] {
+            let spacing = ROW_SETS / (run / 2);
+            for start in 0..ROW_SETS {
+                let sets: Vec<usize> = (0..run)
+                    .map(|k| ROW_SET_ORDER[(start + k) % ROW_SETS])
+                    .collect();
+                for y in 0..SIDE - spacing {
+                    assert!(
+                        (y..y + spacing).any(|r| sets.contains(&(r % ROW_SETS))),
+                        "cycles {start}..{}: rows {y}..{} not searched",
+                        start + run,
+                        y + spacing
+                    );
+                }
+            }
+        }
+    }
+
+    /// A target that appears while lost for long (past the whole-frame
+    /// scans) is measured whole within a few cycles of the first searched
+    /// row that crosses it: at once for a disc 16 rows tall or more, and,
+    /// whatever the phase of the search when it appears, within 8 cycles
+    /// for one 4 rows tall, and 16 for any.
+    #[test]
+    fn a_target_appearing_while_lost_is_measured_within_its_bound_at_every_phase() {
+        let params = TrackParams {
+            search_radius_px: 8.0,
+            partial_ratio: 1.12,
+        };
+        let empty = vec![0u8; SIDE * SIDE];
+        let mut s: u64 = 11;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // (radius, the most cycles until whole: the search's bound for its
+        // height, plus the window's two cycles to grow to it).
+        for (r, bound) in [
+            (12.0, 3),
+            (8.5, 6),
+            (4.5, 10),
+            (2.5, 18),
+            (20.0, 3),
+            (40.0, 4),
+        ] {
+            for phase in 0..ROW_SETS {
+                let c = [
+                    r + 3.0 + rnd() * (SIDE as f64 - 2.0 * r - 6.0),
+                    r + 3.0 + rnd() * (SIDE as f64 - 2.0 * r - 6.0),
+                ];
+                let disc = frame_with_disc(c, r);
+                let mut t = MarkerTracker::new(params);
+                for _ in 0..FULL_SCANS as usize + phase {
+                    assert_eq!(t.find(&empty)[1], MarkerSighting::NONE);
+                }
+                let k = (1..=40)
+                    .find(|_| t.find(&disc)[1].whole().is_some())
+                    .unwrap_or_else(|| panic!("r {r} at {c:?}, phase {phase}: never whole"));
+                assert!(
+                    k <= bound,
+                    "r {r} at {c:?}, phase {phase}: whole after {k} cycles (bound {bound})"
+                );
+                let uv = t.find(&disc)[1].whole().expect("still whole");
+                assert!(
+                    (uv[0] - c[0]).hypot(uv[1] - c[1]) < 0.05,
+                    "{uv:?} for {c:?}"
+                );
+            }
+        }
     }
 }
