@@ -265,9 +265,15 @@ pub struct BenchGroupArgs {
     /// Cycle period of the main comparison, µs.
     #[arg(long, default_value_t = 1000)]
     pub period_us: u64,
-    /// Length of each of the two main runs, s.
+    /// How long the full group and the bare chain each run in the main
+    /// comparison, s (split over the pairs of legs).
     #[arg(long, default_value_t = 60.0)]
     pub duration_s: f64,
+    /// Pairs of legs the main comparison alternates (group then bare, bare
+    /// then group, ...): the host's speed drifts within minutes, and the
+    /// ratios are the median of the pairs'.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=100))]
+    pub pairs: u64,
     /// Periods to try for the highest sustained rate, µs.
     #[arg(long, value_delimiter = ',', default_value = "800,600,500,400,300")]
     pub sweep_us: Vec<u64>,

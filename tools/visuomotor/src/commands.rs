@@ -327,6 +327,7 @@ pub fn bench_group(a: BenchGroupArgs) -> anyhow::Result<()> {
         maps,
         period_us,
         duration_s,
+        pairs,
         sweep_us,
         sweep_s,
         cycle_cpu,
@@ -348,6 +349,7 @@ pub fn bench_group(a: BenchGroupArgs) -> anyhow::Result<()> {
         },
         period_us,
         duration_s,
+        pairs as usize,
         &sweep_us,
         sweep_s,
     )?;

@@ -2,6 +2,12 @@
 //! the bare hop chain measured in the same run, and the fastest cycle the
 //! group sustains. It runs the `supervisor` binary (next to this one) and
 //! reads its JSON reports.
+//!
+//! A shared host's speed drifts by 2-3x within minutes, so one group leg
+//! then one bare leg can compare two different machines. The main
+//! comparison is therefore several pairs of shorter legs, the order
+//! alternating (group then bare, bare then group, ...), and its ratios are
+//! the median of the pairs'.
 
 use serde::Serialize;
 use serde_json::Value;
@@ -47,6 +53,21 @@ pub struct Leg {
     pub longest_miss_run: u64,
 }
 
+/// One group leg and the bare leg run next to it.
+#[derive(Clone, Debug, Serialize)]
+pub struct Pair {
+    /// The full group at the configured period.
+    pub group: Leg,
+    /// The bare chain at the same period.
+    pub bare: Leg,
+    /// Whether the bare leg ran first.
+    pub bare_first: bool,
+    /// group p50 / bare p50 of the end-to-end latency.
+    pub p50_ratio: f64,
+    /// group p99 / bare p99.
+    pub p99_ratio: f64,
+}
+
 /// The benchmark's result.
 #[derive(Clone, Debug, Serialize)]
 pub struct GroupBench {
@@ -54,14 +75,25 @@ pub struct GroupBench {
     pub machine: String,
     /// The machine and its floors for one frame, measured before the legs.
     pub floors: crate::bench::MachineInfo,
-    /// The full group at the configured period.
+    /// The pairs of legs, in the order run.
+    pub pairs: Vec<Pair>,
+    /// The full group of the pair with the median p50 ratio.
     pub group: Leg,
-    /// The bare chain at the same period.
+    /// The bare chain of that pair.
     pub bare: Leg,
-    /// group p50 / bare p50 of the end-to-end latency.
+    /// The median over the pairs of group p50 / bare p50 of the end-to-end
+    /// latency.
     pub p50_ratio: f64,
-    /// group p99 / bare p99.
+    /// The median over the pairs of group p99 / bare p99.
     pub p99_ratio: f64,
+    /// Deadline misses and cycles of all the group legs together.
+    pub group_deadline_misses: u64,
+    /// Cycles of all the group legs.
+    pub group_cycles: u64,
+    /// Deadline misses of all the bare legs together.
+    pub bare_deadline_misses: u64,
+    /// Cycles of all the bare legs.
+    pub bare_cycles: u64,
     /// The rate sweep: each period tried, shortest last.
     pub sweep: Vec<Leg>,
     /// The shortest period with at most 0.1 % deadline misses, µs.
@@ -158,24 +190,73 @@ fn pct(l: &Leg, k: &str) -> f64 {
     l.e2e_latency_us[k].as_f64().unwrap_or(f64::NAN)
 }
 
+/// The median of `v` (the mean of the middle two for an even count).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
 /// Runs the benchmark: the full group (the `random` scenario: the arm keeps
-/// moving, three frames rendered every cycle) and the bare chain, each for
-/// `duration_s` at `period_us`, then the sweep over `sweep_us` periods for
+/// moving, three frames rendered every cycle) and the bare chain for
+/// `duration_s` each at `period_us`, in `pairs` pairs of legs of
+/// `duration_s / pairs`, then the sweep over `sweep_us` periods for
 /// `sweep_s` each, with the host settings of `host`.
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     config: &Path,
     maps: &Path,
     host: &HostOptions,
     period_us: u64,
     duration_s: f64,
+    pairs: usize,
     sweep_us: &[u64],
     sweep_s: f64,
 ) -> anyhow::Result<GroupBench> {
+    anyhow::ensure!(pairs > 0, "at least one pair of legs");
     let floors = crate::bench::MachineInfo::measure();
-    vm_node::errln!("full group at {period_us} µs for {duration_s} s ...");
-    let group = run_once(config, maps, host, false, "random", period_us, duration_s)?;
-    vm_node::errln!("bare hop chain at {period_us} µs for {duration_s} s ...");
-    let bare = run_once(config, maps, host, true, "idle", period_us, duration_s)?;
+    let leg_s = duration_s / pairs as f64;
+    let mut done = Vec::new();
+    for i in 0..pairs {
+        let bare_first = i % 2 == 1;
+        let mut legs = [None, None];
+        for bare in [bare_first, !bare_first] {
+            vm_node::errln!(
+                "pair {} of {pairs}: {} at {period_us} µs for {leg_s} s ...",
+                i + 1,
+                if bare { "bare hop chain" } else { "full group" }
+            );
+            let (scenario, slot) = if bare { ("idle", 1) } else { ("random", 0) };
+            legs[slot] = Some(run_once(
+                config, maps, host, bare, scenario, period_us, leg_s,
+            )?);
+        }
+        let [Some(group), Some(bare)] = legs else {
+            unreachable!("both legs ran")
+        };
+        done.push(Pair {
+            p50_ratio: pct(&group, "p50") / pct(&bare, "p50"),
+            p99_ratio: pct(&group, "p99") / pct(&bare, "p99"),
+            group,
+            bare,
+            bare_first,
+        });
+    }
+    let p50_ratio = median(done.iter().map(|p| p.p50_ratio).collect());
+    let p99_ratio = median(done.iter().map(|p| p.p99_ratio).collect());
+    let mid = done
+        .iter()
+        .min_by(|a, b| {
+            (a.p50_ratio - p50_ratio)
+                .abs()
+                .total_cmp(&(b.p50_ratio - p50_ratio).abs())
+        })
+        .expect("at least one pair");
+    let (group, bare) = (mid.group.clone(), mid.bare.clone());
+    let sum = |f: fn(&Pair) -> u64| done.iter().map(f).sum::<u64>();
     let mut sweep = Vec::new();
     let mut fastest = None;
     for &p in sweep_us {
@@ -189,8 +270,13 @@ pub fn run(
     Ok(GroupBench {
         machine: crate::cells::machine(),
         floors,
-        p50_ratio: pct(&group, "p50") / pct(&bare, "p50"),
-        p99_ratio: pct(&group, "p99") / pct(&bare, "p99"),
+        group_deadline_misses: sum(|p| p.group.deadline_misses),
+        group_cycles: sum(|p| p.group.cycles),
+        bare_deadline_misses: sum(|p| p.bare.deadline_misses),
+        bare_cycles: sum(|p| p.bare.cycles),
+        pairs: done,
+        p50_ratio,
+        p99_ratio,
         group,
         bare,
         sweep,
@@ -212,6 +298,24 @@ pub fn table(b: &GroupBench) -> String {
     );
     s += &b.floors.line();
     s.push('\n');
+    let list = |f: fn(&Pair) -> f64| {
+        b.pairs
+            .iter()
+            .map(|p| format!("{:.2}", f(p)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    s += &format!(
+        "group / bare, {} pairs of legs: e2e p50 {} (median {:.2}); p99 {} (median {:.2})\n",
+        b.pairs.len(),
+        list(|p| p.p50_ratio),
+        b.p50_ratio,
+        list(|p| p.p99_ratio),
+        b.p99_ratio
+    );
+    if b.pairs.len() > 1 {
+        s += "the pair with the median p50 ratio:\n";
+    }
     s += &format!(
         "{:<24}{:>12}{:>12}{:>8}\n",
         "end-to-end, µs", "group", "bare chain", "ratio"
@@ -251,6 +355,18 @@ pub fn table(b: &GroupBench) -> String {
         format!("{}/{}", b.group.deadline_misses, b.group.cycles),
         format!("{}/{}", b.bare.deadline_misses, b.bare.cycles)
     );
+    if b.pairs.len() > 1 {
+        let rate = |m: u64, c: u64| 100.0 * m as f64 / c.max(1) as f64;
+        s += &format!(
+            "deadline misses, all legs: group {}/{} ({:.3} %), bare chain {}/{} ({:.3} %)\n",
+            b.group_deadline_misses,
+            b.group_cycles,
+            rate(b.group_deadline_misses, b.group_cycles),
+            b.bare_deadline_misses,
+            b.bare_cycles,
+            rate(b.bare_deadline_misses, b.bare_cycles)
+        );
+    }
     let ex = |l: &Leg, k: &str| l.execution_us[k]["p50"].as_f64().unwrap_or(f64::NAN);
     s += &format!(
         "{:<24}{:>12.1}{:>12.1}\n",
