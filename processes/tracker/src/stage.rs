@@ -95,6 +95,9 @@ pub struct TrackerStage {
     cur: Option<Cycle>,
     published_stamp: u64,
     waiting: Waiting,
+    /// Time spent asking frames' windows into the cache, not yet counted in
+    /// a cycle's work: it goes to the cycle of the next frame taken.
+    prefetch_ns: u64,
 }
 
 impl TrackerStage {
@@ -122,6 +125,7 @@ impl TrackerStage {
             cur: None,
             published_stamp: 0,
             waiting: Waiting::default(),
+            prefetch_ns: 0,
         })
     }
 
@@ -218,6 +222,7 @@ impl TrackerStage {
         // others': the hop from the camera is the wake-up's, and the
         // tracker's work on all three is `tracker_exec_ns`.
         k.obs.trace.tracker_in_ns = t_in;
+        k.exec_ns += std::mem::take(&mut self.prefetch_ns);
         if !bare {
             let [ee, tg] = self.trackers[c].find(&f.pixels);
             k.obs.end_effector[c] = ee;
@@ -251,16 +256,23 @@ impl Stage for TrackerStage {
         // all here): their windows are asked into the cache together, so
         // the first frame's scan waits on its lines while the others'
         // arrive. Then each camera's frames in order, as they came.
+        // The receipt is stamped before the prefetches, which are the
+        // tracker's work (counted in the next frame's cycle), not the hop's.
         let mut first: [Option<_>; NUM_CAMERAS] = Default::default();
         for (c, slot) in first.iter_mut().enumerate() {
             if let Ok(Some(sample)) = self.frames[c].receive() {
-                if !self.bare {
-                    self.trackers[c].prefetch(&sample.payload().pixels);
-                }
                 *slot = Some(sample);
             }
         }
         let t_first = now_ns();
+        if !self.bare {
+            for (t, f) in self.trackers.iter().zip(&first) {
+                if let Some(sample) = f {
+                    t.prefetch(&sample.payload().pixels);
+                }
+            }
+            self.prefetch_ns += now_ns() - t_first;
+        }
         for (c, &from) in CAMERAS.iter().enumerate() {
             let mut held = first[c].take().map(|s| (s, t_first));
             while let Some((sample, t_in)) = held
