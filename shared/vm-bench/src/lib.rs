@@ -13,27 +13,46 @@ use std::time::Instant;
 /// Bytes in one frame.
 pub const FRAME_BYTES: usize = 512 * 512;
 
-/// The CPU model (from `/proc/cpuinfo`) and the cores this process may use.
+/// The CPU model (from `/proc/cpuinfo`), the cores this process may use and
+/// whether shared memory gets huge pages.
 #[derive(Clone, Debug)]
 pub struct Machine {
     pub cpu_model: String,
     pub cores: usize,
+    /// The kernel's transparent huge pages for shared memory (the mode
+    /// marked in `/sys/kernel/mm/transparent_hugepage/shmem_enabled`:
+    /// `never`, `advise`, `within_size`, `always`, …), or `unknown`. The
+    /// frames live in shared memory; on one slow hour of the 2-vCPU VM the
+    /// group's hops were 30–50 % slower without them (README).
+    pub shmem_huge_pages: String,
 }
 
 impl std::fmt::Display for Machine {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}, {} cores", self.cpu_model, self.cores)
+        write!(
+            f,
+            "{}, {} cores, shared-memory huge pages {}",
+            self.cpu_model, self.cores, self.shmem_huge_pages
+        )
     }
 }
 
 impl Machine {
-    /// `{"cpu_model": …, "cores": …}`.
+    /// `{"cpu_model": …, "cores": …, "shmem_huge_pages": …}`.
     pub fn json(&self) -> String {
         format!(
-            "{{\"cpu_model\": {:?}, \"cores\": {}}}",
-            self.cpu_model, self.cores
+            "{{\"cpu_model\": {:?}, \"cores\": {}, \"shmem_huge_pages\": {:?}}}",
+            self.cpu_model, self.cores, self.shmem_huge_pages
         )
     }
+}
+
+/// The bracketed mode of a `/sys/kernel/mm/transparent_hugepage` setting
+/// (`always within_size advise [never] deny force` gives `never`).
+fn marked_mode(text: &str) -> Option<&str> {
+    let (_, rest) = text.split_once('[')?;
+    let (mode, _) = rest.split_once(']')?;
+    Some(mode)
 }
 
 /// This machine.
@@ -48,7 +67,16 @@ pub fn machine() -> Machine {
         })
         .unwrap_or_else(|| "unknown CPU".into());
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
-    Machine { cpu_model, cores }
+    let shmem_huge_pages =
+        std::fs::read_to_string("/sys/kernel/mm/transparent_hugepage/shmem_enabled")
+            .ok()
+            .and_then(|t| marked_mode(&t).map(str::to_string))
+            .unwrap_or_else(|| "unknown".into());
+    Machine {
+        cpu_model,
+        cores,
+        shmem_huge_pages,
+    }
 }
 
 /// The `q` quantile (0–1) of sorted `v`; NaN if empty.
@@ -197,5 +225,20 @@ pub fn evict(v: &[u8]) {
         thread_local!(static OTHER: Vec<u8> = vec![1; 8 << 20]);
         let s = OTHER.with(|o| o.iter().step_by(64).map(|&b| b as u64).sum::<u64>());
         std::hint::black_box((s, v.len()));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_marked_huge_page_mode_is_read_from_the_kernels_line() {
+        let f = super::marked_mode;
+        assert_eq!(
+            f("always within_size advise [never] deny force\n"),
+            Some("never")
+        );
+        assert_eq!(f("[always] madvise never"), Some("always"));
+        assert_eq!(f("always madvise never"), None);
+        assert_eq!(f(""), None);
     }
 }

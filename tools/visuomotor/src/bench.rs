@@ -48,6 +48,9 @@ pub struct MachineInfo {
     pub cpu_model: String,
     /// Cores this process may use.
     pub cores: usize,
+    /// Whether shared memory, where the frames are, gets the kernel's
+    /// transparent huge pages (`vm_bench::Machine::shmem_huge_pages`).
+    pub shmem_huge_pages: String,
     /// memset of one 512×512 frame, µs (p50).
     pub memset_frame_us: f64,
     /// memcpy of one frame, µs (p50).
@@ -70,6 +73,7 @@ impl MachineInfo {
         Self {
             cpu_model: m.cpu_model,
             cores: m.cores,
+            shmem_huge_pages: m.shmem_huge_pages,
             memset_frame_us: f.memset_us,
             memcpy_frame_us: f.memcpy_us,
             scan_frame_us: f.scan_us,
