@@ -22,8 +22,9 @@ pub struct Machine {
     /// The kernel's transparent huge pages for shared memory (the mode
     /// marked in `/sys/kernel/mm/transparent_hugepage/shmem_enabled`:
     /// `never`, `advise`, `within_size`, `always`, …), or `unknown`. The
-    /// frames live in shared memory; on one slow hour of the 2-vCPU VM the
-    /// group's hops were 30–50 % slower without them (README).
+    /// frames live in shared memory, so a page-table setting of the
+    /// machine's belongs beside the figures (on the 2-vCPU VM it measured
+    /// no clear difference: README, "Huge pages for the frames").
     pub shmem_huge_pages: String,
 }
 
