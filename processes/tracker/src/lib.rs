@@ -2,17 +2,17 @@
 //! ([`vm_msgs::pixel`]), without IPC and without allocating.
 //!
 //! Each marker is searched in a window around where it was last found,
-//! sixteen pixels at a time and for its own code alone ([`scan_window`]).
-//! A marker that has just left its window (a new target, a jump of the arm) is
-//! searched for in the whole frame, 32 pixels at a time; one that stays
+//! sixteen pixels at a time and for its own code alone (`scan_window`). A
+//! marker that has just left its window (a new target, a jump of the arm)
+//! is searched for in the whole frame, 32 pixels at a time; one that stays
 //! lost (hidden, out of view) in one row in 16 of the whole frame per
-//! cycle, the rows in turn ([`ROW_SETS`]), so it costs a bounded slice per
-//! cycle, and where that finds it the next cycle's window measures it. The centroid weighs each pixel by
-//! the coverage its code carries, which makes it sub-pixel. A marker cut by
-//! the image border, with a hard edge against an obstacle (a fully covered
-//! pixel next to an obstacle pixel, where a whole disc fades out), or whose
-//! second moment exceeds that of a whole disc of the same area by more than
-//! `partial_ratio`, is flagged partial.
+//! cycle, the rows in turn (`ROW_SETS`), so it costs a bounded slice per
+//! cycle, and where that finds it the next cycle's window measures it. The
+//! centroid weighs each pixel by the coverage its code carries, which makes
+//! it sub-pixel. A marker cut by the image border, with a hard edge against
+//! an obstacle (a fully covered pixel next to an obstacle pixel, where a
+//! whole disc fades out), or whose second moment exceeds that of a whole
+//! disc of the same area by more than `partial_ratio`, is flagged partial.
 
 use vm_msgs::{pixel, MarkerSighting, FRAME_SIDE_PX};
 
