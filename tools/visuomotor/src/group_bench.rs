@@ -77,12 +77,10 @@ pub struct GroupBench {
     pub floors: crate::bench::MachineInfo,
     /// The pairs of legs, in the order run.
     pub pairs: Vec<Pair>,
-    /// The full group of the pair with the median p50 ratio.
-    pub group: Leg,
-    /// The bare chain of that pair.
-    pub bare: Leg,
+    /// Index in `pairs` of the pair whose p50 ratio is `p50_ratio`.
+    pub median_pair: usize,
     /// The median over the pairs of group p50 / bare p50 of the end-to-end
-    /// latency.
+    /// latency (of an even count, the upper of the middle two).
     pub p50_ratio: f64,
     /// The median over the pairs of group p99 / bare p99.
     pub p99_ratio: f64,
@@ -190,14 +188,11 @@ fn pct(l: &Leg, k: &str) -> f64 {
     l.e2e_latency_us[k].as_f64().unwrap_or(f64::NAN)
 }
 
-/// The median of `v` (the mean of the middle two for an even count).
+/// The median of `v` (of an even count, the upper of the middle two, so
+/// that it is one of the values).
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => v[n / 2],
-        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-    }
+    vm_bench::quantile(&v, 0.5)
 }
 
 /// Runs the benchmark: the full group (the `random` scenario: the arm keeps
@@ -247,15 +242,10 @@ pub fn run(
     }
     let p50_ratio = median(done.iter().map(|p| p.p50_ratio).collect());
     let p99_ratio = median(done.iter().map(|p| p.p99_ratio).collect());
-    let mid = done
+    let median_pair = done
         .iter()
-        .min_by(|a, b| {
-            (a.p50_ratio - p50_ratio)
-                .abs()
-                .total_cmp(&(b.p50_ratio - p50_ratio).abs())
-        })
-        .expect("at least one pair");
-    let (group, bare) = (mid.group.clone(), mid.bare.clone());
+        .position(|p| p.p50_ratio.total_cmp(&p50_ratio).is_eq())
+        .unwrap_or(0);
     let sum = |f: fn(&Pair) -> u64| done.iter().map(f).sum::<u64>();
     let mut sweep = Vec::new();
     let mut fastest = None;
@@ -277,15 +267,22 @@ pub fn run(
         pairs: done,
         p50_ratio,
         p99_ratio,
-        group,
-        bare,
+        median_pair,
         sweep,
         fastest_sustained_period_us: fastest,
     })
 }
 
-/// A side-by-side table of the two legs.
+impl GroupBench {
+    /// The pair whose p50 ratio is the median.
+    pub fn median(&self) -> &Pair {
+        &self.pairs[self.median_pair]
+    }
+}
+
+/// A side-by-side table of the two legs (of the median pair).
 pub fn table(b: &GroupBench) -> String {
+    let Pair { group, bare, .. } = b.median();
     let on = |l: &Leg| {
         l.cycle_cpu
             .map_or("any CPU".to_string(), |c| format!("CPU {c}"))
@@ -293,8 +290,8 @@ pub fn table(b: &GroupBench) -> String {
     let mut s = format!(
         "{}; cycles on {} (group), {} (bare)\n",
         b.machine,
-        on(&b.group),
-        on(&b.bare)
+        on(group),
+        on(bare)
     );
     s += &b.floors.line();
     s.push('\n');
@@ -321,7 +318,7 @@ pub fn table(b: &GroupBench) -> String {
         "end-to-end, µs", "group", "bare chain", "ratio"
     );
     for k in ["p50", "p90", "p99", "p999", "max"] {
-        let (g, r) = (pct(&b.group, k), pct(&b.bare, k));
+        let (g, r) = (pct(group, k), pct(bare, k));
         s += &format!("{k:<24}{g:>12.1}{r:>12.1}{:>8.2}\n", g / r);
     }
     for hop in [
@@ -330,8 +327,8 @@ pub fn table(b: &GroupBench) -> String {
         "tracker_to_controller",
         "controller_to_servo",
     ] {
-        let g = b.group.hops[hop]["p50"].as_f64().unwrap_or(f64::NAN);
-        let r = b.bare.hops[hop]["p50"].as_f64().unwrap_or(f64::NAN);
+        let g = group.hops[hop]["p50"].as_f64().unwrap_or(f64::NAN);
+        let r = bare.hops[hop]["p50"].as_f64().unwrap_or(f64::NAN);
         s += &format!(
             "{:<24}{g:>12.1}{r:>12.1}{:>8.2}\n",
             format!("{hop} p50"),
@@ -339,21 +336,21 @@ pub fn table(b: &GroupBench) -> String {
         );
     }
     for k in ["p50", "p99", "max"] {
-        let g = b.group.tick_late_us[k].as_f64().unwrap_or(f64::NAN);
-        let r = b.bare.tick_late_us[k].as_f64().unwrap_or(f64::NAN);
+        let g = group.tick_late_us[k].as_f64().unwrap_or(f64::NAN);
+        let r = bare.tick_late_us[k].as_f64().unwrap_or(f64::NAN);
         s += &format!("{:<24}{g:>12.1}{r:>12.1}\n", format!("servo woke late {k}"));
     }
     s += &format!(
         "{:<24}{:>12}{:>12}\n",
         "runs of misses",
-        format!("{} (max {})", b.group.miss_runs, b.group.longest_miss_run),
-        format!("{} (max {})", b.bare.miss_runs, b.bare.longest_miss_run)
+        format!("{} (max {})", group.miss_runs, group.longest_miss_run),
+        format!("{} (max {})", bare.miss_runs, bare.longest_miss_run)
     );
     s += &format!(
         "{:<24}{:>12}{:>12}\n",
         "deadline misses",
-        format!("{}/{}", b.group.deadline_misses, b.group.cycles),
-        format!("{}/{}", b.bare.deadline_misses, b.bare.cycles)
+        format!("{}/{}", group.deadline_misses, group.cycles),
+        format!("{}/{}", bare.deadline_misses, bare.cycles)
     );
     if b.pairs.len() > 1 {
         let rate = |m: u64, c: u64| 100.0 * m as f64 / c.max(1) as f64;
@@ -371,15 +368,15 @@ pub fn table(b: &GroupBench) -> String {
     s += &format!(
         "{:<24}{:>12.1}{:>12.1}\n",
         "camera work p50",
-        ex(&b.group, "camera"),
-        ex(&b.bare, "camera")
+        ex(group, "camera"),
+        ex(bare, "camera")
     );
     s += &format!(
         "frames (group)          {} rendered ahead (p50 {:.1} µs), {} at their tick{}\n",
-        b.group.frames["ahead"].as_u64().unwrap_or(0),
-        ex(&b.group, "camera_ahead"),
-        b.group.frames["at_tick"].as_u64().unwrap_or(0),
-        if b.group.render_ahead {
+        group.frames["ahead"].as_u64().unwrap_or(0),
+        ex(group, "camera_ahead"),
+        group.frames["at_tick"].as_u64().unwrap_or(0),
+        if group.render_ahead {
             ""
         } else {
             " (render_ahead off)"
@@ -402,4 +399,14 @@ pub fn table(b: &GroupBench) -> String {
             .map_or("none of those tried".to_string(), |p| format!("{p} µs"))
     );
     s
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_median_of_the_pairs_is_one_of_their_ratios() {
+        assert_eq!(super::median(vec![1.4, 0.6, 1.1]), 1.1);
+        assert_eq!(super::median(vec![1.2, 0.9]), 1.2);
+        assert_eq!(super::median(vec![0.8]), 0.8);
+    }
 }
