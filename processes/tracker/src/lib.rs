@@ -478,10 +478,10 @@ const FULL_SCANS: u32 = 2;
 /// Interleaved sets of rows a marker lost for longer is searched in, one
 /// set a cycle: set `s` holds rows `s`, `s + ROW_SETS`, `s + 2 ROW_SETS`, ….
 /// A set is 32 rows (16 KiB; one eighth of the frame's rows, 64 in a
-/// stripe, were searched before), spread over the whole frame: any blob at least 16 rows tall (a whole
-/// marker of radius 8 px or more) is met in the first cycle, and, in the
-/// order [`ROW_SET_ORDER`] gives, one 8 rows tall within 4 cycles, 4 rows
-/// within 8, and any pixel within 16.
+/// stripe, were searched before), spread over the whole frame: any blob
+/// at least 16 rows tall (a whole marker of radius 8 px or more) is met in
+/// the first cycle, and, in the order [`ROW_SET_ORDER`] gives, one 8 rows
+/// tall within 4 cycles, 4 rows within 8, and any pixel within 16.
 const ROW_SETS: usize = 16;
 
 /// The order the row sets are searched in: bit-reversed (0, 8, 4, 12, 2,
@@ -565,6 +565,7 @@ fn scan_window(pixels: &[u8], (x0, y0, x1, y1): Rect, m: usize) -> Acc {
     };
     let mut acc = Acc::default();
     let target = m == 1;
+    let is_mine = |code: u8| code >= pixel::END_EFFECTOR_BASE && kind(code) == m;
     let base = x0 & !15;
     let (first, last) = (x0 / 16, x1 / 16);
     // SAFETY (every block below): SSE2 arithmetic on registers only.
@@ -590,6 +591,7 @@ fn scan_window(pixels: &[u8], (x0, y0, x1, y1): Rect, m: usize) -> Acc {
     let one = unsafe { _mm_set1_epi8(1) };
     let obstacle = unsafe { _mm_set1_epi8(pixel::OBSTACLE as i8) };
     let ee_kind = unsafe { _mm_set1_epi8(pixel::END_EFFECTOR_BASE as i8) };
+    let step = unsafe { _mm_set1_epi16(16) };
     let hides = |v: __m128i| unsafe {
         let o = _mm_cmpeq_epi8(v, obstacle);
         if target {
@@ -610,7 +612,7 @@ fn scan_window(pixels: &[u8], (x0, y0, x1, y1): Rect, m: usize) -> Acc {
         if y == 0 || y == SIDE - 1 {
             for x in x0..=x1 {
                 let code = frame[row + x];
-                if code >= pixel::END_EFFECTOR_BASE && kind(code) == m {
+                if is_mine(code) {
                     acc.add(x, y, code);
                     acc.check_cut(pixels, row + x, code);
                 }
@@ -623,7 +625,6 @@ fn scan_window(pixels: &[u8], (x0, y0, x1, y1): Rect, m: usize) -> Acc {
         for j in first..=last {
             let i = row + j * 16;
             let v = load(i);
-            let step = unsafe { _mm_set1_epi16(16) };
             let (dlo, dhi) = dx;
             dx = unsafe { (_mm_add_epi16(dlo, step), _mm_add_epi16(dhi, step)) };
             let mine = unsafe {
@@ -699,7 +700,7 @@ fn scan_window(pixels: &[u8], (x0, y0, x1, y1): Rect, m: usize) -> Acc {
         if cut {
             for x in x0..=x1 {
                 let code = frame[row + x];
-                if code >= pixel::END_EFFECTOR_BASE && kind(code) == m {
+                if is_mine(code) {
                     acc.check_cut(pixels, row + x, code);
                 }
             }
@@ -1080,6 +1081,31 @@ fn scan_all(pixels: &[u8], acc: &mut [Acc; 2], want: [bool; 2]) {
 /// `vm_node::run` in the binary (and by the tests without a process).
 pub mod stage;
 
+/// The tests' xorshift generator (seeded, no dependency).
+#[cfg(test)]
+struct TestRng(u64);
+
+#[cfg(test)]
+impl TestRng {
+    fn next(&mut self) -> u64 {
+        let s = &mut self.0;
+        *s ^= *s << 13;
+        *s ^= *s >> 7;
+        *s ^= *s << 17;
+        *s
+    }
+
+    /// Uniform in [0, 1).
+    fn uniform(&mut self) -> f64 {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Uniform in 0..n.
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+}
+
 #[cfg(test)]
 mod rim_tests {
     use super::*;
@@ -1216,13 +1242,8 @@ mod run_tests {
     #[test]
     fn runs_and_blocks_sum_as_pixel_by_pixel() {
         let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/");
-        let mut s: u64 = 7;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = TestRng(7);
+        let mut rnd = move || rng.uniform();
         let (mut windows, mut cut, mut edged, mut rimmed) = (0, 0, 0, 0);
         for cell in ["default.toml", "cells/two-obstacles.toml"] {
             let cfg = vm_sim::Config::load(format!("{root}{cell}")).expect("config");
@@ -1325,13 +1346,8 @@ mod run_tests {
     /// frame's edges and corners included, one pixel to the whole frame.
     #[test]
     fn window_sums_match_pixel_by_pixel_on_any_codes_and_windows() {
-        let mut s: u64 = 0x9e37_79b9_7f4a_7c15;
-        let mut next = move |n: usize| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s % n as u64) as usize
-        };
+        let mut rng = TestRng(0x9e37_79b9_7f4a_7c15);
+        let mut next = move |n: usize| rng.below(n);
         let codes = [
             0u8,
             1,
@@ -1468,13 +1484,8 @@ mod search_tests {
             partial_ratio: 1.12,
         };
         let empty = vec![0u8; SIDE * SIDE];
-        let mut s: u64 = 11;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = TestRng(11);
+        let mut rnd = move || rng.uniform();
         // (radius, the most cycles until whole: the search's bound for its
         // height, plus the window's two cycles to grow to it).
         for (r, bound) in [
