@@ -431,9 +431,14 @@ fn figures_that_cannot_be_written_leave_the_report_and_exit_1() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("supervisor starts");
-    // The check before the run made the directory; take it away.
+    // The check before the run made the directory; take it away once the
+    // check is over. The directory appears before the check writes its
+    // probe into it, so waiting for the directory alone let a loaded
+    // machine remove it in between, and the run was refused (exit 2; seen
+    // once in a soak run). The run's shared memory under the ipc root is
+    // made only after every argument was checked.
     let t = Instant::now();
-    while !dir.is_dir() && t.elapsed() < Duration::from_secs(20) {
+    while !(dir.is_dir() && run.root.exists()) && t.elapsed() < Duration::from_secs(20) {
         std::thread::sleep(Duration::from_millis(10));
     }
     std::fs::remove_dir_all(&dir).unwrap();
