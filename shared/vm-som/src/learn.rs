@@ -347,7 +347,7 @@ impl CoupledLearner {
         // Eq. (9): θ0.
         let theta0_cmd = mc.blend(
             self.rankings[commander].ranked(),
-            lambda,
+            |o| order_weight(o, lambda),
             |i| uc0 - mc.neurons()[i].w,
             true,
         );
@@ -400,7 +400,7 @@ impl CoupledLearner {
             .expect("commander sees the end effector");
 
         // Eq. (10), read as a feedback step, plus exploration.
-        let fb = mc.blend(ranked_c, lambda, |_| uc - v0c, false);
+        let fb = mc.blend(ranked_c, |o| order_weight(o, lambda), |_| uc - v0c, false);
         let mut theta1_cmd = theta0 + limit_norm(fb, p.max_step_rad);
         self.explore(&mut theta1_cmd, commander, lambda, progress, rng);
         let meas1 = cell.move_to(&theta1_cmd.as_slice()[..n_joints])?;
@@ -507,8 +507,10 @@ impl CoupledLearner {
             // Null-space exploration: a step the end effector (to first
             // order) does not feel, so it can be large enough to measure how
             // H_O changes along the self-motion, which is what ξ_O needs.
-            let (jbar, pbar) =
-                self.maps[commander].mean_jacobians(self.rankings[commander].ranked(), lambda);
+            let (jbar, pbar) = self.maps[commander]
+                .mean_jacobians(self.rankings[commander].ranked(), |o| {
+                    order_weight(o, lambda)
+                });
             let mut eta = JointVec::zeros();
             for k in 0..n_joints {
                 eta[k] = sigma_null * gaussian(rng);
@@ -564,16 +566,18 @@ impl CoupledLearner {
         let tjk_sq = theta_jk.norm_squared();
 
         // Ĵ†: the slope blended over the ranked neurons, for the trapezoid rule.
+        self.rankings[m].weigh(t.lambda);
+        let ranking = &self.rankings[m];
         let pinv_blend = match p.desire_rule {
             OutputRule::Paper => None,
             OutputRule::Trapezoid => {
-                Some(self.maps[m].slope_at(self.rankings[m].ranked(), t.lambda, &v_a))
+                Some(self.maps[m].slope_for(ranking.ranked(), ranking.weights(), t.lambda, &v_a))
             }
         };
         let map = &mut self.maps[m];
         for order in 0..ranked_len {
-            let i = self.rankings[m].ranked()[order].1 as usize;
-            let g = order_weight(order, t.lambda);
+            let i = ranking.ranked()[order].1 as usize;
+            let g = ranking.weights()[order];
             let pinv = *map.pinv(i);
             let n = map.neurons()[i];
 

@@ -132,6 +132,11 @@ pub struct Output {
 pub struct Ranking {
     /// (squared distance, neuron index), best first after ranking.
     order: Vec<(Real, u32)>,
+    /// Eq. (3)'s weight of each order `0..weights.len()` for the λ whose
+    /// bits are `weights_for`: a lookup's λ is the same call after call, so
+    /// its exponentials are taken once, not three times a neuron a call.
+    weights: Vec<Real>,
+    weights_for: Option<u64>,
 }
 
 impl Ranking {
@@ -139,6 +144,8 @@ impl Ranking {
     pub fn with_capacity(n_neurons: usize) -> Self {
         Self {
             order: Vec::with_capacity(n_neurons),
+            weights: Vec::with_capacity(n_neurons),
+            weights_for: None,
         }
     }
 
@@ -146,6 +153,24 @@ impl Ranking {
     /// `(squared distance px², index)`.
     pub fn ranked(&self) -> &[(Real, u32)] {
         &self.order
+    }
+
+    /// Makes [`Ranking::weights`] hold the ranked neurons' weights for
+    /// `lambda` ([`order_weight`], bit for bit).
+    pub(crate) fn weigh(&mut self, lambda: Real) {
+        if self.weights_for != Some(lambda.to_bits()) {
+            self.weights.clear();
+            self.weights_for = Some(lambda.to_bits());
+        }
+        for order in self.weights.len()..self.order.len() {
+            self.weights.push(order_weight(order, lambda));
+        }
+    }
+
+    /// The ranked neurons' weights, order by order, as [`Ranking::weigh`]
+    /// last made them (it must have been called since the ranking).
+    pub(crate) fn weights(&self) -> &[Real] {
+        &self.weights[..self.order.len()]
     }
 }
 
@@ -383,7 +408,8 @@ impl Map {
     pub fn output(&self, u: &InVec, params: &OutputParams, ranking: &mut Ranking) -> Output {
         let k = params.neighbours(self.len());
         self.rank_neurons(u, k, ranking);
-        let theta = self.combine(ranking.ranked(), params, u);
+        ranking.weigh(params.lambda);
+        let theta = self.combine(ranking.ranked(), ranking.weights(), params, u);
         let (d2, nearest) = ranking.ranked()[0];
         Output {
             theta_rad: theta,
@@ -405,16 +431,18 @@ impl Map {
         ranking: &mut Ranking,
     ) -> JointVec {
         self.rank_neurons(u, params.neighbours(self.len()), ranking);
-        theta0 + self.blend(ranking.ranked(), params.lambda, |_| u - v0, false)
+        ranking.weigh(params.lambda);
+        let w = ranking.weights();
+        theta0 + self.blend(ranking.ranked(), |o| w[o], |_| u - v0, false)
     }
 
     /// `Σ g (base_i + J_i† e_i) / Σ g` over `ranked`, with `base_i = θ_i` if
-    /// `with_theta`, else zero; `e_i` from `error_of(i)`. Shared by Eq. (2),
-    /// (9) and (10).
+    /// `with_theta`, else zero; `e_i` from `error_of(i)`, and `g` of each
+    /// order from `weight`. Shared by Eq. (2), (9) and (10).
     pub(crate) fn blend(
         &self,
         ranked: &[(Real, u32)],
-        lambda: Real,
+        weight: impl Fn(usize) -> Real,
         error_of: impl Fn(usize) -> InVec,
         with_theta: bool,
     ) -> JointVec {
@@ -422,7 +450,7 @@ impl Map {
         let mut gsum = 0.0;
         for (order, &(_, idx)) in ranked.iter().enumerate() {
             let i = idx as usize;
-            let g = order_weight(order, lambda);
+            let g = weight(order);
             let mut term = self.derived[i].pinv * error_of(i);
             if with_theta {
                 term += self.neurons[i].theta;
@@ -433,11 +461,18 @@ impl Map {
         sum / gsum
     }
 
-    /// The output rule and the robust refinement over `ranked`.
-    fn combine(&self, ranked: &[(Real, u32)], params: &OutputParams, u: &InVec) -> JointVec {
+    /// The output rule and the robust refinement over `ranked`, with their
+    /// weights for `params.lambda` in `weights`.
+    fn combine(
+        &self,
+        ranked: &[(Real, u32)],
+        weights: &[Real],
+        params: &OutputParams,
+        u: &InVec,
+    ) -> JointVec {
         let slope = match params.rule {
             OutputRule::Paper => None,
-            OutputRule::Trapezoid => Some(self.slope_at(ranked, params.lambda, u)),
+            OutputRule::Trapezoid => Some(self.slope_for(ranked, weights, params.lambda, u)),
         };
         let predict = |i: usize| -> JointVec {
             let n = &self.neurons[i];
@@ -450,7 +485,7 @@ impl Map {
         if !params.robust || ranked.len() < 3 {
             let (mut sum, mut gsum) = (JointVec::zeros(), 0.0);
             for (order, &(_, idx)) in ranked.iter().enumerate() {
-                let g = order_weight(order, params.lambda);
+                let g = weights[order];
                 sum += predict(idx as usize) * g;
                 gsum += g;
             }
@@ -467,7 +502,7 @@ impl Map {
         let (mut sum, mut gsum) = (JointVec::zeros(), 0.0);
         let mut jbar = crate::Jacobian::zeros();
         for (order, &(_, idx)) in ranked.iter().take(k).enumerate() {
-            let g = order_weight(order, params.lambda);
+            let g = weights[order];
             pred[order] = predict(idx as usize);
             weight[order] = g;
             sum += pred[order] * g;
@@ -509,15 +544,16 @@ impl Map {
         mean
     }
 
-    /// The order-weighted means `(Σg J_i / Σg, Σg J_i† / Σg)` over `ranked`.
+    /// The order-weighted means `(Σg J_i / Σg, Σg J_i† / Σg)` over `ranked`,
+    /// `g` of each order from `weight`.
     pub(crate) fn mean_jacobians(
         &self,
         ranked: &[(Real, u32)],
-        lambda: Real,
+        weight: impl Fn(usize) -> Real,
     ) -> (Jacobian, JacobianPinv) {
         let (mut jac, mut pinv, mut gs) = (Jacobian::zeros(), JacobianPinv::zeros(), 0.0);
         for (order, &(_, idx)) in ranked.iter().enumerate() {
-            let g = order_weight(order, lambda);
+            let g = weight(order);
             jac += self.neurons[idx as usize].jac * g;
             pinv += self.derived[idx as usize].pinv * g;
             gs += g;
@@ -531,10 +567,31 @@ impl Map {
     /// the nearest neuron, as a plain weighted mean is). The neurons lie on a
     /// 3-D manifold of the 4-D input, so the slope terms get a small ridge;
     /// with fewer than 6 neighbours, or a singular fit, it falls back to the
-    /// weighted mean.
-    pub(crate) fn slope_at(&self, ranked: &[(Real, u32)], lambda: Real, u: &InVec) -> JacobianPinv {
-        let weights = |order| order_weight(order, lambda.max(1.0));
-        let mean = || self.mean_jacobians(ranked, lambda.max(1.0)).1;
+    /// weighted mean. The weights are those of λ = max(`lambda`, 1): from
+    /// `weights` (those of `lambda`, order by order) where that is `lambda`.
+    pub(crate) fn slope_for(
+        &self,
+        ranked: &[(Real, u32)],
+        weights: &[Real],
+        lambda: Real,
+        u: &InVec,
+    ) -> JacobianPinv {
+        if lambda >= 1.0 {
+            self.slope_at(ranked, |o| weights[o], u)
+        } else {
+            let lambda = lambda.max(1.0);
+            self.slope_at(ranked, |o| order_weight(o, lambda), u)
+        }
+    }
+
+    /// [`Map::slope_for`] with the weight of each order from `weights`.
+    fn slope_at(
+        &self,
+        ranked: &[(Real, u32)],
+        weights: impl Fn(usize) -> Real + Copy,
+        u: &InVec,
+    ) -> JacobianPinv {
+        let mean = || self.mean_jacobians(ranked, weights).1;
         if ranked.len() < 6 {
             return mean();
         }
