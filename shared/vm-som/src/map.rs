@@ -98,6 +98,35 @@ impl OutputParams {
     }
 }
 
+/// Distances sampled for [`keep_within`]'s threshold.
+const SAMPLE: usize = 32;
+
+/// Cuts `order` (at least `4 * SAMPLE` entries, every distance a number
+/// from +0 to +∞, where `<=` is `total_cmp`'s order) down to the entries
+/// no farther than a threshold: of [`SAMPLE`] distances spread over it,
+/// the one four places past the share `keep` has of them. About
+/// `keep / n + 4 / SAMPLE` of the entries pass. True if at least `keep`
+/// did, and so all of the `keep` nearest (each is no farther than the
+/// `keep`-th, which is no farther than the threshold); false if fewer did,
+/// with `order` cut short all the same.
+fn keep_within(order: &mut Vec<(Real, u32)>, keep: usize) -> bool {
+    let n = order.len();
+    let mut sample = [0.0; SAMPLE];
+    for (j, s) in sample.iter_mut().enumerate() {
+        *s = order[j * n / SAMPLE].0;
+    }
+    let at = ((keep * SAMPLE).div_ceil(n) + 4).min(SAMPLE - 1);
+    let limit = *sample.select_nth_unstable_by(at, Real::total_cmp).1;
+    let mut w = 0;
+    for r in 0..n {
+        let e = order[r];
+        order[w] = e;
+        w += (e.0 <= limit) as usize;
+    }
+    order.truncate(w);
+    w >= keep
+}
+
 /// Number of orders n with `exp(-n/λ) > cutoff`, at least 1 and at most `n`.
 pub(crate) fn neighbours(lambda: Real, cutoff: Real, n_neurons: usize) -> usize {
     if !(lambda > 0.0) {
@@ -376,18 +405,33 @@ impl Map {
     }
 
     /// Eq. (8): orders the `keep` neurons nearest to `u` into `ranking`
-    /// (nearest first). O(N) selection plus a sort of the kept ones.
+    /// (nearest first, ties by index). O(N) selection plus a sort of the
+    /// kept ones.
+    ///
+    /// When few are kept (a lookup keeps about a dozen of hundreds), the
+    /// selection runs only on the neurons no farther than a threshold (see
+    /// [`keep_within`]), about a fifth of them; a threshold that let too
+    /// few pass is dropped for the selection on all. The order is total, so
+    /// the list is the same either way.
     pub fn rank_neurons(&self, u: &InVec, keep: usize, ranking: &mut Ranking) {
         let order = &mut ranking.order;
-        order.clear();
-        order.extend(
-            self.neurons
-                .iter()
-                .enumerate()
-                .map(|(i, n)| ((u - n.w).norm_squared(), i as u32)),
-        );
+        let fill = |order: &mut Vec<(Real, u32)>| {
+            order.clear();
+            order.extend(
+                self.neurons
+                    .iter()
+                    .enumerate()
+                    .map(|(i, n)| ((u - n.w).norm_squared(), i as u32)),
+            );
+        };
+        fill(order);
         let keep = keep.clamp(1, order.len());
         let by_dist = |a: &(Real, u32), b: &(Real, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        let few = keep * 8 <= order.len() && order.len() >= 4 * SAMPLE;
+        // With u finite (W always is) every distance is +0 to +∞.
+        if few && u.iter().all(|x| x.is_finite()) && !keep_within(order, keep) {
+            fill(order);
+        }
         if keep < order.len() {
             order.select_nth_unstable_by(keep - 1, by_dist);
             order.truncate(keep);
@@ -857,5 +901,94 @@ mod tests {
             assert!(n.theta.iter().skip(3).all(|x| *x == 0.0));
             assert!(n.jac.column(5).iter().all(|x| *x == 0.0));
         }
+    }
+
+    /// `keep` neurons nearest to `u` by a full sort: what
+    /// [`Map::rank_neurons`] must give.
+    fn sorted_ranking(map: &Map, u: &InVec, keep: usize) -> Vec<(Real, u32)> {
+        let mut all: Vec<(Real, u32)> = (map.neurons().iter().enumerate())
+            .map(|(i, n)| ((u - n.w).norm_squared(), i as u32))
+            .collect();
+        all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        all.truncate(keep.clamp(1, map.len()));
+        all
+    }
+
+    /// A ranking as bits, so that NaN distances compare.
+    fn bits(r: &[(Real, u32)]) -> Vec<(u64, u32)> {
+        r.iter().map(|&(d, i)| (d.to_bits(), i)).collect()
+    }
+
+    #[test]
+    fn ranking_is_the_sorted_order_with_ties_by_index() {
+        // W on a coarse grid (many neurons at one distance, some at one
+        // place), so ties by index matter; every `keep`, with and without
+        // the threshold that cuts the selection short.
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(11);
+        let grid = |rng: &mut rand_pcg::Pcg64Mcg| {
+            InVec::from_fn(|_, _| rng.random_range(0..4) as f64 * 10.0)
+        };
+        let neurons: Vec<Neuron> = (0..200)
+            .map(|_| Neuron {
+                w: grid(&mut rng),
+                ..linear_neuron(0.0, 0.0)
+            })
+            .collect();
+        let map = Map::from_parts([0, 2], 2, RankPolicy::default(), neurons).unwrap();
+        let mut ranking = Ranking::with_capacity(map.len());
+        for trial in 0..100 {
+            let u = if trial % 2 == 0 {
+                grid(&mut rng)
+            } else {
+                InVec::from_fn(|_, _| rng.random_range(-5.0..45.0))
+            };
+            for keep in 1..=map.len() {
+                map.rank_neurons(&u, keep, &mut ranking);
+                assert_eq!(
+                    ranking.ranked(),
+                    sorted_ranking(&map, &u, keep),
+                    "keep {keep}"
+                );
+            }
+        }
+        // A NaN input (no threshold), and `keep` out of range.
+        let nan = InVec::repeat(f64::NAN);
+        map.rank_neurons(&nan, 5, &mut ranking);
+        assert_eq!(bits(ranking.ranked()), bits(&sorted_ranking(&map, &nan, 5)));
+        map.rank_neurons(&InVec::zeros(), 0, &mut ranking);
+        assert_eq!(ranking.ranked().len(), 1);
+    }
+
+    #[test]
+    fn a_threshold_that_lets_too_few_pass_falls_back_to_all() {
+        // The sampled neurons (every fourth of 128) are the 32 nearest, so
+        // the threshold, the 9th nearest of them, lets 9 of the 16 wanted
+        // pass.
+        let neurons: Vec<Neuron> = (0..128)
+            .map(|i| Neuron {
+                w: InVec::new(
+                    if i % 4 == 0 {
+                        i as f64
+                    } else {
+                        1000.0 + i as f64
+                    },
+                    0.0,
+                    0.0,
+                    0.0,
+                ),
+                ..linear_neuron(0.0, 0.0)
+            })
+            .collect();
+        let map = Map::from_parts([0, 2], 2, RankPolicy::default(), neurons).unwrap();
+        let mut ranking = Ranking::with_capacity(map.len());
+        let u = InVec::zeros();
+        let mut order: Vec<(Real, u32)> = (map.neurons().iter().enumerate())
+            .map(|(i, n)| ((u - n.w).norm_squared(), i as u32))
+            .collect();
+        assert!(!keep_within(&mut order, 16));
+        assert_eq!(order.len(), 9);
+        map.rank_neurons(&u, 16, &mut ranking);
+        assert_eq!(ranking.ranked(), sorted_ranking(&map, &u, 16));
+        assert_eq!(ranking.ranked()[15].1, 60);
     }
 }
