@@ -190,7 +190,8 @@ pub struct BenchReport {
     pub lookup_configured_us: Stats,
     /// Baseline: a nearest-neuron scan (distances only), µs per call.
     pub baseline_nearest_scan_us: Stats,
-    /// Median configured lookup over median nearest scan.
+    /// The configured lookup over the nearest scan timed beside it (the
+    /// neighbouring batch, the same inputs): the median over the rounds.
     pub lookup_configured_over_scan: f64,
     /// λ used for the lookups.
     pub output_lambda: f64,
@@ -233,42 +234,61 @@ pub fn run(cfg: &Config, train_runs: usize, seed: u64) -> anyhow::Result<BenchRe
         .filter_map(|t| map.input_from(&t.view.image))
         .collect();
     let mut ranking = Ranking::with_capacity(map.len());
+    // Batches of 100 lookups with each rule, and of the nearest-neuron scan
+    // (the baseline), on the same inputs in neighbouring batches, in an
+    // order that turns each round: the host's speed drifts within a run by
+    // more than the rules differ, and a ratio of neighbouring batches
+    // cancels it where medians taken minutes apart do not.
     const BATCH: usize = 100;
-    let time_batches = |f: &mut dyn FnMut(&InVec)| -> Vec<f64> {
-        let mut out = Vec::new();
-        for chunk in inputs.chunks(BATCH).cycle().take(2000) {
+    const ROUNDS: usize = 2000;
+    let rules = [
+        OutputParams {
+            rule: OutputRule::Paper,
+            robust: false,
+            ..cfg.som.output
+        },
+        OutputParams {
+            rule: OutputRule::Trapezoid,
+            robust: false,
+            ..cfg.som.output
+        },
+        cfg.som.output,
+    ];
+    let chunks: Vec<&[InVec]> = inputs.chunks(BATCH).collect();
+    anyhow::ensure!(
+        !chunks.is_empty(),
+        "no learning target is seen by map 1's cameras"
+    );
+    let mut times: [Vec<f64>; 4] = Default::default();
+    let mut over_scan = Vec::with_capacity(ROUNDS);
+    for round in 0..ROUNDS {
+        let chunk = chunks[round % chunks.len()];
+        let mut last = [0.0; 4];
+        for k in 0..4 {
+            let which = (round + k) % 4;
             let t0 = Instant::now();
             for u in chunk {
-                f(u);
+                match rules.get(which) {
+                    Some(params) => {
+                        black_box(map.output(black_box(u), params, &mut ranking));
+                    }
+                    None => {
+                        let best = map
+                            .neurons()
+                            .iter()
+                            .map(|nr| (black_box(u) - nr.w).norm_squared())
+                            .fold(f64::INFINITY, f64::min);
+                        black_box(best);
+                    }
+                }
             }
-            out.push(t0.elapsed().as_secs_f64() * 1e6 / chunk.len() as f64);
+            last[which] = t0.elapsed().as_secs_f64() * 1e6 / chunk.len() as f64;
+            times[which].push(last[which]);
         }
-        out
-    };
-    let mut lookup = |params: OutputParams| {
-        Stats::of(time_batches(&mut |u| {
-            black_box(map.output(black_box(u), &params, &mut ranking));
-        }))
-    };
-    let lp = lookup(OutputParams {
-        rule: OutputRule::Paper,
-        robust: false,
-        ..cfg.som.output
-    });
-    let lt = lookup(OutputParams {
-        rule: OutputRule::Trapezoid,
-        robust: false,
-        ..cfg.som.output
-    });
-    let lc = lookup(cfg.som.output);
-    let scan = Stats::of(time_batches(&mut |u| {
-        let best = map
-            .neurons()
-            .iter()
-            .map(|nr| (u - nr.w).norm_squared())
-            .fold(f64::INFINITY, f64::min);
-        black_box(best);
-    }));
+        over_scan.push(last[2] / last[3]);
+    }
+    let [lp, lt, lc, scan] = times.map(Stats::of);
+    over_scan.sort_by(f64::total_cmp);
     let ls = Stats::of(learning);
     let bs = Stats::of(baseline);
     Ok(BenchReport {
@@ -280,7 +300,7 @@ pub fn run(cfg: &Config, train_runs: usize, seed: u64) -> anyhow::Result<BenchRe
         learning_s: ls,
         training_total_s: Stats::of(total),
         baseline_cell_only_s: bs,
-        lookup_configured_over_scan: lc.p50 / scan.p50,
+        lookup_configured_over_scan: vm_bench::quantile(&over_scan, 0.5),
         lookup_paper_us: lp,
         lookup_trapezoid_us: lt,
         lookup_configured_us: lc,
