@@ -170,6 +170,52 @@ fn a_recorded_run_reads_back_replays_bit_for_bit_and_a_changed_command_is_caught
                 "{topic}"
             );
         }
+        // tools/cycle_tail.py on the same file: every cycle report read,
+        // and the segments of a cycle add up to its e2e (they run from the
+        // state's send to the command's arrival without a gap).
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/cycle_tail.py");
+        let out = Command::new("python3")
+            .arg(script)
+            .arg("--json")
+            .arg(&file)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let t: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let (cycles, incomplete) = (
+            t["cycles"].as_u64().unwrap(),
+            t["incomplete_cycles"].as_u64().unwrap(),
+        );
+        assert_eq!(
+            Some(cycles + incomplete),
+            rec.counts.get(service::CYCLE_REPORT).copied(),
+            "{t}"
+        );
+        assert!(cycles > 50, "{t}");
+        for band in ["middle_10pct_us", "slowest_us"] {
+            let seg = &t["segments"];
+            let sum: f64 = [
+                "servo to last camera",
+                "last camera's send",
+                "camera to tracker",
+                "tracker",
+                "tracker to controller",
+                "controller",
+                "controller to servo",
+            ]
+            .iter()
+            .map(|k| seg[k][band].as_f64().unwrap())
+            .sum();
+            let e2e = seg["e2e"][band].as_f64().unwrap();
+            assert!(
+                (sum - e2e).abs() < 1e-6 * e2e.max(1.0),
+                "{band}: {sum} vs {e2e}"
+            );
+        }
     } else {
         eprintln!("python3 is not installed: the Rust reader alone checked the file");
     }
