@@ -86,7 +86,7 @@ def cycle(t):
     cam_in, cam_sent = max(t.camera_in_ns), max(t.camera_sent_ns)
     stamps = [t.state_sent_ns, cam_in, cam_sent, t.tracker_in_ns, t.tracker_sent_ns,
               t.controller_in_ns, t.controller_sent_ns, t.command_in_ns]
-    if min(stamps) == 0 or min(camera for camera in t.camera_in_ns) == 0:
+    if min(stamps) == 0 or min(t.camera_in_ns) == 0:
         return None
     if any(b < a for a, b in zip(stamps, stamps[1:])):
         return None
@@ -156,6 +156,8 @@ def main():
         "e2e_p99_us": quantile(e2e, 0.99),
         "slowest_pct": args.slowest,
         "slowest_cycles": len(slowest),
+        # The segments of the chain, in order: they add up to the e2e.
+        "chain": SEGMENTS,
         "segments": table,
         "by_controller_state": state_rows,
     }

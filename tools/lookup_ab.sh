@@ -36,7 +36,7 @@ while [ $# -gt 0 ]; do
         --config) config="${2:-}"; shift 2 ;;
         --batches) batches="${2:-}"; shift 2 ;;
         --cpu) cpu="${2:-}"; shift 2 ;;
-        -h|--help) sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '2,23p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) die "unknown argument '$1' (see --help)" ;;
     esac
 done

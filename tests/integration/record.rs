@@ -30,6 +30,27 @@ fn replay(file: &Path, run: &Isolated, extra: &[&str]) -> (i32, String) {
 
 /// A copy of `from` at `to` with the joint command of cycle `k` changed by
 /// one unit in the last place of its first joint.
+/// `tools/<script> --json file` run with python3, its output parsed; the
+/// script must succeed.
+fn python_json(script: &str, file: &Path) -> serde_json::Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../tools")
+        .join(script);
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg("--json")
+        .arg(file)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}: {}",
+        script.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 fn tamper(from: &Recording, to: &Path, k: usize) -> u64 {
     let mut md = from.metadata.clone();
     md.remove("clock_offset_ns");
@@ -146,19 +167,7 @@ fn a_recorded_run_reads_back_replays_bit_for_bit_and_a_changed_command_is_caught
     // message through its schema. Only a machine without python3 skips it.
     let py = Command::new("python3").arg("--version").output();
     if py.is_ok_and(|o| o.status.success()) {
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/mcap_check.py");
-        let out = Command::new("python3")
-            .arg(script)
-            .arg("--json")
-            .arg(&file)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let v = python_json("mcap_check.py", &file);
         eprintln!("checked with {}", v["reader"]);
         let channels = v["channels"].as_object().map_or(0, |c| c.len());
         assert_eq!(channels, rec.counts.len(), "{}", v["channels"]);
@@ -173,19 +182,7 @@ fn a_recorded_run_reads_back_replays_bit_for_bit_and_a_changed_command_is_caught
         // tools/cycle_tail.py on the same file: every cycle report read,
         // and the segments of a cycle add up to its e2e (they run from the
         // state's send to the command's arrival without a gap).
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/cycle_tail.py");
-        let out = Command::new("python3")
-            .arg(script)
-            .arg("--json")
-            .arg(&file)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let t: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let t = python_json("cycle_tail.py", &file);
         let (cycles, incomplete) = (
             t["cycles"].as_u64().unwrap(),
             t["incomplete_cycles"].as_u64().unwrap(),
@@ -196,20 +193,14 @@ fn a_recorded_run_reads_back_replays_bit_for_bit_and_a_changed_command_is_caught
             "{t}"
         );
         assert!(cycles > 50, "{t}");
+        let chain = t["chain"].as_array().unwrap();
+        assert!(chain.len() >= 7, "{t}");
         for band in ["middle_10pct_us", "slowest_us"] {
             let seg = &t["segments"];
-            let sum: f64 = [
-                "servo to last camera",
-                "last camera's send",
-                "camera to tracker",
-                "tracker",
-                "tracker to controller",
-                "controller",
-                "controller to servo",
-            ]
-            .iter()
-            .map(|k| seg[k][band].as_f64().unwrap())
-            .sum();
+            let sum: f64 = chain
+                .iter()
+                .map(|k| seg[k.as_str().unwrap()][band].as_f64().unwrap())
+                .sum();
             let e2e = seg["e2e"][band].as_f64().unwrap();
             assert!(
                 (sum - e2e).abs() < 1e-6 * e2e.max(1.0),
