@@ -612,8 +612,11 @@ impl CoupledLearner {
             }
             // Eq. (21)–(22).
             nm.theta += d_theta * (eps_theta * g);
-            map.refresh(i);
         }
+        // Each neuron's update above reads its own pseudo-inverse, before
+        // the refresh, and no other neuron's: the refreshes can wait until
+        // every update is done, and then run side by side.
+        map.refresh_ranked(ranking.ranked());
     }
 }
 

@@ -51,6 +51,38 @@ pub fn pseudo_inverse_warm(
 ) -> (JacobianPinv, Real, Matrix4<Real>) {
     let jjt: Matrix4<Real> = j * j.transpose();
     let (values, vectors) = jacobi_eigen(&jjt, v0);
+    finish(j, policy, values, vectors)
+}
+
+/// Independent refreshes side by side in [`pseudo_inverse_warm_lanes`]:
+/// one Jacobi sweep is a chain of divisions and square roots, each waiting
+/// on the last, so four chains interleaved keep the CPU's units busy where
+/// one leaves them idle.
+pub(crate) const LANES: usize = 4;
+
+/// [`pseudo_inverse_warm`] of `L` Jacobians at once, bit for bit the same
+/// as `L` calls: every lane does the same operations in the same order as a
+/// call would, and a lane whose sweeps have converged (or whose rotation a
+/// call would skip) keeps its values untouched.
+pub(crate) fn pseudo_inverse_warm_lanes<const L: usize>(
+    j: [&Jacobian; L],
+    policy: RankPolicy,
+    v0: [&Matrix4<Real>; L],
+) -> [(JacobianPinv, Real, Matrix4<Real>); L] {
+    let jjt: [Matrix4<Real>; L] = std::array::from_fn(|l| j[l] * j[l].transpose());
+    let eig = jacobi_eigen_lanes(&jjt, &v0);
+    std::array::from_fn(|l| finish(j[l], policy, eig[l].0, eig[l].1))
+}
+
+/// `(J†, manipulability, eigenvectors)` from the eigen-decomposition of
+/// `J Jᵀ`.
+#[inline]
+fn finish(
+    j: &Jacobian,
+    policy: RankPolicy,
+    values: nalgebra::Vector4<Real>,
+    vectors: Matrix4<Real>,
+) -> (JacobianPinv, Real, Matrix4<Real>) {
     let mut order = [0usize, 1, 2, 3];
     order.sort_unstable_by(|&a, &b| values[b].total_cmp(&values[a]));
     let lambda_max = values[order[0]].max(0.0);
@@ -125,6 +157,98 @@ fn jacobi_eigen(a: &Matrix4<Real>, v0: &Matrix4<Real>) -> (nalgebra::Vector4<Rea
     (b.diagonal(), v)
 }
 
+/// [`jacobi_eigen`] of `L` matrices at once, lane by lane the same
+/// operations in the same order, so the same bits. Entries are kept
+/// `[row][column][lane]`, so that each step is one operation on all lanes.
+// Index loops over lanes and entries are the point here: each is one
+// operation on every lane.
+#[allow(clippy::needless_range_loop)]
+fn jacobi_eigen_lanes<const L: usize>(
+    a: &[Matrix4<Real>; L],
+    v0: &[&Matrix4<Real>; L],
+) -> [(nalgebra::Vector4<Real>, Matrix4<Real>); L] {
+    let mut b = [[[0.0; L]; 4]; 4];
+    let mut v = [[[0.0; L]; 4]; 4];
+    for l in 0..L {
+        let bl = v0[l].transpose() * a[l] * v0[l];
+        for r in 0..4 {
+            for c in 0..4 {
+                b[r][c][l] = bl[(r, c)];
+                v[r][c][l] = v0[l][(r, c)];
+            }
+        }
+    }
+    // Lanes still sweeping.
+    let mut active = [true; L];
+    for _ in 0..30 {
+        for l in 0..L {
+            if !active[l] {
+                continue;
+            }
+            let mut off = 0.0;
+            let mut diag = 0.0;
+            for p in 0..4 {
+                diag += b[p][p][l] * b[p][p][l];
+                for q in (p + 1)..4 {
+                    off += b[p][q][l] * b[p][q][l];
+                }
+            }
+            if off <= 1e-30 * diag || off == 0.0 {
+                active[l] = false;
+            }
+        }
+        if !active.contains(&true) {
+            break;
+        }
+        for p in 0..3 {
+            for q in (p + 1)..4 {
+                // A lane rotates where a call would: still sweeping, and
+                // b_pq not zero. Elsewhere c and s are computed and unused.
+                let mut go = [false; L];
+                let mut c = [0.0; L];
+                let mut s = [0.0; L];
+                for l in 0..L {
+                    let bpq = b[p][q][l];
+                    go[l] = active[l] && bpq != 0.0;
+                    let theta = (b[q][q][l] - b[p][p][l]) / (2.0 * bpq);
+                    let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                    c[l] = 1.0 / (t * t + 1.0).sqrt();
+                    s[l] = t * c[l];
+                }
+                let rotate = |x: &mut [Real; L], y: &mut [Real; L]| {
+                    for l in 0..L {
+                        let (xp, yq) = (x[l], y[l]);
+                        let (nx, ny) = (c[l] * xp - s[l] * yq, s[l] * xp + c[l] * yq);
+                        x[l] = if go[l] { nx } else { xp };
+                        y[l] = if go[l] { ny } else { yq };
+                    }
+                };
+                for row in b.iter_mut() {
+                    let (mut x, mut y) = (row[p], row[q]);
+                    rotate(&mut x, &mut y);
+                    (row[p], row[q]) = (x, y);
+                }
+                let (mut x, mut y) = (b[p], b[q]);
+                for k in 0..4 {
+                    rotate(&mut x[k], &mut y[k]);
+                }
+                (b[p], b[q]) = (x, y);
+                for row in v.iter_mut() {
+                    let (mut x, mut y) = (row[p], row[q]);
+                    rotate(&mut x, &mut y);
+                    (row[p], row[q]) = (x, y);
+                }
+            }
+        }
+    }
+    std::array::from_fn(|l| {
+        (
+            nalgebra::Vector4::from_fn(|r, _| b[r][r][l]),
+            Matrix4::from_fn(|r, c| v[r][c][l]),
+        )
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -183,6 +307,60 @@ mod tests {
         assert!((m_warm - m_ref).abs() < 1e-9 * m_ref);
         assert!((p_cold - p_ref).norm() > 0.0);
         assert!(m_cold > 0.0);
+    }
+
+    /// Bits of everything a refresh returns, NaN included.
+    fn bits(r: &(JacobianPinv, Real, Matrix4<Real>)) -> Vec<u64> {
+        r.0.iter()
+            .chain(std::iter::once(&r.1))
+            .chain(r.2.iter())
+            .map(|x| x.to_bits())
+            .collect()
+    }
+
+    #[test]
+    fn lanes_give_the_same_bits_as_one_call_each() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(7);
+        let policy = RankPolicy::default();
+        for round in 0..200 {
+            let mut j: [Jacobian; LANES] =
+                std::array::from_fn(|_| Jacobian::from_fn(|_, _| rng.random_range(-100.0..100.0)));
+            let mut v0: [Matrix4<Real>; LANES] = std::array::from_fn(|_| Matrix4::identity());
+            // Warm starts from a nearby J, as in learning, so lanes converge
+            // after different numbers of sweeps.
+            for l in 0..LANES {
+                let mut near = j[l];
+                near[(l, (l + round) % 4)] += rng.random_range(-5.0..5.0);
+                v0[l] = pseudo_inverse_warm(&near, policy, &Matrix4::identity()).2;
+            }
+            // One lane in every few: a zero J (no rotation at all), a NaN,
+            // a rank-deficient J, an already diagonal J Jᵀ.
+            match round % 5 {
+                0 => j[round % LANES] = Jacobian::zeros(),
+                1 => j[round % LANES][(2, 1)] = Real::NAN,
+                2 => {
+                    let c = j[1].column(0).into_owned();
+                    j[1].set_column(3, &c);
+                }
+                3 => {
+                    j[0] = Jacobian::from_fn(
+                        |r, c| if r == c { [3.0, 2.0, 1.0, 0.5][r] } else { 0.0 },
+                    );
+                    v0[0] = Matrix4::identity();
+                }
+                _ => {}
+            }
+            let lanes = pseudo_inverse_warm_lanes::<LANES>(
+                std::array::from_fn(|l| &j[l]),
+                policy,
+                std::array::from_fn(|l| &v0[l]),
+            );
+            for l in 0..LANES {
+                let one = pseudo_inverse_warm(&j[l], policy, &v0[l]);
+                assert_eq!(bits(&lanes[l]), bits(&one), "round {round}, lane {l}");
+            }
+        }
     }
 
     #[test]

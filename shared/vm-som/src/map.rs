@@ -666,10 +666,36 @@ impl Map {
         acc
     }
 
-    /// Mutable access for the learner; it must call [`Map::refresh`] for
-    /// every neuron whose J it changed.
+    /// Mutable access for the learner; it must call [`Map::refresh`] (or
+    /// [`Map::refresh_ranked`]) for every neuron whose J it changed.
     pub(crate) fn neurons_mut(&mut self) -> &mut [Neuron] {
         &mut self.neurons
+    }
+
+    /// [`Map::refresh`] for each neuron ranked in `ranked` (each at most
+    /// once), [`crate::linalg::LANES`] of them side by side: the same bits
+    /// as one by one, in less time.
+    pub(crate) fn refresh_ranked(&mut self, ranked: &[(Real, u32)]) {
+        use crate::linalg::{pseudo_inverse_warm_lanes, LANES};
+        let mut chunks = ranked.chunks_exact(LANES);
+        for chunk in &mut chunks {
+            let idx: [usize; LANES] = std::array::from_fn(|l| chunk[l].1 as usize);
+            let out = pseudo_inverse_warm_lanes(
+                idx.map(|i| &self.neurons[i].jac),
+                self.rank,
+                idx.map(|i| &self.derived[i].eigenvectors),
+            );
+            for (&i, (pinv, manipulability, eigenvectors)) in idx.iter().zip(out) {
+                self.derived[i] = Derived {
+                    pinv,
+                    manipulability,
+                    eigenvectors,
+                };
+            }
+        }
+        for &(_, i) in chunks.remainder() {
+            self.refresh(i as usize);
+        }
     }
 
     /// Recomputes neuron `i`'s cached pseudo-inverse and manipulability.
