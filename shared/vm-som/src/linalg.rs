@@ -70,7 +70,7 @@ pub(crate) fn pseudo_inverse_warm_lanes<const L: usize>(
     v0: [&Matrix4<Real>; L],
 ) -> [(JacobianPinv, Real, Matrix4<Real>); L] {
     let jjt: [Matrix4<Real>; L] = std::array::from_fn(|l| j[l] * j[l].transpose());
-    let eig = jacobi_eigen_lanes(&jjt, &v0);
+    let eig = jacobi_eigen_lanes_dispatch(&jjt, &v0);
     std::array::from_fn(|l| finish(j[l], policy, eig[l].0, eig[l].1))
 }
 
@@ -157,12 +157,36 @@ fn jacobi_eigen(a: &Matrix4<Real>, v0: &Matrix4<Real>) -> (nalgebra::Vector4<Rea
     (b.diagonal(), v)
 }
 
+/// [`jacobi_eigen_lanes`] compiled for AVX where the CPU has it (four f64
+/// lanes to an instruction, not two), else for the baseline x86-64. AVX
+/// without FMA: Rust never fuses a multiply and an add on its own, so both
+/// give the same bits.
+fn jacobi_eigen_lanes_dispatch<const L: usize>(
+    a: &[Matrix4<Real>; L],
+    v0: &[&Matrix4<Real>; L],
+) -> [(nalgebra::Vector4<Real>, Matrix4<Real>); L] {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        #[target_feature(enable = "avx")]
+        fn with_avx<const L: usize>(
+            a: &[Matrix4<Real>; L],
+            v0: &[&Matrix4<Real>; L],
+        ) -> [(nalgebra::Vector4<Real>, Matrix4<Real>); L] {
+            jacobi_eigen_lanes(a, v0)
+        }
+        // SAFETY: the CPU has AVX, checked just above.
+        return unsafe { with_avx(a, v0) };
+    }
+    jacobi_eigen_lanes(a, v0)
+}
+
 /// [`jacobi_eigen`] of `L` matrices at once, lane by lane the same
 /// operations in the same order, so the same bits. Entries are kept
 /// `[row][column][lane]`, so that each step is one operation on all lanes.
 // Index loops over lanes and entries are the point here: each is one
 // operation on every lane.
 #[allow(clippy::needless_range_loop)]
+#[inline(always)]
 fn jacobi_eigen_lanes<const L: usize>(
     a: &[Matrix4<Real>; L],
     v0: &[&Matrix4<Real>; L],
@@ -204,12 +228,15 @@ fn jacobi_eigen_lanes<const L: usize>(
             for q in (p + 1)..4 {
                 // A lane rotates where a call would: still sweeping, and
                 // b_pq not zero. Elsewhere c and s are computed and unused.
-                let mut go = [false; L];
+                // All ones where the lane rotates, zeros where it keeps its
+                // values: a bitwise select, which vectorises where a branch
+                // on a bool would not.
+                let mut keep = [0u64; L];
                 let mut c = [0.0; L];
                 let mut s = [0.0; L];
                 for l in 0..L {
                     let bpq = b[p][q][l];
-                    go[l] = active[l] && bpq != 0.0;
+                    keep[l] = if active[l] && bpq != 0.0 { !0 } else { 0 };
                     let theta = (b[q][q][l] - b[p][p][l]) / (2.0 * bpq);
                     let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
                     c[l] = 1.0 / (t * t + 1.0).sqrt();
@@ -219,24 +246,25 @@ fn jacobi_eigen_lanes<const L: usize>(
                     for l in 0..L {
                         let (xp, yq) = (x[l], y[l]);
                         let (nx, ny) = (c[l] * xp - s[l] * yq, s[l] * xp + c[l] * yq);
-                        x[l] = if go[l] { nx } else { xp };
-                        y[l] = if go[l] { ny } else { yq };
+                        let m = keep[l];
+                        x[l] = Real::from_bits((nx.to_bits() & m) | (xp.to_bits() & !m));
+                        y[l] = Real::from_bits((ny.to_bits() & m) | (yq.to_bits() & !m));
                     }
                 };
-                for row in b.iter_mut() {
-                    let (mut x, mut y) = (row[p], row[q]);
-                    rotate(&mut x, &mut y);
-                    (row[p], row[q]) = (x, y);
-                }
-                let (mut x, mut y) = (b[p], b[q]);
                 for k in 0..4 {
-                    rotate(&mut x[k], &mut y[k]);
+                    let [x, y] = b[k].get_disjoint_mut([p, q]).expect("p < q");
+                    rotate(x, y);
                 }
-                (b[p], b[q]) = (x, y);
-                for row in v.iter_mut() {
-                    let (mut x, mut y) = (row[p], row[q]);
+                for k in 0..4 {
+                    let mut x = b[p][k];
+                    let mut y = b[q][k];
                     rotate(&mut x, &mut y);
-                    (row[p], row[q]) = (x, y);
+                    b[p][k] = x;
+                    b[q][k] = y;
+                }
+                for row in v.iter_mut() {
+                    let [x, y] = row.get_disjoint_mut([p, q]).expect("p < q");
+                    rotate(x, y);
                 }
             }
         }
@@ -356,9 +384,25 @@ mod tests {
                 policy,
                 std::array::from_fn(|l| &v0[l]),
             );
+            // And the baseline build of the sweeps, which the dispatch
+            // skips on a CPU with AVX.
+            let jjt: [Matrix4<Real>; LANES] = std::array::from_fn(|l| j[l] * j[l].transpose());
+            let base = jacobi_eigen_lanes(&jjt, &std::array::from_fn(|l| &v0[l]));
             for l in 0..LANES {
                 let one = pseudo_inverse_warm(&j[l], policy, &v0[l]);
                 assert_eq!(bits(&lanes[l]), bits(&one), "round {round}, lane {l}");
+                let (values, vectors) = jacobi_eigen(&jjt[l], &v0[l]);
+                let same = |a: &[Real], b: &[Real]| {
+                    a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+                };
+                assert!(
+                    same(base[l].0.as_slice(), values.as_slice()),
+                    "round {round}, lane {l}"
+                );
+                assert!(
+                    same(base[l].1.as_slice(), vectors.as_slice()),
+                    "round {round}, lane {l}"
+                );
             }
         }
     }
