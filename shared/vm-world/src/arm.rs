@@ -94,7 +94,11 @@ impl Arm {
     /// The positional Jacobian of the end effector, `d p_ee / d theta`
     /// (3 × n, column per joint), written into `cols`. For a revolute joint
     /// with world axis `a` at point `p_i` the column is `a × (p_ee - p_i)`.
-    pub fn position_jacobian(&self, theta_rad: &[f64], cols: &mut [Vec3; MAX_JOINTS]) {
+    ///
+    /// Returns the end effector's position, bit for bit
+    /// [`Self::end_effector`]'s (the same products in the same order), so
+    /// that a solver needing both pays for one pass of the chain.
+    pub fn position_jacobian(&self, theta_rad: &[f64], cols: &mut [Vec3; MAX_JOINTS]) -> Vec3 {
         let mut rot = Mat3::IDENTITY;
         let mut p = self.spec.base_m;
         let mut axes = [Vec3::ZERO; MAX_JOINTS];
@@ -108,6 +112,7 @@ impl Arm {
         for i in 0..self.n_joints() {
             cols[i] = axes[i].cross(p - origins[i]);
         }
+        p
     }
 }
 
@@ -164,7 +169,11 @@ mod tests {
         let arm = planar_two_link();
         let theta = [0.3, 0.7, -0.4];
         let mut cols = [Vec3::ZERO; MAX_JOINTS];
-        arm.position_jacobian(&theta, &mut cols);
+        let ee = arm.position_jacobian(&theta, &mut cols);
+        assert_eq!(
+            ee.to_array().map(f64::to_bits),
+            arm.end_effector(&theta).to_array().map(f64::to_bits)
+        );
         for i in 0..3 {
             let h = 1e-6;
             let mut tp = theta;

@@ -151,11 +151,11 @@ pub(crate) fn solve_position_ik(cell: &SimCell, p: Vec3, theta: &mut [f64]) -> b
     let n = arm.n_joints();
     let mut cols = [Vec3::ZERO; MAX_JOINTS];
     for _ in 0..100 {
-        let e = p - arm.end_effector(theta);
+        // One pass of the chain gives the end effector and J.
+        let e = p - arm.position_jacobian(theta, &mut cols);
         if e.length() < 1e-4 {
             return true;
         }
-        arm.position_jacobian(theta, &mut cols);
         // J Jᵀ + μ I (3×3), then Δθ = Jᵀ (J Jᵀ + μ I)⁻¹ e.
         let mut jjt = crate::Mat3::from_diagonal(Vec3::splat(DAMPING_M2));
         for c in &cols[..n] {
