@@ -19,6 +19,7 @@
 # minutes on two cores; later ones only what changed). Release builds.
 # Exits 2 on bad arguments or a failed build, 1 if a training run failed.
 set -uo pipefail
+export LC_ALL=C  # printf and awk read "1.234" whatever the user's locale
 
 base=""
 rounds=8
