@@ -144,6 +144,29 @@ impl SimCell {
         pts
     }
 
+    /// Whether every link of a pose clears the obstacles by at least
+    /// `margin_m`: `min_clearance_m(θ) >= margin_m`, the same answer for
+    /// less. A link and obstacle whose cheap lower bound already reaches
+    /// the margin get no parry query, the first pair short of it ends the
+    /// test, and with a positive margin an overlap fails it without the
+    /// penetration depth.
+    pub fn clears_m(&self, theta_rad: &[f64], margin_m: f64) -> bool {
+        let mut pts = [Vec3::ZERO; MAX_JOINTS + 1];
+        self.arm.forward_kinematics(theta_rad, &mut pts);
+        for (i, j) in self.arm.spec().joints.iter().enumerate() {
+            let (a, b, r) = (pts[i], pts[i + 1], j.link_radius_m);
+            for k in 0..self.scene.len() {
+                if self.scene.capsule_obstacle_bound_m(k, a, b, r) >= margin_m {
+                    continue;
+                }
+                if !self.scene.capsule_obstacle_clears_m(k, a, b, r, margin_m) {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
     /// Smallest link clearance of a pose, metres (0 = collision).
     pub fn min_clearance_m(&self, theta_rad: &[f64]) -> f64 {
         let mut c = [f64::INFINITY; MAX_JOINTS];
@@ -226,6 +249,56 @@ mod tests {
             ],
             scene,
         )
+    }
+
+    #[test]
+    fn clears_gives_the_answer_of_the_smallest_clearance() {
+        use rand::{Rng, SeedableRng};
+        // Three links among two boxes, one turned; poses at random, many
+        // of them through a box, and margins from negative to wide.
+        let link = |axis, z: f64| JointSpec {
+            axis,
+            link_m: Vec3::new(0.0, 0.0, z),
+            link_radius_m: 0.02,
+            limits_rad: [-3.0, 3.0],
+        };
+        let arm = Arm::new(ArmSpec {
+            base_m: Vec3::ZERO,
+            joints: vec![link(Vec3::Z, 0.3), link(Vec3::Y, 0.3), link(Vec3::Y, 0.25)],
+        });
+        let base = cell_with_wall();
+        let scene = Scene::new(vec![
+            ObstacleSpec {
+                center_m: Vec3::new(0.35, 0.0, 0.3),
+                half_extents_m: Vec3::new(0.05, 0.1, 0.2),
+                yaw_rad: 0.0,
+            },
+            ObstacleSpec {
+                center_m: Vec3::new(-0.2, 0.3, 0.4),
+                half_extents_m: Vec3::new(0.1, 0.05, 0.1),
+                yaw_rad: 0.6,
+            },
+        ]);
+        let cell = SimCell::new(arm, base.cameras.clone(), scene);
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(3);
+        let (mut inside, mut near) = (0, 0);
+        for _ in 0..3000 {
+            let theta: Vec<f64> = (0..3).map(|_| rng.random_range(-3.0..3.0)).collect();
+            let min = cell.min_clearance_m(&theta);
+            inside += usize::from(min < 0.0);
+            near += usize::from((0.0..0.05).contains(&min));
+            for margin in [-0.01, 0.0, 1e-9, 0.005, 0.02, 0.1, 0.5] {
+                assert_eq!(
+                    cell.clears_m(&theta, margin),
+                    min >= margin,
+                    "{theta:?}, margin {margin}, smallest clearance {min}"
+                );
+            }
+        }
+        assert!(
+            inside > 100 && near > 100,
+            "{inside} through a box, {near} near one"
+        );
     }
 
     #[test]

@@ -134,7 +134,7 @@ impl TargetSampler {
                 *t = self.rng.random_range(j.limits_rad[0]..=j.limits_rad[1]);
             }
             if solve_position_ik(cell, p, &mut theta[..n])
-                && cell.min_clearance_m(&theta[..n]) >= self.spec.pose_clearance_m
+                && cell.clears_m(&theta[..n], self.spec.pose_clearance_m)
             {
                 return Some(theta);
             }

@@ -120,6 +120,30 @@ impl Scene {
         penetration_dist(&id.inv_mul(pose), &capsule, cuboid).map_or(0.0, |d| d.min(0.0))
     }
 
+    /// `capsule_obstacle_clearance_m(k, a, b, r) >= margin_m`, without the
+    /// penetration depth where the margin is positive: an overlap's
+    /// clearance is at most 0.
+    pub fn capsule_obstacle_clears_m(
+        &self,
+        k: usize,
+        a: Vec3,
+        b: Vec3,
+        radius_m: Real,
+        margin_m: Real,
+    ) -> bool {
+        if margin_m > 0.0 {
+            let (pose, cuboid) = &self.shapes[k];
+            let capsule = Capsule::new(a, b, radius_m);
+            let d = query::distance(&Pose::identity(), &capsule, pose, cuboid)
+                .map(|d| d.distance)
+                .unwrap_or(0.0);
+            // As in `capsule_obstacle_clearance_m`: a gap is the distance,
+            // anything else a clearance of 0 or less.
+            return d > 0.0 && d >= margin_m;
+        }
+        self.capsule_obstacle_clearance_m(k, a, b, radius_m) >= margin_m
+    }
+
     /// The number of obstacles.
     pub fn len(&self) -> usize {
         self.shapes.len()
