@@ -545,20 +545,41 @@ impl Map {
         let mut weight = [0.0; MAX_ROBUST];
         let (mut sum, mut gsum) = (JointVec::zeros(), 0.0);
         let mut jbar = crate::Jacobian::zeros();
+        let nj = self.n_joints;
         for (order, &(_, idx)) in ranked.iter().take(k).enumerate() {
             let g = weights[order];
             pred[order] = predict(idx as usize);
             weight[order] = g;
             sum += pred[order] * g;
             gsum += g;
-            jbar += self.neurons[idx as usize].jac * g;
+            let jac = &self.neurons[idx as usize].jac;
+            for c in 0..nj {
+                for r in 0..4 {
+                    jbar[(r, c)] += jac[(r, c)] * g;
+                }
+            }
         }
         let jbar = jbar / gsum;
         let mut mean = sum / gsum;
         let mut dev = [(0.0, 0.0); MAX_ROBUST];
         for _ in 0..2 {
             for o in 0..k {
-                dev[o] = ((jbar * (pred[o] - mean)).norm(), weight[o]);
+                // `(jbar * (pred[o] - mean)).norm()` over the map's joints
+                // only: J's columns past them are zero (`from_parts` checks),
+                // and their ±0 terms could change no more than the sign of a
+                // zero, which the squares drop. The same products and sums,
+                // in nalgebra's order, otherwise.
+                let x = pred[o] - mean;
+                let mut v = [0.0; 4];
+                for (r, v) in v.iter_mut().enumerate() {
+                    *v = jbar[(r, 0)] * x[0];
+                    for c in 1..nj {
+                        *v = jbar[(r, c)] * x[c] + *v;
+                    }
+                }
+                let mut sq = 0.0;
+                sq += (v[0] * v[0] + v[2] * v[2]) + (v[1] * v[1] + v[3] * v[3]);
+                dev[o] = (sq.sqrt(), weight[o]);
             }
             let mut sorted = dev;
             sorted[..k].sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
