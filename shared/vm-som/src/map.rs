@@ -574,7 +574,7 @@ impl Map {
                 for (r, v) in v.iter_mut().enumerate() {
                     *v = jbar[(r, 0)] * x[0];
                     for c in 1..nj {
-                        *v = jbar[(r, c)] * x[c] + *v;
+                        *v += jbar[(r, c)] * x[c];
                     }
                 }
                 let mut sq = 0.0;
