@@ -127,6 +127,26 @@ fn keep_within(order: &mut Vec<(Real, u32)>, keep: usize) -> bool {
     w >= keep
 }
 
+/// `(jbar * x).norm()` bit for bit, over the first `n_joints` columns
+/// only: those past them are zero in every map's J (`from_parts` checks),
+/// and their ±0 terms could change no more than the sign of a zero, which
+/// the squares drop. The same products and sums as nalgebra's, in its
+/// order: a column at a time, and the squares as (v0² + v2²) + (v1² + v3²)
+/// onto a zero.
+#[inline]
+fn deviation(jbar: &Jacobian, x: &JointVec, n_joints: usize) -> Real {
+    let mut v = [0.0; 4];
+    for (r, v) in v.iter_mut().enumerate() {
+        *v = jbar[(r, 0)] * x[0];
+        for c in 1..n_joints {
+            *v += jbar[(r, c)] * x[c];
+        }
+    }
+    let mut sq = 0.0;
+    sq += (v[0] * v[0] + v[2] * v[2]) + (v[1] * v[1] + v[3] * v[3]);
+    sq.sqrt()
+}
+
 /// Number of orders n with `exp(-n/λ) > cutoff`, at least 1 and at most `n`.
 pub(crate) fn neighbours(lambda: Real, cutoff: Real, n_neurons: usize) -> usize {
     if !(lambda > 0.0) {
@@ -564,22 +584,7 @@ impl Map {
         let mut dev = [(0.0, 0.0); MAX_ROBUST];
         for _ in 0..2 {
             for o in 0..k {
-                // `(jbar * (pred[o] - mean)).norm()` over the map's joints
-                // only: J's columns past them are zero (`from_parts` checks),
-                // and their ±0 terms could change no more than the sign of a
-                // zero, which the squares drop. The same products and sums,
-                // in nalgebra's order, otherwise.
-                let x = pred[o] - mean;
-                let mut v = [0.0; 4];
-                for (r, v) in v.iter_mut().enumerate() {
-                    *v = jbar[(r, 0)] * x[0];
-                    for c in 1..nj {
-                        *v += jbar[(r, c)] * x[c];
-                    }
-                }
-                let mut sq = 0.0;
-                sq += (v[0] * v[0] + v[2] * v[2]) + (v[1] * v[1] + v[3] * v[3]);
-                dev[o] = (sq.sqrt(), weight[o]);
+                dev[o] = (deviation(&jbar, &(pred[o] - mean), nj), weight[o]);
             }
             let mut sorted = dev;
             sorted[..k].sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
@@ -911,6 +916,37 @@ mod tests {
             robust < 0.65 * plain,
             "robust error {robust} vs plain {plain}"
         );
+    }
+
+    #[test]
+    fn deviation_is_nalgebras_norm_bit_for_bit() {
+        // J with zero columns past the joints, x with ±0 there; entries
+        // drawn so that some products and sums are exactly ±0.
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(9);
+        let pick = |rng: &mut rand_pcg::Pcg64Mcg| match rng.random_range(0..6) {
+            0 => 0.0,
+            1 => -0.0,
+            2 => 1.5,
+            _ => rng.random_range(-300.0..300.0),
+        };
+        for n in 1..=MAX_JOINTS {
+            for _ in 0..2000 {
+                let j = Jacobian::from_fn(|_, c| if c < n { pick(&mut rng) } else { 0.0 });
+                let x = JointVec::from_fn(|c, _| {
+                    let v = pick(&mut rng);
+                    if c < n {
+                        v
+                    } else {
+                        0.0f64.copysign(v)
+                    }
+                });
+                assert_eq!(
+                    deviation(&j, &x, n).to_bits(),
+                    (j * x).norm().to_bits(),
+                    "{j} {x}"
+                );
+            }
+        }
     }
 
     #[test]
