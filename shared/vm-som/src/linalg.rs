@@ -359,7 +359,7 @@ mod tests {
             // after different numbers of sweeps.
             for l in 0..LANES {
                 let mut near = j[l];
-                near[(l, (l + round) % 4)] += rng.random_range(-5.0..5.0);
+                near[(l % 4, (l + round) % 4)] += rng.random_range(-5.0..5.0);
                 v0[l] = pseudo_inverse_warm(&near, policy, &Matrix4::identity()).2;
             }
             // One lane in every few: a zero J (no rotation at all), a NaN,
