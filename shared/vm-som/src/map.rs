@@ -711,12 +711,8 @@ impl Map {
                 self.rank,
                 idx.map(|i| &self.derived[i].eigenvectors),
             );
-            for (&i, (pinv, manipulability, eigenvectors)) in idx.iter().zip(out) {
-                self.derived[i] = Derived {
-                    pinv,
-                    manipulability,
-                    eigenvectors,
-                };
+            for (&i, d) in idx.iter().zip(out) {
+                self.derived[i] = Derived::from(d);
             }
         }
         for &(_, i) in chunks.remainder() {
@@ -757,11 +753,19 @@ pub(crate) fn order_weight(order: usize, lambda: Real) -> Real {
 }
 
 fn derive(jac: &Jacobian, rank: RankPolicy, warm: &nalgebra::Matrix4<Real>) -> Derived {
-    let (pinv, manipulability, eigenvectors) = crate::linalg::pseudo_inverse_warm(jac, rank, warm);
-    Derived {
-        pinv,
-        manipulability,
-        eigenvectors,
+    Derived::from(crate::linalg::pseudo_inverse_warm(jac, rank, warm))
+}
+
+impl From<(JacobianPinv, Real, nalgebra::Matrix4<Real>)> for Derived {
+    /// From what [`crate::linalg::pseudo_inverse_warm`] returns.
+    fn from(
+        (pinv, manipulability, eigenvectors): (JacobianPinv, Real, nalgebra::Matrix4<Real>),
+    ) -> Self {
+        Self {
+            pinv,
+            manipulability,
+            eigenvectors,
+        }
     }
 }
 

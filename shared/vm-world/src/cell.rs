@@ -146,25 +146,23 @@ impl SimCell {
 
     /// Whether every link of a pose clears the obstacles by at least
     /// `margin_m`: `min_clearance_m(θ) >= margin_m`, the same answer for
-    /// less. A link and obstacle whose cheap lower bound already reaches
-    /// the margin get no parry query, the first pair short of it ends the
-    /// test, and with a positive margin an overlap fails it without the
-    /// penetration depth.
+    /// less. Each link and obstacle is tested by
+    /// [`Scene::capsule_obstacle_clears_m`], and the first pair short of
+    /// the margin ends the test.
     pub fn clears_m(&self, theta_rad: &[f64], margin_m: f64) -> bool {
         let mut pts = [Vec3::ZERO; MAX_JOINTS + 1];
         self.arm.forward_kinematics(theta_rad, &mut pts);
-        for (i, j) in self.arm.spec().joints.iter().enumerate() {
-            let (a, b, r) = (pts[i], pts[i + 1], j.link_radius_m);
-            for k in 0..self.scene.len() {
-                if self.scene.capsule_obstacle_bound_m(k, a, b, r) >= margin_m {
-                    continue;
-                }
-                if !self.scene.capsule_obstacle_clears_m(k, a, b, r, margin_m) {
-                    return false;
-                }
-            }
-        }
-        true
+        self.arm.spec().joints.iter().enumerate().all(|(i, j)| {
+            (0..self.scene.len()).all(|k| {
+                self.scene.capsule_obstacle_clears_m(
+                    k,
+                    pts[i],
+                    pts[i + 1],
+                    j.link_radius_m,
+                    margin_m,
+                )
+            })
+        })
     }
 
     /// Smallest link clearance of a pose, metres (0 = collision).

@@ -107,22 +107,31 @@ impl Scene {
 
     /// [`Self::capsule_clearance_m`] against obstacle `k` alone.
     pub fn capsule_obstacle_clearance_m(&self, k: usize, a: Vec3, b: Vec3, radius_m: Real) -> Real {
-        let (pose, cuboid) = &self.shapes[k];
-        let capsule = Capsule::new(a, b, radius_m);
-        let id = Pose::identity();
-        let d = query::distance(&id, &capsule, pose, cuboid)
-            .map(|d| d.distance)
-            .unwrap_or(0.0);
+        let d = self.capsule_obstacle_gap_m(k, a, b, radius_m);
         if d > 0.0 {
             return d;
         }
         // Penetrating (or touching): the contact query's depth.
-        penetration_dist(&id.inv_mul(pose), &capsule, cuboid).map_or(0.0, |d| d.min(0.0))
+        let (pose, cuboid) = &self.shapes[k];
+        let capsule = Capsule::new(a, b, radius_m);
+        penetration_dist(&Pose::identity().inv_mul(pose), &capsule, cuboid)
+            .map_or(0.0, |d| d.min(0.0))
     }
 
-    /// `capsule_obstacle_clearance_m(k, a, b, r) >= margin_m`, without the
-    /// penetration depth where the margin is positive: an overlap's
-    /// clearance is at most 0.
+    /// parry's distance from the capsule to obstacle `k`: the gap when they
+    /// are apart, 0 when they touch or overlap.
+    fn capsule_obstacle_gap_m(&self, k: usize, a: Vec3, b: Vec3, radius_m: Real) -> Real {
+        let (pose, cuboid) = &self.shapes[k];
+        let capsule = Capsule::new(a, b, radius_m);
+        query::distance(&Pose::identity(), &capsule, pose, cuboid)
+            .map(|d| d.distance)
+            .unwrap_or(0.0)
+    }
+
+    /// `capsule_obstacle_clearance_m(k, a, b, r) >= margin_m`, the same
+    /// answer for less: no query where [`Self::capsule_obstacle_bound_m`]
+    /// already reaches the margin, and no penetration depth where the
+    /// margin is positive (an overlap's clearance is at most 0).
     pub fn capsule_obstacle_clears_m(
         &self,
         k: usize,
@@ -131,14 +140,11 @@ impl Scene {
         radius_m: Real,
         margin_m: Real,
     ) -> bool {
+        if self.capsule_obstacle_bound_m(k, a, b, radius_m) >= margin_m {
+            return true;
+        }
         if margin_m > 0.0 {
-            let (pose, cuboid) = &self.shapes[k];
-            let capsule = Capsule::new(a, b, radius_m);
-            let d = query::distance(&Pose::identity(), &capsule, pose, cuboid)
-                .map(|d| d.distance)
-                .unwrap_or(0.0);
-            // As in `capsule_obstacle_clearance_m`: a gap is the distance,
-            // anything else a clearance of 0 or less.
+            let d = self.capsule_obstacle_gap_m(k, a, b, radius_m);
             return d > 0.0 && d >= margin_m;
         }
         self.capsule_obstacle_clearance_m(k, a, b, radius_m) >= margin_m
